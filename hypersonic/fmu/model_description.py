@@ -1,0 +1,119 @@
+"""Rewrite pythonfmu's modelDescription.xml from a PORTS declaration.
+
+Adds what pythonfmu 0.7.0 leaves out: UnitDefinitions and units, min/max/
+nominal, initial/variability, ModelStructure/Outputs with dependencies and
+ModelStructure/InitialUnknowns. Variables are matched by name; value
+references stay as pythonfmu assigned them (PORTS order).
+"""
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+from .ports import Port, inputs, outputs, parameters
+
+GENERATION_TOOL = "hypersonic-guidance FMU framework (hypersonic.fmu, on PythonFMU {version})"
+INITIAL = {"parameter": "exact", "input": None, "output": "calculated"}
+
+
+def rewrite(xml_bytes: bytes, ports: tuple[Port, ...], description: str | None = None) -> bytes:
+    root = ET.fromstring(xml_bytes)
+    tool = root.get("generationTool", "")
+    root.set("generationTool", GENERATION_TOOL.format(version=tool.replace("PythonFMU ", "")))
+    if description:
+        root.set("description", description)
+    add_unit_definitions(root, ports)
+    indices = update_variables(root, ports)
+    replace_model_structure(root, ports, indices)
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def add_unit_definitions(root: ET.Element, ports) -> None:
+    units = sorted({p.unit for p in ports if p.unit})
+    old = root.find("UnitDefinitions")
+    if old is not None:
+        root.remove(old)
+    if not units:
+        return
+    node = ET.Element("UnitDefinitions")
+    for unit in units:
+        ET.SubElement(node, "Unit", name=unit)
+    position = list(root).index(root.find("CoSimulation")) + 1
+    root.insert(position, node)
+
+
+def update_variables(root: ET.Element, ports) -> dict[str, int]:
+    """Set attributes from the ports; return the 1-based index of each variable."""
+    by_name = {p.name: p for p in ports}
+    indices = {}
+    for index, variable in enumerate(root.find("ModelVariables"), start=1):
+        port = by_name[variable.get("name")]
+        indices[port.name] = index
+        update_variable(variable, port)
+    missing = set(by_name) - set(indices)
+    if missing:
+        raise ValueError(f"ports missing from modelDescription.xml: {sorted(missing)}")
+    return indices
+
+
+def update_variable(variable: ET.Element, port: Port) -> None:
+    variable.set("causality", port.causality)
+    variable.set("variability", port.variability)
+    set_or_drop(variable, "initial", INITIAL[port.causality])
+    set_or_drop(variable, "description", port.description or None)
+    type_node = variable.find(port.type)
+    if type_node is None:
+        raise ValueError(f"variable {port.name} is not of type {port.type}")
+    if port.causality == "output":
+        set_or_drop(type_node, "start", None)
+    elif port.start is not None:
+        type_node.set("start", format_value(port.start, port.type))
+    for key in ("unit", "min", "max", "nominal"):
+        value = getattr(port, key)
+        set_or_drop(type_node, key, None if value is None else format_value(value, port.type))
+
+
+def format_value(value, type_name: str) -> str:
+    if isinstance(value, str):
+        return value
+    if type_name == "Boolean":
+        return str(bool(value)).lower()
+    if type_name == "Integer":
+        return str(int(value))
+    return f"{float(value):.17g}"
+
+
+def set_or_drop(node: ET.Element, key: str, value: str | None) -> None:
+    if value is None:
+        node.attrib.pop(key, None)
+    else:
+        node.set(key, value)
+
+
+def replace_model_structure(root: ET.Element, ports, indices: dict[str, int]) -> None:
+    old = root.find("ModelStructure")
+    if old is not None:
+        root.remove(old)
+    structure = ET.SubElement(root, "ModelStructure")
+    output_ports = outputs(ports)
+    if not output_ports:
+        return
+    all_inputs = tuple(p.name for p in inputs(ports))
+    node = ET.SubElement(structure, "Outputs")
+    for port in output_ports:
+        direct = all_inputs if port.depends_on is None else port.depends_on
+        add_unknown(node, indices[port.name], [indices[n] for n in direct])
+    # InitialUnknowns: outputs at initialisation may depend on their direct
+    # inputs and on every parameter (initial="exact").
+    node = ET.SubElement(structure, "InitialUnknowns")
+    parameter_indices = [indices[p.name] for p in parameters(ports)]
+    for port in output_ports:
+        direct = all_inputs if port.depends_on is None else port.depends_on
+        add_unknown(node, indices[port.name], sorted([indices[n] for n in direct] + parameter_indices))
+
+
+def add_unknown(parent: ET.Element, index: int, dependencies: list[int]) -> None:
+    unknown = ET.SubElement(parent, "Unknown", index=str(index))
+    unknown.set("dependencies", " ".join(map(str, dependencies)))
+    if dependencies:
+        unknown.set("dependenciesKind", " ".join(["dependent"] * len(dependencies)))

@@ -1,0 +1,172 @@
+"""PortSlave: a pythonfmu Fmi2Slave driven by a PORTS declaration.
+
+A subclass sets `PORTS` (tuple of Port) and `state_names`, and implements
+`setup()`, `step(t, dt)` and optionally `compute_outputs()`. Every port is an
+instance attribute of the same name.
+
+Call sequence (pythonfmu 0.7.0 calls these Python methods):
+  __init__          at fmi2Instantiate (and at build time: keep it side-effect free)
+  exit_initialization_mode -> check parameters -> setup() -> compute_outputs()
+  do_step(t, dt)    -> check inputs finite -> step(t, dt)
+
+Errors: any exception raised in a callback makes pythonfmu log
+"Fatal py exception encountered: [doStep] ...\\nValueError('input u = nan is not
+finite')" and return fmi2Fatal (fmpy raises FMICallException with status 4). The
+instance can still be terminated and freed afterwards.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import pickle
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real
+
+from .ports import Port, check_ports, inputs, parameters
+
+VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+
+
+class FmuError(ValueError):
+    """Raised inside a callback: pythonfmu turns it into an error status."""
+
+
+def make_variable(port: Port):
+    initial = Fmi2Initial.exact if port.causality == "parameter" else None
+    if port.causality == "output":
+        initial = Fmi2Initial.calculated
+    return VARIABLE_CLASSES[port.type](
+        port.name,
+        causality=Fmi2Causality[port.causality],
+        variability=Fmi2Variability[port.variability],
+        initial=initial,
+        description=port.description or None,
+    )
+
+
+class PortSlave(Fmi2Slave):
+    """Base class for our FMUs. See the module docstring."""
+
+    PORTS: tuple[Port, ...] = ()
+    state_names: tuple[str, ...] = ()
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        check_ports(self.PORTS)
+        for port in self.PORTS:
+            setattr(self, port.name, port.initial_value)
+            self.register_variable(make_variable(port))
+        self._names_by_vr = {vr: v.name for vr, v in self.vars.items()}
+        self._getters = {t: self._vr_names(t, settable=False) for t in VARIABLE_CLASSES}
+        self._setters = {t: self._vr_names(t, settable=True) for t in VARIABLE_CLASSES}
+        self._real_inputs = tuple(p.name for p in inputs(self.PORTS) if p.type == "Real")
+        self._port_names = tuple(p.name for p in self.PORTS)
+
+    def _vr_names(self, type_name: str, settable: bool) -> dict[int, str]:
+        return {
+            vr: port.name
+            for vr, port in enumerate(self.PORTS)
+            if port.type == type_name and not (settable and port.causality == "output")
+        }
+
+    # ----- hooks for subclasses -------------------------------------------------
+    def setup(self) -> None:
+        """Parameters are final: build the model here."""
+
+    def compute_outputs(self) -> None:
+        """Make the output attributes consistent with state and inputs."""
+
+    def step(self, t: float, dt: float) -> bool | None:
+        """Advance over [t, t+dt] and update outputs. Return False to discard."""
+        raise NotImplementedError
+
+    # ----- pythonfmu callbacks -------------------------------------------------
+    def exit_initialization_mode(self):
+        self.check_parameters()
+        self.check_inputs()
+        self.setup()
+        self.compute_outputs()
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        d = self.__dict__
+        for name in self._real_inputs:
+            if not math.isfinite(d[name]):
+                self.check_inputs()
+        return self.step(current_time, step_size) is not False
+
+    def check_inputs(self) -> None:
+        for name in self._real_inputs:
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise FmuError(f"input {name} = {value} is not finite")
+
+    def check_parameters(self) -> None:
+        for port in parameters(self.PORTS):
+            value = getattr(self, port.name)
+            low = -math.inf if port.min is None else port.min
+            high = math.inf if port.max is None else port.max
+            if port.type == "Real" and not math.isfinite(value):
+                raise FmuError(f"parameter {port.name} = {value} is not finite")
+            if not low <= value <= high:
+                raise FmuError(f"parameter {port.name} = {value} is outside [{low}, {high}]")
+
+    # ----- fast get/set (one dict lookup per value reference) --------------------
+    def _get(self, type_name, vrs, convert):
+        names = self._getters[type_name]
+        d = self.__dict__
+        try:
+            return [convert(d[names[vr]]) for vr in vrs]
+        except KeyError as e:
+            raise TypeError(f"valueReference {e.args[0]} is not a {type_name} variable") from None
+
+    def _set(self, type_name, vrs, values):
+        names = self._setters[type_name]
+        d = self.__dict__
+        try:
+            for vr, value in zip(vrs, values):
+                d[names[vr]] = value
+        except KeyError as e:
+            raise TypeError(
+                f"valueReference {e.args[0]} is not a settable {type_name} variable"
+            ) from None
+
+    def get_real(self, vrs):
+        return self._get("Real", vrs, float)
+
+    def get_integer(self, vrs):
+        return self._get("Integer", vrs, int)
+
+    def get_boolean(self, vrs):
+        return self._get("Boolean", vrs, bool)
+
+    def set_real(self, vrs, values):
+        self._set("Real", vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._set("Integer", vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set("Boolean", vrs, values)
+
+    # ----- FMU state: every port attribute and every name in state_names --------
+    def _get_fmu_state(self):
+        d = self.__dict__
+        state = {name: d[name] for name in self._port_names}
+        for name in self.state_names:
+            state[name] = copy.deepcopy(getattr(self, name))
+        return state
+
+    def _set_fmu_state(self, state):
+        for name, value in state.items():
+            setattr(self, name, copy.deepcopy(value))
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes):
+        # pickle: only deserialize states this FMU serialized itself.
+        return pickle.loads(state)
