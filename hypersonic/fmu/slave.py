@@ -10,13 +10,24 @@ Call sequence (pythonfmu 0.7.0 calls these Python methods):
   do_step(t, dt)    -> check inputs finite -> step(t, dt)
 
 Errors: any exception raised in a callback makes pythonfmu log
-"Fatal py exception encountered: [doStep] ...\\nValueError('input u = nan is not
-finite')" and return fmi2Fatal (fmpy raises FMICallException with status 4). The
-instance can still be terminated and freed afterwards.
+"Fatal py exception encountered: [doStep] PyObject_CallMethod\\nFmuError('input u =
+nan is not finite')" and return fmi2Fatal (fmpy: FMICallException, status 4);
+pythonfmu 0.7.0 has no way to return fmi2Error from Python.
+
+pythonfmu 0.7.0 bug worked around here: on every Python exception its C++ layer
+Py_DECREFs the slave instance, its class and its log list (cleanPyObject() in
+handle_py_exception) and decrefs them again in the destructor, so the host
+later segfaults (use after free, typically at a garbage collection after
+fmi2FreeInstance). Every callback here adds one reference to those three
+objects before an exception leaves it (`survive_exceptions`), so terminate and
+free work and the host survives. Subclass overrides of the callbacks are
+wrapped automatically (__init_subclass__).
 """
 from __future__ import annotations
 
 import copy
+import ctypes
+import functools
 import math
 import pickle
 
@@ -29,8 +40,47 @@ from .ports import Port, check_ports, inputs, parameters
 VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
 
+CALLBACKS = (
+    "setup_experiment", "enter_initialization_mode", "exit_initialization_mode",
+    "do_step", "terminate", "get_real", "get_integer", "get_boolean", "get_string",
+    "set_real", "set_integer", "set_boolean", "set_string", "_get_fmu_state",
+    "_set_fmu_state",
+)
+_incref = ctypes.pythonapi.Py_IncRef
+_incref.argtypes = [ctypes.py_object]
+_incref.restype = None
+
+
 class FmuError(ValueError):
     """Raised inside a callback: pythonfmu turns it into an error status."""
+
+
+def compensate_decref(slave, error: BaseException) -> None:
+    """Give back the references pythonfmu 0.7.0 drops on an exception (once per exception)."""
+    if getattr(error, "_pythonfmu_compensated", False):
+        return
+    for obj in (slave, type(slave), slave.log_queue):
+        _incref(obj)
+    try:
+        error._pythonfmu_compensated = True
+    except AttributeError:
+        pass
+
+
+def survive_exceptions(method):
+    if getattr(method, "_survives_exceptions", False):
+        return method
+
+    @functools.wraps(method)
+    def guarded(self, *args):
+        try:
+            return method(self, *args)
+        except BaseException as error:
+            compensate_decref(self, error)
+            raise
+
+    guarded._survives_exceptions = True
+    return guarded
 
 
 def make_variable(port: Port):
@@ -52,9 +102,16 @@ class PortSlave(Fmi2Slave):
     PORTS: tuple[Port, ...] = ()
     state_names: tuple[str, ...] = ()
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        for name in CALLBACKS:
+            if name in cls.__dict__:
+                setattr(cls, name, survive_exceptions(cls.__dict__[name]))
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         check_ports(self.PORTS)
+        self.start_time = 0.0
         for port in self.PORTS:
             setattr(self, port.name, port.initial_value)
             self.register_variable(make_variable(port))
@@ -83,18 +140,35 @@ class PortSlave(Fmi2Slave):
         raise NotImplementedError
 
     # ----- pythonfmu callbacks -------------------------------------------------
+    @survive_exceptions
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.start_time = start_time
+
+    @survive_exceptions
+    def enter_initialization_mode(self):
+        pass
+
+    @survive_exceptions
     def exit_initialization_mode(self):
         self.check_parameters()
         self.check_inputs()
         self.setup()
         self.compute_outputs()
 
+    @survive_exceptions
+    def terminate(self):
+        pass
+
     def do_step(self, current_time: float, step_size: float) -> bool:
-        d = self.__dict__
-        for name in self._real_inputs:
-            if not math.isfinite(d[name]):
-                self.check_inputs()
-        return self.step(current_time, step_size) is not False
+        try:
+            d = self.__dict__
+            for name in self._real_inputs:
+                if not math.isfinite(d[name]):
+                    self.check_inputs()
+            return self.step(current_time, step_size) is not False
+        except BaseException as error:
+            compensate_decref(self, error)
+            raise
 
     def check_inputs(self) -> None:
         for name in self._real_inputs:
@@ -132,25 +206,40 @@ class PortSlave(Fmi2Slave):
                 f"valueReference {e.args[0]} is not a settable {type_name} variable"
             ) from None
 
+    @survive_exceptions
     def get_real(self, vrs):
         return self._get("Real", vrs, float)
 
+    @survive_exceptions
     def get_integer(self, vrs):
         return self._get("Integer", vrs, int)
 
+    @survive_exceptions
     def get_boolean(self, vrs):
         return self._get("Boolean", vrs, bool)
 
+    @survive_exceptions
+    def get_string(self, vrs):
+        raise TypeError("this FMU has no String variables")
+
+    @survive_exceptions
     def set_real(self, vrs, values):
         self._set("Real", vrs, values)
 
+    @survive_exceptions
     def set_integer(self, vrs, values):
         self._set("Integer", vrs, values)
 
+    @survive_exceptions
     def set_boolean(self, vrs, values):
         self._set("Boolean", vrs, values)
 
+    @survive_exceptions
+    def set_string(self, vrs, values):
+        raise TypeError("this FMU has no String variables")
+
     # ----- FMU state: every port attribute and every name in state_names --------
+    @survive_exceptions
     def _get_fmu_state(self):
         d = self.__dict__
         state = {name: d[name] for name in self._port_names}
@@ -158,6 +247,7 @@ class PortSlave(Fmi2Slave):
             state[name] = copy.deepcopy(getattr(self, name))
         return state
 
+    @survive_exceptions
     def _set_fmu_state(self, state):
         for name, value in state.items():
             setattr(self, name, copy.deepcopy(value))

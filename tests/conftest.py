@@ -1,0 +1,50 @@
+"""Shared fixtures: the toy FMUs of tests/fmus/, built once per session."""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from hypersonic.fmu.build import PACKAGE_DIR, build_fmu  # noqa: E402
+
+TOY_DIR = Path(__file__).resolve().parent / "fmus"
+TOYS = ("toy_source", "toy_gain", "toy_integrator", "toy_faulty")
+BUILD_SECONDS: dict[str, float] = {}
+
+
+@pytest.fixture(scope="session")
+def toy_fmus(tmp_path_factory) -> dict[str, Path]:
+    """{'toy_gain': Path('.../ToyGain.fmu'), ...}, each bundling `hypersonic`."""
+    dest = tmp_path_factory.mktemp("toy_fmus")
+    fmus = {}
+    for name in TOYS:
+        start = time.perf_counter()
+        fmus[name] = build_fmu(TOY_DIR / f"{name}.py", dest, [PACKAGE_DIR])
+        BUILD_SECONDS[name] = time.perf_counter() - start
+    return fmus
+
+
+@pytest.fixture(scope="session")
+def toy_source_fmu(toy_fmus):
+    return toy_fmus["toy_source"]
+
+
+@pytest.fixture(scope="session")
+def toy_gain_fmu(toy_fmus):
+    return toy_fmus["toy_gain"]
+
+
+@pytest.fixture(scope="session")
+def toy_integrator_fmu(toy_fmus):
+    return toy_fmus["toy_integrator"]
+
+
+@pytest.fixture(scope="session")
+def toy_faulty_fmu(toy_fmus):
+    return toy_fmus["toy_faulty"]
