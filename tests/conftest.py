@@ -48,3 +48,9 @@ def toy_integrator_fmu(toy_fmus):
 @pytest.fixture(scope="session")
 def toy_faulty_fmu(toy_fmus):
     return toy_fmus["toy_faulty"]
+
+
+def pytest_terminal_summary(terminalreporter):
+    if BUILD_SECONDS:
+        times = ", ".join(f"{k} {v:.3f}" for k, v in BUILD_SECONDS.items())
+        terminalreporter.write_line(f"toy FMU build times (s): {times}")

@@ -41,7 +41,7 @@ def build_fmu(script: Path, dest: Path, project_files: list[Path]) -> Path:
     finally:
         sys.path[:] = saved_path
         sys.modules.pop(script.stem, None)  # let the FMU import its own copy
-    rewrite_model_description(Path(fmu), model_class.PORTS, model_class.description)
+    rewrite_model_description(Path(fmu), model_class.PORTS, getattr(model_class, "description", None))
     return Path(fmu)
 
 

@@ -3,7 +3,11 @@
 Adds what pythonfmu 0.7.0 leaves out: UnitDefinitions and units, min/max/
 nominal, initial/variability, ModelStructure/Outputs with dependencies and
 ModelStructure/InitialUnknowns. Variables are matched by name; value
-references stay as pythonfmu assigned them (PORTS order).
+references stay as pythonfmu assigned them (PORTS order, from 0).
+`dependencies` lists 1-based ModelVariables indices, as FMI 2.0 requires (here
+index = value reference + 1), with dependenciesKind "dependent".
+InitialUnknowns lists every output, depending on its direct inputs and on all
+parameters.
 """
 from __future__ import annotations
 

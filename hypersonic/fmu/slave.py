@@ -2,7 +2,11 @@
 
 A subclass sets `PORTS` (tuple of Port) and `state_names`, and implements
 `setup()`, `step(t, dt)` and optionally `compute_outputs()`. Every port is an
-instance attribute of the same name.
+instance attribute of the same name (plain attributes, no properties: get/set
+go straight to the instance __dict__). `self.start_time` holds the start time
+given to fmi2SetupExperiment. Names in `state_names` must exist after setup();
+they are deep-copied by get/set FMU state, ports are copied as values.
+Serialized states are pickles: deserialize only states this FMU produced.
 
 Call sequence (pythonfmu 0.7.0 calls these Python methods):
   __init__          at fmi2Instantiate (and at build time: keep it side-effect free)
@@ -83,6 +87,41 @@ def survive_exceptions(method):
     return guarded
 
 
+def make_getter(type_name: str, convert):
+    def get(self, vrs):
+        try:
+            names, d = self._getters[type_name], self.__dict__
+            try:
+                return [convert(d[names[vr]]) for vr in vrs]
+            except KeyError as e:
+                raise TypeError(f"valueReference {e.args[0]} is not a {type_name} variable") from None
+        except BaseException as error:
+            compensate_decref(self, error)
+            raise
+
+    get._survives_exceptions = True
+    return get
+
+
+def make_setter(type_name: str):
+    def set_(self, vrs, values):
+        try:
+            names, d = self._setters[type_name], self.__dict__
+            try:
+                for vr, value in zip(vrs, values):
+                    d[names[vr]] = value
+            except KeyError as e:
+                raise TypeError(
+                    f"valueReference {e.args[0]} is not a settable {type_name} variable"
+                ) from None
+        except BaseException as error:
+            compensate_decref(self, error)
+            raise
+
+    set_._survives_exceptions = True
+    return set_
+
+
 def make_variable(port: Port):
     initial = Fmi2Initial.exact if port.causality == "parameter" else None
     if port.causality == "output":
@@ -101,6 +140,7 @@ class PortSlave(Fmi2Slave):
 
     PORTS: tuple[Port, ...] = ()
     state_names: tuple[str, ...] = ()
+    description: str | None = None  # becomes modelDescription.xml's description
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -115,7 +155,6 @@ class PortSlave(Fmi2Slave):
         for port in self.PORTS:
             setattr(self, port.name, port.initial_value)
             self.register_variable(make_variable(port))
-        self._names_by_vr = {vr: v.name for vr, v in self.vars.items()}
         self._getters = {t: self._vr_names(t, settable=False) for t in VARIABLE_CLASSES}
         self._setters = {t: self._vr_names(t, settable=True) for t in VARIABLE_CLASSES}
         self._real_inputs = tuple(p.name for p in inputs(self.PORTS) if p.type == "Real")
@@ -187,52 +226,16 @@ class PortSlave(Fmi2Slave):
                 raise FmuError(f"parameter {port.name} = {value} is outside [{low}, {high}]")
 
     # ----- fast get/set (one dict lookup per value reference) --------------------
-    def _get(self, type_name, vrs, convert):
-        names = self._getters[type_name]
-        d = self.__dict__
-        try:
-            return [convert(d[names[vr]]) for vr in vrs]
-        except KeyError as e:
-            raise TypeError(f"valueReference {e.args[0]} is not a {type_name} variable") from None
-
-    def _set(self, type_name, vrs, values):
-        names = self._setters[type_name]
-        d = self.__dict__
-        try:
-            for vr, value in zip(vrs, values):
-                d[names[vr]] = value
-        except KeyError as e:
-            raise TypeError(
-                f"valueReference {e.args[0]} is not a settable {type_name} variable"
-            ) from None
-
-    @survive_exceptions
-    def get_real(self, vrs):
-        return self._get("Real", vrs, float)
-
-    @survive_exceptions
-    def get_integer(self, vrs):
-        return self._get("Integer", vrs, int)
-
-    @survive_exceptions
-    def get_boolean(self, vrs):
-        return self._get("Boolean", vrs, bool)
+    get_real = make_getter("Real", float)
+    get_integer = make_getter("Integer", int)
+    get_boolean = make_getter("Boolean", bool)
+    set_real = make_setter("Real")
+    set_integer = make_setter("Integer")
+    set_boolean = make_setter("Boolean")
 
     @survive_exceptions
     def get_string(self, vrs):
         raise TypeError("this FMU has no String variables")
-
-    @survive_exceptions
-    def set_real(self, vrs, values):
-        self._set("Real", vrs, values)
-
-    @survive_exceptions
-    def set_integer(self, vrs, values):
-        self._set("Integer", vrs, values)
-
-    @survive_exceptions
-    def set_boolean(self, vrs, values):
-        self._set("Boolean", vrs, values)
 
     @survive_exceptions
     def set_string(self, vrs, values):
