@@ -1,0 +1,91 @@
+"""The controller's design model: eq. (1) in the linear-in-parameters form (2).
+
+    V_dot     = theta1^T Psi1(x) + theta1^T B1(x) Phi
+    gamma_dot = theta2^T Psi2(x, Phi) + theta2^T B2(x) delta + P2(x) eta
+    Q_dot     = theta3^T Psi3(x, Phi) + theta3^T B3(x) delta + P3(x) eta
+
+with delta = (delta_c, delta_e). Derived from hypersonic.model's forces: the
+rigid-body part is reproduced exactly; P2 eta, P3 eta (the bending coupling
+through CL_eta, CM_eta) are what the design model leaves out, and so is the
+deflection drag when the plant's surface_drag multiplier is raised from 0.
+
+The parameters are the physical coefficients grouped as they enter:
+theta1 = S/m (CT_Phi_a3, CT_Phi_a2, CT_Phi_a, CT_Phi_0, CT_a3, CT_a2, CT_a, CT_0,
+CD_a2, CD_a, CD_0), g;  theta2 = S/m (CL_a, CL_0, CL_dc, CL_de, CT_Phi_*, CT_*), g;
+theta3 = zT S/Iyy (CT_Phi_*, CT_*), cbar S/Iyy (CM_a2, CM_a, CM_0, CM_dc, CM_de).
+The seed writes Psi1(qbar, alpha); the gravity term -g sin(gamma) makes it
+depend on gamma too, and g is kept as a (well-known) parameter so that the form
+stays exactly (2).
+
+Plain floats and tuples (this runs every control step).
+"""
+from __future__ import annotations
+
+import math
+
+from .atmosphere import qbar as dynamic_pressure
+
+_CT_PHI = ("CT_Phi_a3", "CT_Phi_a2", "CT_Phi_a", "CT_Phi_0")
+_CT = ("CT_a3", "CT_a2", "CT_a", "CT_0")
+
+THETA1 = _CT_PHI + _CT + ("CD_a2", "CD_a", "CD_0", "g")
+THETA2 = ("CL_a", "CL_0", "CL_dc", "CL_de") + _CT_PHI + _CT + ("g",)
+THETA3 = _CT_PHI + _CT + ("CM_a2", "CM_a", "CM_0", "CM_dc", "CM_de")
+P1, P2, P3 = len(THETA1), len(THETA2), len(THETA3)
+
+
+def theta_true(v: dict[str, float]) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """(theta1, theta2, theta3) of the vehicle whose coefficients are `v`."""
+    s_m = v["S"] / v["m"]
+    t1 = tuple(s_m * v[k] for k in THETA1[:-1]) + (v["g"],)
+    t2 = tuple(s_m * v[k] for k in THETA2[:-1]) + (v["g"],)
+    zt = v["zT"] * v["S"] / v["Iyy"]
+    cs = v["cbar"] * v["S"] / v["Iyy"]
+    t3 = tuple(zt * v[k] for k in THETA3[:8]) + tuple(cs * v[k] for k in THETA3[8:])
+    return t1, t2, t3
+
+
+def _powers(a: float) -> tuple[float, float, float, float]:
+    aa = a * a
+    return aa * a, aa, a, 1.0
+
+
+def regressors(x, phi: float):
+    """(Psi1, B1, Psi2, B2c, B2e, Psi3, B3c, B3e) at state x and fuel ratio phi.
+
+    B2c, B2e (B3c, B3e) are the columns of B2 (B3) multiplying delta_c, delta_e.
+    """
+    V, h, gamma, theta = x[0], x[1], x[2], x[3]
+    a = theta - gamma
+    q = dynamic_pressure(h, V)
+    pw = _powers(a)
+    ca, sa = math.cos(a), math.sin(a)
+    qc = q * ca
+    z4 = (0.0, 0.0, 0.0, 0.0)
+    psi1 = z4 + tuple(qc * p for p in pw) + (-q * a * a, -q * a, -q, -math.sin(gamma))
+    b1 = tuple(qc * p for p in pw) + z4 + (0.0, 0.0, 0.0, 0.0)
+    qv = q / V
+    qvs = qv * sa
+    psi2 = ((qv * a, qv, 0.0, 0.0) + tuple(qvs * phi * p for p in pw)
+            + tuple(qvs * p for p in pw) + (-math.cos(gamma) / V,))
+    b2c = (0.0, 0.0, qv, 0.0) + (0.0,) * 9
+    b2e = (0.0, 0.0, 0.0, qv) + (0.0,) * 9
+    psi3 = tuple(q * phi * p for p in pw) + tuple(q * p for p in pw) + (q * a * a, q * a, q, 0.0, 0.0)
+    b3c = (0.0,) * 11 + (q, 0.0)
+    b3e = (0.0,) * 12 + (q,)
+    return psi1, b1, psi2, b2c, b2e, psi3, b3c, b3e
+
+
+def dot(a, b) -> float:
+    return sum(p * q for p, q in zip(a, b))
+
+
+def rigid_rates(theta, x, u) -> tuple[float, float, float]:
+    """(V_dot, gamma_dot, Q_dot) of the design model (2) without P eta terms."""
+    t1, t2, t3 = theta
+    phi, dc, de = u
+    psi1, b1, psi2, b2c, b2e, psi3, b3c, b3e = regressors(x, phi)
+    v_dot = dot(t1, psi1) + dot(t1, b1) * phi
+    gamma_dot = dot(t2, psi2) + dot(t2, b2c) * dc + dot(t2, b2e) * de
+    q_dot = dot(t3, psi3) + dot(t3, b3c) * dc + dot(t3, b3e) * de
+    return v_dot, gamma_dot, q_dot
