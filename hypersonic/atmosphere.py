@@ -24,9 +24,8 @@ RHO0 = TABLE["rho0"].value  # slug/ft^3, parker2007
 H0 = TABLE["h0"].value      # ft, parker2007
 HS = TABLE["hs"].value      # ft, parker2007
 
-GAMMA = 1.4                 # ratio of specific heats of air (textbook)
-R_AIR = 1716.49             # ft lbf/(slug R), gas constant of air (textbook;
-                            # USSA 1976: R*/M0 = 8314.32/28.9644 J/(kg K))
+GAMMA = TABLE["gamma_air"].value  # ratio of specific heats of air, textbook
+R_AIR = TABLE["R_air"].value      # ft lbf/(slug R), textbook (USSA 1976 R*/M0)
 FT = 0.3048                 # m per ft, exact (international foot)
 R_EARTH_KM = 6356.766       # km, effective Earth radius r0 of USSA 1976
 K_TO_R = 1.8                # degrees Rankine per kelvin, exact

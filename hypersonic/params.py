@@ -195,3 +195,37 @@ def perturbed(multipliers: dict[str, float] | None = None) -> dict[str, float]:
         for name in GROUPS[group]:
             values[name] *= factor
     return values
+
+
+# --- engine (thermal choking) ---
+# Scramjet of hypersonic.choking (after Bolender & Doman as the seed describes it):
+# forebody oblique shock, isentropic diffuser, constant-area Rayleigh combustor.
+# Calibration of the two chosen numbers (A2_A1, eta_c): the trimmed vehicle needs
+# Phi ~ 0.1 on the seed's climb (qbar = 1800 psf, alpha = 2 deg); a Phi margin
+# of ~0.4 gives (dT/dPhi) 0.4 / m ~ 9 ft/s^2, so the 9000 -> 10500 ft/s climb
+# takes ~200 s as the seed's Fig. 4 suggests. Hence the target Phi_ch(2 deg,
+# 1800 psf, 9000 ft/s) in 0.45..0.6, rising with Mach, falling with alpha, and
+# a started inlet (supersonic combustor entry, Phi_ch > 0) over all of Table I.
+# The binding corner is V = 7500 ft/s, qbar = 182.5 psf (h ~ 135,000 ft, warm
+# air, M0 ~ 7.2), alpha = 5 deg: A2_A1 = 0.040 leaves combustor-entry Mach 1.36
+# and Phi_ch ~ 0.05 there; a stronger contraction unstarts the inlet at that
+# corner, a weaker one (or eta_c < 1) puts Phi_ch(9000 ft/s) above 0.6.
+TABLE.update({
+    "tau1": P(6.2 * DEG, "rad", "quoted",
+              "lower forebody ramp angle, the value usually quoted for this vehicle"),
+    "A2_A1": P(0.040, "1", "chosen",
+               "isentropic diffuser area ratio (combustor entry / inlet); "
+               "calibrated, see the engine block comment"),
+    "eta_c": P(1.0, "1", "chosen",
+               "combustion efficiency: complete heat release, its upper bound; "
+               "calibrated, see the engine block comment"),
+    "f_st": P(0.0291, "1", "quoted",
+              "stoichiometric hydrogen-air fuel-to-air mass ratio (textbook "
+              "stoichiometry 2 H2 + O2 + 3.76 N2 gives 0.0292)"),
+    "H_f": P(51500.0 * 778.169 * 32.174, "ft*lbf/slug", "quoted",
+             "hydrogen heating value 51,500 BTU/lb; derived conversion with "
+             "1 BTU = 778.169 ft*lbf and 32.174 lbm/slug"),
+    "gamma_air": P(1.4, "1", "textbook", "ratio of specific heats of air"),
+    "R_air": P(1716.49, "ft*lbf/(slug*R)", "textbook",
+               "gas constant of air (USSA 1976: 287.053 J/(kg K))"),
+})
