@@ -54,3 +54,22 @@ def pytest_terminal_summary(terminalreporter):
     if BUILD_SECONDS:
         times = ", ".join(f"{k} {v:.3f}" for k, v in BUILD_SECONDS.items())
         terminalreporter.write_line(f"toy FMU build times (s): {times}")
+
+
+@pytest.fixture(scope="session")
+def project_fmus(tmp_path_factory) -> dict[str, Path]:
+    """{'plant': Path('.../plant.fmu'), ...}: every FMU of fmus/, built once."""
+    import build_fmus
+
+    dest = tmp_path_factory.mktemp("project_fmus")
+    fmus = {}
+    for name, script in build_fmus.sources().items():
+        fmu, problems = build_fmus.build_one(name, script, dest)
+        assert fmu is not None, problems
+        fmus[name] = fmu
+    return fmus
+
+
+@pytest.fixture(scope="session")
+def plant_fmu(project_fmus):
+    return project_fmus["plant"]

@@ -102,8 +102,10 @@ def executable_copy(binary: Path) -> Path:
 
 
 def run_ecos(path: Path, step_size: float, stop_time: float, workdir: Path,
-             timeout: float = 300) -> Path:
-    """Run `ecos simulate` on an FMU or SSP in workdir; return the CSV path."""
+             timeout: float = 300, extra_args: tuple[str, ...] = ()) -> Path:
+    """Run `ecos simulate` on an FMU or SSP in workdir; return the CSV path.
+
+    extra_args go to `ecos simulate` as they are (e.g. --scenarioConfig FILE)."""
     if stop_time / step_size < 10 - 1e-9:
         raise ValueError("ecos crashes (SIGFPE) with fewer than 10 steps")
     ecos = ecos_executable()
@@ -114,7 +116,8 @@ def run_ecos(path: Path, step_size: float, stop_time: float, workdir: Path,
     # dt = 0.01 and stopTime = 1 it drops the last step. Half a step of slack
     # gives exactly round(stop_time / step_size) steps.
     command = [str(ecos), "simulate", "--path", str(path), "--stepSize", repr(step_size),
-               "--stopTime", repr(stop_time + 0.5 * step_size), "--logLevel", "warn"]
+               "--stopTime", repr(stop_time + 0.5 * step_size), "--logLevel", "warn",
+               *extra_args]
     result = subprocess.run(command, cwd=workdir, env={**os.environ, **external_host_env()},
                             capture_output=True, text=True, timeout=timeout)
     if result.returncode != 0:

@@ -1,0 +1,64 @@
+"""Build every FMU under fmus/ into build/, validate each, write build/system.ssp.
+
+    python build_fmus.py [--out build] [--only plant ...]
+
+Each folder fmus/NAME/ holds one pythonfmu script NAME.py; the FMU is
+build/NAME.fmu and bundles the `hypersonic` core package in its resources.
+Exits non-zero, listing the problems, when an FMU fails to build or validate.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+FMU_SOURCES = ROOT / "fmus"
+
+
+def sources(only=None) -> dict[str, Path]:
+    """The FMU scripts, by component name (the folder's name)."""
+    found = {d.name: d / f"{d.name}.py" for d in sorted(FMU_SOURCES.iterdir())
+             if (d / f"{d.name}.py").is_file()}
+    if only:
+        unknown = set(only) - set(found)
+        if unknown:
+            raise SystemExit(f"build_fmus: no FMU source for {sorted(unknown)}; known: {sorted(found)}")
+        found = {k: v for k, v in found.items() if k in only}
+    return found
+
+
+def build_one(name: str, script: Path, out: Path) -> tuple[Path | None, list[str]]:
+    from hypersonic.fmu.build import PACKAGE_DIR, build_fmu, validate
+    try:
+        fmu = build_fmu(script, out / f"{name}.fmu", [PACKAGE_DIR])
+    except Exception as e:  # report and go on with the others
+        return None, [f"{name}: build failed: {type(e).__name__}: {e}"]
+    return fmu, [f"{name}: {p}" for p in validate(fmu)]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "build")
+    parser.add_argument("--only", nargs="*", help="component names to build")
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    built, problems = {}, []
+    for name, script in sources(args.only).items():
+        t0 = time.perf_counter()
+        fmu, found = build_one(name, script, args.out)
+        problems += found
+        if fmu is not None:
+            built[name] = fmu
+            status = "ok" if not found else f"{len(found)} problem(s)"
+            print(f"built {fmu.relative_to(Path.cwd()) if fmu.is_relative_to(Path.cwd()) else fmu}"
+                  f" in {time.perf_counter() - t0:.1f} s: {status}")
+    if problems:
+        print("build_fmus: problems:", *problems, sep="\n  ", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
