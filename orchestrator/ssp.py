@@ -1,0 +1,424 @@
+"""Reading and writing SSP 1.0 archives (System Structure and Parameterization).
+
+The archive written here:
+
+    SystemStructure.ssd                      the system: components, connectors, connections
+    resources/<component>.fmu                one FMU per component
+    resources/parameters/<set>/<component>.ssv   one parameter set, split per component
+
+Conventions, chosen so that both fmpy.ssp.read_ssd (which validates against
+the SSP 1.0 schema) and the Ecos engine (whose XML reader matches the literal
+prefixes `ssd:`, `ssc:`, `ssv:`) read the file:
+
+* namespaces are always written with the prefixes ssd, ssc, ssv;
+* each component lists all its inputs, outputs and parameters as connectors,
+  each with its type element (ssc:Real, ...) and unit;
+* a connection always starts at an output and ends at an input;
+* a parameter set is bound per component (ssd:ParameterBinding source=...),
+  the .ssv file's ssv:ParameterSet name is the set's name (Ecos collects the
+  sets by that name: `ecos simulate --parameterSet NAME`), parameter names are
+  the FMU's variable names;
+* the communication step (SSP 1.0 has no element for it) is an annotation of
+  ssd:DefaultExperiment, and a component's step multiple an annotation of the
+  component, both of type ANNOTATION.
+"""
+from __future__ import annotations
+
+import math
+import zipfile
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import units
+from .archive import check_archive
+from .errors import SystemFileError
+from .variables import Interface, read_interface
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+}
+OWN_NS = "urn:hypersonic-guidance:orchestrator"
+ANNOTATION = "org.hypersonic-guidance.orchestrator"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+SSV_TYPE = "application/x-ssp-parameter-set"
+TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+
+for _prefix, _uri in NS.items():
+    ET.register_namespace(_prefix, _uri)
+ET.register_namespace("orch", OWN_NS)
+
+
+def tag(prefix: str, name: str) -> str:
+    return f"{{{NS[prefix]}}}{name}"
+
+
+# ----- the system as data ---------------------------------------------------------
+
+@dataclass(frozen=True)
+class Connector:
+    name: str
+    kind: str  # input, output, parameter, calculatedParameter
+    type: str = "Real"
+    unit: str | None = None
+
+
+@dataclass(frozen=True)
+class Connection:
+    start_element: str
+    start_connector: str
+    end_element: str
+    end_connector: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def start(self) -> str:
+        return f"{self.start_element}.{self.start_connector}"
+
+    @property
+    def end(self) -> str:
+        return f"{self.end_element}.{self.end_connector}"
+
+    def __str__(self) -> str:
+        return f"{self.start} -> {self.end}"
+
+
+@dataclass
+class Component:
+    name: str
+    source: str
+    connectors: list[Connector] = field(default_factory=list)
+    step_multiple: int = 1
+
+
+@dataclass
+class DefaultExperiment:
+    start: float = 0.0
+    stop: float | None = None
+    step: float | None = None
+
+
+@dataclass
+class System:
+    name: str
+    components: dict[str, Component]
+    connections: list[Connection]
+    parameter_sets: dict[str, dict[str, float | int | bool | str]]
+    default_experiment: DefaultExperiment
+    path: Path | None = None
+
+    def read_member(self, name: str) -> bytes:
+        return read_member(self.path, name)
+
+
+# ----- writing -----------------------------------------------------------------------
+
+def write_ssp(path, components: dict[str, str | Path], connections: list[Connection],
+              parameter_sets: dict[str, dict[str, object]] | None = None,
+              default_experiment: tuple[float, float, float] | None = None,
+              step_multiples: dict[str, int] | None = None, name: str = "system") -> Path:
+    """Write an SSP 1.0 archive with the FMUs, connections and parameter sets.
+
+    components: instance name -> FMU file; connections: output -> input;
+    parameter_sets: set name -> {"instance.variable": value};
+    default_experiment: (start, stop, step).
+    """
+    path = Path(path)
+    interfaces = {n: read_interface(p, n) for n, p in components.items()}
+    parameter_sets = parameter_sets or {}
+    split = {s: split_parameters(values, interfaces) for s, values in parameter_sets.items()}
+    ssd = ssd_document(name, interfaces, connections, split, default_experiment,
+                       step_multiples or {})
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("SystemStructure.ssd", xml_bytes(ssd))
+        for instance, fmu in components.items():
+            zf.write(fmu, fmu_source(instance))
+        for set_name, per_component in split.items():
+            for instance, values in per_component.items():
+                zf.writestr(ssv_source(set_name, instance),
+                            xml_bytes(ssv_document(set_name, values, interfaces[instance])))
+    tmp.replace(path)
+    return path
+
+
+def fmu_source(instance: str) -> str:
+    return f"resources/{instance}.fmu"
+
+
+def ssv_source(set_name: str, instance: str) -> str:
+    return f"resources/parameters/{set_name}/{instance}.ssv"
+
+
+def split_parameters(values: dict[str, object], interfaces: dict[str, Interface]):
+    """{"instance.variable": v} -> {instance: {variable: v}}, checking every name."""
+    result: dict[str, dict[str, object]] = {}
+    for key, value in values.items():
+        instance, _, variable = key.partition(".")
+        if instance not in interfaces:
+            raise SystemFileError(f"parameter {key}: no component named {instance!r}", instance)
+        if variable not in interfaces[instance].variables:
+            raise SystemFileError(f"parameter {key}: the FMU has no variable {variable!r}",
+                                  instance, variable)
+        result.setdefault(instance, {})[variable] = value
+    return result
+
+
+def ssd_document(name, interfaces, connections, split, default_experiment, step_multiples):
+    root = ET.Element(tag("ssd", "SystemStructureDescription"),
+                      {"version": "1.0", "name": name,
+                       "generationTool": "hypersonic-guidance orchestrator"})
+    system = ET.SubElement(root, tag("ssd", "System"), name=name)
+    elements = ET.SubElement(system, tag("ssd", "Elements"))
+    unit_names: set[str] = set()
+    for instance, interface in interfaces.items():
+        element = ET.SubElement(elements, tag("ssd", "Component"),
+                                {"name": instance, "type": FMU_TYPE,
+                                 "source": fmu_source(instance)})
+        unit_names |= add_connectors(element, interface)
+        sets = [s for s, per_component in split.items() if instance in per_component]
+        if sets:
+            bindings = ET.SubElement(element, tag("ssd", "ParameterBindings"))
+            for set_name in sets:
+                ET.SubElement(bindings, tag("ssd", "ParameterBinding"),
+                              {"type": SSV_TYPE, "source": ssv_source(set_name, instance)})
+        multiple = step_multiples.get(instance, 1)
+        if multiple != 1:
+            annotation = add_annotation(element)
+            ET.SubElement(annotation, f"{{{OWN_NS}}}Rate", stepMultiple=str(int(multiple)))
+    add_connections(system, connections)
+    add_units(root, unit_names)
+    if default_experiment is not None:
+        start, stop, step = default_experiment
+        experiment = ET.SubElement(root, tag("ssd", "DefaultExperiment"),
+                                   startTime=repr(float(start)), stopTime=repr(float(stop)))
+        if step:
+            annotation = add_annotation(experiment)
+            ET.SubElement(annotation, f"{{{OWN_NS}}}FixedStepMaster", stepSize=repr(float(step)))
+    return root
+
+
+def add_annotation(parent: ET.Element) -> ET.Element:
+    annotations = ET.SubElement(parent, tag("ssd", "Annotations"))
+    return ET.SubElement(annotations, tag("ssc", "Annotation"), type=ANNOTATION)
+
+
+def add_connectors(element: ET.Element, interface: Interface) -> set[str]:
+    connectors = ET.SubElement(element, tag("ssd", "Connectors"))
+    unit_names = set()
+    for v in interface.variables.values():
+        if v.causality not in ("input", "output", "parameter", "calculatedParameter"):
+            continue
+        if v.type not in TYPES:
+            continue
+        connector = ET.SubElement(connectors, tag("ssd", "Connector"),
+                                  name=v.name, kind=v.causality)
+        type_node = ET.SubElement(connector, tag("ssc", v.type))
+        if v.type == "Real" and v.unit and units.parse(v.unit) is not None:
+            type_node.set("unit", v.unit)
+            unit_names.add(v.unit)
+    return unit_names
+
+
+def add_connections(system: ET.Element, connections: list[Connection]) -> None:
+    if not connections:
+        return
+    node = ET.SubElement(system, tag("ssd", "Connections"))
+    for c in connections:
+        connection = ET.SubElement(node, tag("ssd", "Connection"), {
+            "startElement": c.start_element, "startConnector": c.start_connector,
+            "endElement": c.end_element, "endConnector": c.end_connector})
+        if c.factor != 1.0 or c.offset != 0.0:
+            ET.SubElement(connection, tag("ssc", "LinearTransformation"),
+                          factor=repr(float(c.factor)), offset=repr(float(c.offset)))
+
+
+def add_units(root: ET.Element, unit_names: set[str]) -> None:
+    if not unit_names:
+        return
+    node = ET.SubElement(root, tag("ssd", "Units"))
+    for unit_name in sorted(unit_names):
+        unit = ET.SubElement(node, tag("ssc", "Unit"), name=unit_name)
+        ET.SubElement(unit, tag("ssc", "BaseUnit"), units.parse(unit_name).as_attributes())
+
+
+def ssv_document(set_name: str, values: dict[str, object], interface: Interface) -> ET.Element:
+    root = ET.Element(tag("ssv", "ParameterSet"), version="1.0", name=set_name)
+    parameters = ET.SubElement(root, tag("ssv", "Parameters"))
+    for variable, value in values.items():
+        type_name = interface.variables[variable].type
+        parameter = ET.SubElement(parameters, tag("ssv", "Parameter"), name=variable)
+        ET.SubElement(parameter, tag("ssv", type_name), value=format_value(value, type_name))
+    return root
+
+
+def format_value(value, type_name: str) -> str:
+    if type_name == "Real":
+        return repr(float(value))
+    if type_name == "Boolean":
+        return "true" if value else "false"
+    if type_name in ("Integer", "Enumeration"):
+        return str(int(value))
+    return str(value)
+
+
+def xml_bytes(root: ET.Element) -> bytes:
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+# ----- reading -----------------------------------------------------------------------
+
+def read_member(path: Path, name: str) -> bytes:
+    """A file of the SSP: a zip member, or a file of an unpacked SSP folder."""
+    path = Path(path)
+    try:
+        if path.is_dir():
+            return (path / name).read_bytes()
+        with zipfile.ZipFile(path) as zf:
+            return zf.read(name)
+    except (KeyError, FileNotFoundError):
+        raise SystemFileError(f"{name} is missing from {path.name}") from None
+
+
+def read_ssp(path: str | Path) -> System:
+    """Read an SSP 1.0 archive (or unpacked folder) into a System."""
+    path = Path(path)
+    if not path.exists():
+        raise SystemFileError(f"system file not found: {path}")
+    if not path.is_dir():
+        check_archive(path)
+    try:
+        root = ET.fromstring(read_member(path, "SystemStructure.ssd"))
+    except ET.ParseError as e:
+        raise SystemFileError(f"SystemStructure.ssd of {path.name} is not valid XML: {e}") from None
+    if root.tag != tag("ssd", "SystemStructureDescription") or root.get("version") != "1.0":
+        raise SystemFileError(f"{path.name}: not an SSP 1.0 SystemStructureDescription")
+    system = root.find("ssd:System", NS)
+    components = {}
+    parameter_sets: dict[str, dict[str, object]] = {}
+    for element in system.findall("ssd:Elements/ssd:Component", NS):
+        component = read_component(element)
+        if component.name in components:
+            raise SystemFileError(f"two components named {component.name!r}", component.name)
+        components[component.name] = component
+        for set_name, values in read_bindings(path, element, component.name):
+            target = parameter_sets.setdefault(set_name, {})
+            target.update({f"{component.name}.{k}": v for k, v in values.items()})
+    connections = [read_connection(c, components)
+                   for c in system.findall("ssd:Connections/ssd:Connection", NS)]
+    return System(name=system.get("name") or root.get("name") or path.stem,
+                  components=components, connections=connections,
+                  parameter_sets=parameter_sets,
+                  default_experiment=read_default_experiment(root), path=path)
+
+
+def read_component(element: ET.Element) -> Component:
+    name = element.get("name")
+    connectors = []
+    for c in element.findall("ssd:Connectors/ssd:Connector", NS):
+        type_name, unit = "Real", None
+        for t in TYPES:
+            node = c.find(f"ssc:{t}", NS)
+            if node is not None:
+                type_name, unit = t, node.get("unit")
+                break
+        connectors.append(Connector(c.get("name"), c.get("kind"), type_name, unit))
+    multiple = 1
+    for rate in element.iterfind(f"ssd:Annotations/ssc:Annotation/{{{OWN_NS}}}Rate", NS):
+        multiple = int(rate.get("stepMultiple", "1"))
+    return Component(name, element.get("source"), connectors, multiple)
+
+
+def read_bindings(path: Path, element: ET.Element, instance: str):
+    """Yield (set name, {variable: value}) for each parameter binding."""
+    for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        source = binding.get("source")
+        if source:
+            parameter_set = ET.fromstring(read_member(path, source))
+        else:
+            parameter_set = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+        if parameter_set is None:
+            raise SystemFileError("parameter binding without a parameter set", instance)
+        prefix = binding.get("prefix") or ""
+        values = {}
+        for p in parameter_set.findall("ssv:Parameters/ssv:Parameter", NS):
+            name = p.get("name")
+            if prefix and name.startswith(prefix):
+                name = name[len(prefix):]
+            values[name] = read_parameter_value(p, instance)
+        yield parameter_set.get("name") or "default", values
+
+
+def read_parameter_value(parameter: ET.Element, instance: str):
+    for node in parameter:
+        kind = node.tag.rpartition("}")[2]
+        text = node.get("value")
+        if kind == "Real":
+            return float(text)
+        if kind in ("Integer", "Enumeration"):
+            return int(text)
+        if kind == "Boolean":
+            return text.strip().lower() in ("true", "1")
+        if kind == "String":
+            return text
+    raise SystemFileError(f"parameter {parameter.get('name')!r} has no value", instance,
+                          parameter.get("name"))
+
+
+def read_connection(node: ET.Element, components: dict[str, Component]) -> Connection:
+    """A connection, oriented from the output to the input."""
+    ends = [(node.get("startElement"), node.get("startConnector")),
+            (node.get("endElement"), node.get("endConnector"))]
+    kinds = [connector_kind(components, e, c) for e, c in ends]
+    if kinds == ["input", "output"]:
+        ends.reverse()
+    transform = node.find("ssc:LinearTransformation", NS)
+    factor = float(transform.get("factor", 1.0)) if transform is not None else 1.0
+    offset = float(transform.get("offset", 0.0)) if transform is not None else 0.0
+    (se, sc), (ee, ec) = ends
+    if None in (se, sc, ee, ec):
+        raise SystemFileError("connections to the system's own connectors are not supported",
+                              se or ee, sc or ec)
+    return Connection(se, sc, ee, ec, factor, offset)
+
+
+def connector_kind(components, element, connector) -> str | None:
+    component = components.get(element)
+    if component is None:
+        return None
+    for c in component.connectors:
+        if c.name == connector:
+            return c.kind
+    return None
+
+
+def read_default_experiment(root: ET.Element) -> DefaultExperiment:
+    node = root.find("ssd:DefaultExperiment", NS)
+    if node is None:
+        return DefaultExperiment()
+    experiment = DefaultExperiment(start=float(node.get("startTime", 0.0)))
+    if node.get("stopTime") is not None:
+        experiment.stop = float(node.get("stopTime"))
+    for fixed in node.iterfind(f"ssd:Annotations/ssc:Annotation/{{{OWN_NS}}}FixedStepMaster", NS):
+        step = float(fixed.get("stepSize"))
+        experiment.step = step if math.isfinite(step) and step > 0 else None
+    return experiment
+
+
+def replace_in_zip(ssp_path: Path, member: str, data: bytes, dest: Path) -> Path:
+    """Copy an SSP archive to dest with one member replaced (tests, tools)."""
+    with zipfile.ZipFile(ssp_path) as src, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as out:
+        for info in src.infolist():
+            out.writestr(info, data if info.filename == member else src.read(info.filename))
+        if member not in src.namelist():
+            out.writestr(member, data)
+    return dest
+
+
+__all__ = ["Connector", "Connection", "Component", "DefaultExperiment", "System",
+           "write_ssp", "read_ssp", "replace_in_zip"]

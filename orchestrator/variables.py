@@ -1,0 +1,127 @@
+"""The FMI interface of one FMU, read from its modelDescription.xml by fmpy.
+
+`Interface` is what the rest of the orchestrator needs to know of an FMU:
+its variables (name, value reference, type, causality, variability, initial,
+unit, start) and, for each output, the inputs it depends on directly.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmpy import read_model_description
+
+from .errors import SystemFileError
+
+# FMI types as the master handles them: Enumeration travels as Integer.
+TRANSPORT = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
+             "Boolean": "Boolean", "String": "String"}
+
+
+@dataclass(frozen=True)
+class Variable:
+    name: str
+    value_reference: int
+    type: str  # Real, Integer, Enumeration, Boolean, String
+    causality: str
+    variability: str
+    initial: str | None
+    unit: str | None = None
+    start: float | int | bool | str | None = None
+    dependencies: tuple[str, ...] | None = None  # outputs only; None = all inputs
+
+    @property
+    def transport(self) -> str:
+        return TRANSPORT[self.type]
+
+
+@dataclass
+class Interface:
+    model_name: str
+    guid: str
+    fmi_version: str
+    generation_tool: str | None
+    model_identifier: str
+    can_get_and_set_state: bool
+    can_serialize_state: bool
+    variables: dict[str, Variable] = field(default_factory=dict)
+    default_step: float | None = None
+
+    def of_causality(self, causality: str) -> list[Variable]:
+        return [v for v in self.variables.values() if v.causality == causality]
+
+    @property
+    def inputs(self) -> list[Variable]:
+        return self.of_causality("input")
+
+    @property
+    def outputs(self) -> list[Variable]:
+        return self.of_causality("output")
+
+    def depends_on(self, output: Variable) -> tuple[str, ...]:
+        """Inputs that this output depends on directly (all, when undeclared)."""
+        if output.dependencies is None:
+            return tuple(v.name for v in self.inputs)
+        return output.dependencies
+
+
+def convert_start(type_name: str, text: str | None):
+    if text is None:
+        return None
+    if type_name == "Real":
+        return float(text)
+    if type_name in ("Integer", "Enumeration"):
+        return int(text)
+    if type_name == "Boolean":
+        return text.strip().lower() in ("true", "1")
+    return text
+
+
+def read_interface(fmu_path: str | Path, component: str | None = None) -> Interface:
+    """Read the FMI 2.0 co-simulation interface of an FMU (file or folder)."""
+    path = Path(fmu_path)
+    if not path.exists():
+        raise SystemFileError(f"FMU file not found: {path}", component)
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as e:
+        raise SystemFileError(f"cannot read modelDescription.xml of {path.name}: {e}",
+                              component) from None
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise SystemFileError(f"{path.name} is not an FMI 2.0 co-simulation FMU", component)
+    return interface_from(md)
+
+
+def interface_from(md) -> Interface:
+    dependencies = output_dependencies(md)
+    variables = {}
+    for v in md.modelVariables:
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
+        variables[v.name] = Variable(
+            name=v.name, value_reference=v.valueReference, type=v.type,
+            causality=v.causality or "local", variability=v.variability or "continuous",
+            initial=v.initial, unit=unit or None, start=convert_start(v.type, v.start),
+            dependencies=dependencies.get(v.name) if v.causality == "output" else None)
+    cs = md.coSimulation
+    step = md.defaultExperiment.stepSize if md.defaultExperiment is not None else None
+    return Interface(
+        model_name=md.modelName, guid=md.guid, fmi_version=md.fmiVersion,
+        generation_tool=md.generationTool, model_identifier=cs.modelIdentifier,
+        can_get_and_set_state=bool(cs.canGetAndSetFMUstate),
+        can_serialize_state=bool(cs.canSerializeFMUstate),
+        variables=variables, default_step=float(step) if step else None)
+
+
+def output_dependencies(md) -> dict[str, tuple[str, ...] | None]:
+    """For each output listed in ModelStructure: its direct input dependencies.
+
+    None means "not declared" (FMI 2.0: depends on all inputs).
+    """
+    result = {}
+    for unknown in md.outputs:
+        if unknown.dependencies is None:
+            result[unknown.variable.name] = None
+        else:
+            result[unknown.variable.name] = tuple(
+                d.name for d in unknown.dependencies if d.causality == "input")
+    return result
