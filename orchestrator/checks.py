@@ -1,0 +1,95 @@
+"""Rules a connection or a write must follow (FMI 2.0 causality, types, units)."""
+from __future__ import annotations
+
+from . import units
+from .errors import CausalityError, WiringError
+from .variables import Interface, Variable
+
+# FMI 2.0 (section 4.2.4): which variables fmi2SetXXX may write, and when.
+SETTABLE_BEFORE_INIT = ("exact", "approx")
+
+
+def check_connection(start: str, source: Variable, end: str, target: Variable) -> None:
+    """Raise WiringError unless source (an output) can feed target (an input)."""
+    component, _, variable = end.partition(".")
+    if source.causality != "output":
+        raise WiringError(f"connection {start} -> {end}: {start} is a {source.causality}, "
+                          "not an output", component, variable)
+    if target.causality != "input":
+        raise WiringError(f"connection {start} -> {end}: {end} is a {target.causality}, "
+                          "not an input", component, variable)
+    if source.transport != target.transport or "String" in (source.type, target.type):
+        raise WiringError(f"connection {start} -> {end}: type mismatch "
+                          f"({source.type} -> {target.type})", component, variable)
+    if not units.compatible(source.unit, target.unit):
+        raise WiringError(f"connection {start} -> {end}: unit mismatch "
+                          f"({source.unit} -> {target.unit})", component, variable)
+
+
+def check_settable(component: str, variable: Variable, value) -> None:
+    """Raise CausalityError unless the master may set this variable before the run.
+
+    Allowed: parameters and inputs, and any other variable with initial exact
+    or approx, unless constant. Outputs, calculated parameters, independent
+    and calculated locals are computed by the FMU: writing them is refused.
+    """
+    name = f"{component}.{variable.name}"
+    if variable.variability == "constant":
+        raise CausalityError(f"cannot set {name}: it is a constant", component, variable.name)
+    if variable.causality in ("parameter", "input"):
+        pass
+    elif variable.causality in ("output", "calculatedParameter", "independent") or \
+            variable.initial not in SETTABLE_BEFORE_INIT:
+        raise CausalityError(f"cannot set {name}: causality {variable.causality}"
+                             f" (initial {variable.initial}) is computed by the FMU",
+                             component, variable.name)
+    check_value_type(component, variable, value)
+
+
+def check_value_type(component: str, variable: Variable, value) -> None:
+    kind = variable.transport
+    ok = {
+        "Real": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+        "Integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+        "Boolean": lambda v: isinstance(v, bool),
+        "String": lambda v: isinstance(v, str),
+    }[kind](value)
+    if not ok:
+        raise CausalityError(f"cannot set {component}.{variable.name} = {value!r}: "
+                             f"it is {variable.type}", component, variable.name)
+
+
+def parse_value(text: str, variable: Variable, component: str | None = None):
+    """Convert a command-line value to the variable's type."""
+    kind = variable.transport
+    try:
+        if kind == "Real":
+            return float(text)
+        if kind == "Integer":
+            return int(text)
+        if kind == "Boolean":
+            lowered = text.strip().lower()
+            if lowered not in ("true", "false", "1", "0"):
+                raise ValueError(text)
+            return lowered in ("true", "1")
+    except ValueError:
+        raise CausalityError(f"value {text!r} is not a {variable.type}", component, variable.name) \
+            from None
+    return text
+
+
+def missing_ports(interface: Interface, needed: dict[str, Variable]) -> list[str]:
+    """Ports a component must have (name -> the port it had) that the interface lacks.
+
+    A port is missing when the name is absent, or present with another
+    causality or type.
+    """
+    missing = []
+    for name, wanted in needed.items():
+        have = interface.variables.get(name)
+        if have is None:
+            missing.append(f"{name} ({wanted.causality} {wanted.type})")
+        elif have.causality != wanted.causality or have.transport != wanted.transport:
+            missing.append(f"{name} ({wanted.causality} {wanted.type}; "
+                           f"it has a {have.causality} {have.type})")
+    return missing
