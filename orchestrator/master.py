@@ -1,0 +1,289 @@
+"""The stepping master: fixed communication step, Gauss-Seidel or Jacobi.
+
+Data layout: every value the master moves lives in one numpy array per FMI
+type (Real: float64; Integer, Boolean: int32 as fmi2Integer/fmi2Boolean).
+Each FMU's outputs occupy one contiguous slice of it, and so do its connected
+inputs; fmi2GetXXX writes straight into the output slice, np.take copies the
+connected outputs into the input slice, fmi2SetXXX reads from it. Per step
+and per FMU that is one get and one set call per type in use, one doStep, and
+no allocation. A results row is a copy of those arrays.
+
+Time: t_k = start + k * step (never accumulated), so that a run resumed from
+a checkpoint computes the same times as the run it continues.
+
+Gauss-Seidel: components step in `plan.order` (producers before the
+components whose outputs depend directly on them); each sets its inputs from
+the newest outputs just before its doStep. Jacobi: every component sets its
+inputs from the outputs at t_k, all step, then all outputs are read.
+A component with step multiple m steps at every m-th communication point,
+over m steps; in between its outputs hold.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .errors import OrchestratorError, WiringError
+from .results import CHUNK, ResultBuffer
+from .slave import NP_TYPES, Slave, Transfer
+from .system import Plan
+
+TYPES = ("Real", "Integer", "Boolean")
+
+
+@dataclass
+class Event:
+    """Something the master noticed: a watched variable became true."""
+    time: float
+    variable: str
+    kind: str = "became true"
+    stopped: bool = False
+
+    def as_dict(self) -> dict:
+        return {"time": self.time, "variable": self.variable, "kind": self.kind,
+                "stopped": self.stopped}
+
+
+@dataclass
+class Watch:
+    variable: str
+    array: np.ndarray
+    index: int
+    stop: bool
+    last: bool = False
+
+
+class StopRun(Exception):
+    """Raised by an on_event hook to end the run at the current time."""
+
+
+class Master:
+    def __init__(self, plan: Plan, step: float, workdir: Path, start: float = 0.0,
+                 stop: float | None = None, jacobi: bool = False, record_every: int = 1):
+        if not (step > 0 and math.isfinite(step)):
+            raise OrchestratorError(f"communication step {step} must be positive")
+        self.plan = plan
+        self.h = float(step)
+        self.start = float(start)
+        self.stop = stop
+        self.jacobi = jacobi
+        self.workdir = Path(workdir)
+        self.record_every = int(record_every)
+        self.k = 0
+        self.slaves: dict[str, Slave] = {}
+        self.events: list[Event] = []
+        self.watches: list[Watch] = []
+        self.on_event: Callable[[Event, "Master"], object] | None = None
+        self.checkpoint_steps: dict[int, Path] = {}
+        self.checkpoints_written: list[Path] = []
+        self.stopped_by: Event | None = None
+        self.initialized = False
+
+    # ----- time -----------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self.start + self.k * self.h
+
+    def steps_to(self, t: float) -> int:
+        """Index of the communication point at time t (rounding up past 1e-9 steps)."""
+        return max(0, math.ceil((t - self.start) / self.h - 1e-9))
+
+    @property
+    def algorithm(self) -> str:
+        return "jacobi" if self.jacobi else "gauss-seidel"
+
+    # ----- loading and layout ------------------------------------------------------------
+    def load(self) -> None:
+        """Instantiate every FMU (one at a time) and lay out the value arrays."""
+        for name, component in self.plan.components.items():
+            slave = Slave(name, component.fmu_path, component.interface, self.workdir)
+            slave.step_multiple = component.step_multiple
+            self.slaves[name] = slave
+        self.layout()
+        self.sequence = [self.slaves[n] for n in
+                         (self.plan.components if self.jacobi else self.plan.order)]
+        self.schedule = make_schedule(self.sequence, self.h)
+        self.period = len(self.schedule)
+
+    def layout(self) -> None:
+        names = {t: [] for t in TYPES}
+        outputs: dict[str, list[tuple[str, list]]] = {}
+        for name, component in self.plan.components.items():
+            for kind in TYPES:
+                vs = [v for v in component.interface.outputs if v.transport == kind]
+                outputs.setdefault(name, []).append((kind, vs))
+                names[kind] += [f"{name}.{v.name}" for v in vs]
+        fed = {c.end: c for c in self.plan.connections}
+        inputs: dict[str, list[tuple[str, list]]] = {}
+        for name, component in self.plan.components.items():
+            for kind in TYPES:
+                vs = [v for v in component.interface.inputs
+                      if v.transport == kind and f"{name}.{v.name}" in fed]
+                inputs.setdefault(name, []).append((kind, vs))
+                names[kind] += [f"{name}.{v.name}" for v in vs]
+        self.names = names
+        self.arrays = {t: np.zeros(len(names[t]), dtype=NP_TYPES[t]) for t in TYPES}
+        index = {t: {n: i for i, n in enumerate(names[t])} for t in TYPES}
+        self.index = index
+        for name, slave in self.slaves.items():
+            slave.outputs = [self.transfer(kind, name, vs) for kind, vs in outputs[name] if vs]
+            slave.inputs = []
+            for kind, vs in inputs[name]:
+                if not vs:
+                    continue
+                t = self.transfer(kind, name, vs)
+                links = [fed[f"{name}.{v.name}"] for v in vs]
+                t.sources = np.array([index[kind][c.start] for c in links], dtype=np.intp)
+                if kind == "Real" and any(c.factor != 1.0 or c.offset != 0.0 for c in links):
+                    t.factor = np.array([c.factor for c in links])
+                    t.offset = np.array([c.offset for c in links])
+                slave.inputs.append(t)
+            slave.bind(self.arrays)
+
+    def transfer(self, kind: str, name: str, variables) -> Transfer:
+        first = self.index[kind][f"{name}.{variables[0].name}"]
+        return Transfer(kind, [v.value_reference for v in variables], self.arrays[kind], first,
+                        [v.name for v in variables])
+
+    # ----- watching ------------------------------------------------------------------
+    def watch(self, variable: str, stop: bool = True) -> None:
+        """Report (and by default stop at) the first time `variable` becomes true."""
+        instance, v = self.plan.variable(variable)
+        if v.causality != "output" or v.transport not in ("Boolean", "Integer"):
+            raise WiringError(f"cannot watch {variable}: only Boolean or Integer outputs "
+                              f"can be watched (it is a {v.causality} {v.type})", instance, v.name)
+        self.watches.append(Watch(variable, self.arrays[v.transport],
+                                  self.index[v.transport][variable], stop))
+
+    def check_watches(self) -> bool:
+        """Record events; return True when the run must stop."""
+        stop = False
+        for w in self.watches:
+            value = bool(w.array[w.index])
+            if value and not w.last:
+                event = Event(self.time, w.variable, stopped=w.stop)
+                self.events.append(event)
+                try:
+                    if self.on_event is not None and self.on_event(event, self):
+                        event.stopped = True
+                except StopRun:
+                    event.stopped = True
+                if event.stopped:
+                    stop = True
+                    self.stopped_by = event
+            w.last = value
+        return stop
+
+    # ----- initialisation ------------------------------------------------------------
+    def initialize(self) -> None:
+        """Parameters, then initialisation in dependency order (see module doc)."""
+        t0 = self.start
+        for name, slave in self.slaves.items():
+            slave.setup(t0, self.stop)
+            values = self.plan.parameters.get(name, {})
+            before = {k: v for k, v in values.items()
+                      if slave.interface.variables[k].causality != "input"}
+            slave.write(before, t0)
+        for name, slave in self.slaves.items():
+            slave.call("enterInitializationMode", t0)
+            values = self.plan.parameters.get(name, {})
+            slave.write({k: v for k, v in values.items()
+                         if slave.interface.variables[k].causality == "input"}, t0)
+        for slave in self.slaves.values():
+            slave.pull(t0)
+        for name in self.plan.order:
+            slave = self.slaves[name]
+            slave.push(t0)
+            slave.call("exitInitializationMode", t0)
+            slave.pull(t0)
+        for slave in self.slaves.values():
+            slave.fill_inputs()
+        self.initialized = True
+        rows = CHUNK if self.stop is None else self.steps_to(self.stop) // self.record_every + 2
+        self.buffer = ResultBuffer(self.names, min(max(rows, 16), 1 << 20))
+        self.buffer.append(self.time, self.arrays)
+        for w in self.watches:
+            w.last = False
+        self.check_watches()
+
+    # ----- stepping ------------------------------------------------------------------
+    def step(self) -> bool:
+        """One communication step. Returns False when an event stopped the run."""
+        k = self.k
+        t = self.start + k * self.h
+        due = self.schedule[k % self.period]
+        if self.jacobi:
+            for slave, dt, push, do_step, instance, pull in due:
+                push(t)
+                status = do_step(instance, t, dt, 1)
+                if status > 1:
+                    raise slave.failure("fmi2DoStep", status, t)
+            for slave, dt, push, do_step, instance, pull in due:
+                pull(t + dt)
+        else:
+            for slave, dt, push, do_step, instance, pull in due:
+                push(t)
+                status = do_step(instance, t, dt, 1)
+                if status > 1:
+                    raise slave.failure("fmi2DoStep", status, t)
+                pull(t + dt)
+        self.k = k = k + 1
+        if k % self.record_every == 0:
+            self.buffer.append(self.start + k * self.h, self.arrays)
+        if self.k in self.checkpoint_steps:
+            from .checkpoint import save_checkpoint
+            self.checkpoints_written.append(save_checkpoint(self, self.checkpoint_steps[self.k]))
+        if self.watches and self.check_watches():
+            return False
+        return True
+
+    def run_until(self, stop: float, progress=None) -> None:
+        """Step until the communication point at `stop` (or an event)."""
+        end = self.steps_to(stop)
+        total = max(1, end - self.k)
+        first = self.k
+        step = self.step
+        while self.k < end:
+            if not step():
+                break
+            if progress is not None and (self.k & 255) == 0:
+                progress.update((self.k - first) / total, self.time)
+        if progress is not None:
+            progress.update((self.k - first) / total, self.time)
+
+    # ----- results and cleanup ---------------------------------------------------------
+    def columns(self) -> list[str]:
+        """Column order: per component, its outputs then its connected inputs."""
+        order = []
+        recorded = {n for t in TYPES for n in self.names[t]}
+        for name, component in self.plan.components.items():
+            for v in component.interface.outputs + component.interface.inputs:
+                q = f"{name}.{v.name}"
+                if q in recorded:
+                    order.append(q)
+        return order
+
+    def results(self):
+        return self.buffer.frame(self.columns()) if self.initialized else None
+
+    def close(self) -> None:
+        for slave in self.slaves.values():
+            slave.close()
+
+
+def make_schedule(sequence: list[Slave], h: float) -> list[list[tuple[Slave, float]]]:
+    """Which slaves step at each phase k mod L (L: the least common step multiple)."""
+    period = 1
+    for slave in sequence:
+        period = math.lcm(period, slave.step_multiple)
+    if period > 100_000:
+        raise OrchestratorError(f"step multiples {[s.step_multiple for s in sequence]} "
+                                "have a least common multiple above 100000")
+    return [tuple((s, s.step_multiple * h, s.push, s.do_step, s.instance, s.pull)
+                  for s in sequence if phase % s.step_multiple == 0)
+            for phase in range(period)]
+

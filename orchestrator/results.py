@@ -1,0 +1,105 @@
+"""Results: a preallocated buffer filled per step, and the files of a run.
+
+DIR/results.csv    column `time`, then one column per variable `instance.variable`
+DIR/results.parquet  the same table, when pyarrow is installed
+DIR/run.json       what was run: parameters, step, algorithm, versions, wall time,
+                   events, and the error if the run failed
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+CHUNK = 4096
+NP_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
+
+
+class ResultBuffer:
+    """Rows of (time, Real values, Integer values, Boolean values), growing in chunks."""
+
+    def __init__(self, names: dict[str, list[str]], capacity: int = CHUNK):
+        self.names = names
+        self.rows = 0
+        self.times = np.empty(capacity)
+        self.data = {t: np.empty((capacity, len(n)), dtype=NP_TYPES[t]) for t, n in names.items()}
+
+    def append(self, time: float, arrays: dict[str, np.ndarray]) -> None:
+        row = self.rows
+        if row == len(self.times):
+            self.grow()
+        self.times[row] = time
+        for kind, data in self.data.items():
+            data[row] = arrays[kind]
+        self.rows = row + 1
+
+    def grow(self) -> None:
+        capacity = 2 * len(self.times)
+        times = np.empty(capacity)
+        times[:self.rows] = self.times[:self.rows]
+        self.times = times
+        for kind, data in self.data.items():
+            bigger = np.empty((capacity, data.shape[1]), dtype=data.dtype)
+            bigger[:self.rows] = data[:self.rows]
+            self.data[kind] = bigger
+
+    def frame(self, columns: list[str] | None = None):
+        import pandas as pd
+
+        n = self.rows
+        table = {"time": self.times[:n].copy()}
+        for kind, data in self.data.items():
+            for j, name in enumerate(self.names[kind]):
+                column = data[:n, j]
+                if kind == "Boolean":
+                    table[name] = column != 0
+                elif kind == "Integer":
+                    table[name] = column.astype(np.int64)
+                else:
+                    table[name] = column.copy()
+        if columns is not None:
+            table = {"time": table["time"], **{c: table[c] for c in columns}}
+        return pd.DataFrame(table)
+
+
+def write_results(out: Path, frame, run_info: dict) -> dict[str, Path]:
+    """Write results.csv (and .parquet when possible) and run.json into `out`."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = {}
+    if frame is not None:
+        written["csv"] = out / "results.csv"
+        frame.to_csv(written["csv"], index=False)
+        parquet = write_parquet(out / "results.parquet", frame)
+        if parquet:
+            written["parquet"] = parquet
+    run_info = dict(run_info, files={k: p.name for k, p in written.items()})
+    written["json"] = out / "run.json"
+    written["json"].write_text(json.dumps(clean(run_info), indent=2) + "\n")
+    return written
+
+
+def write_parquet(path: Path, frame) -> Path | None:
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        return None
+    frame.to_parquet(path, index=False)
+    return path
+
+
+def clean(value):
+    """JSON-safe copy: non-finite floats become strings, paths strings."""
+    if isinstance(value, dict):
+        return {str(k): clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return clean(value.item())
+    if isinstance(value, Path):
+        return str(value)
+    return value

@@ -1,0 +1,181 @@
+"""`simulate()`: the one entry point of the Python API (the CLI's `run` calls it)."""
+from __future__ import annotations
+
+import tempfile
+import time as clock
+from pathlib import Path
+from typing import Callable, Iterable
+
+from . import provenance
+from .checkpoint import check_can_checkpoint, restore_checkpoint
+from .errors import CheckpointError, OrchestratorError
+from .master import Event, Master
+from .progress import Progress
+from .results import write_results
+from .ssp import read_ssp
+from .system import resolve
+
+
+def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
+             start: float | None = None, jacobi: bool = False,
+             set: dict[str, object] | None = None, fmus: dict[str, str | Path] | None = None,
+             parameter_set: str | None = None, step_multiples: dict[str, int] | None = None,
+             out: str | Path | None = None, quiet: bool = True, record_every: int = 1,
+             checkpoint_at: float | Iterable[float] | None = None,
+             checkpoint_dir: str | Path | None = None,
+             resume_from: str | Path | None = None,
+             stop_when: str | Iterable[str] | None = None, keep_going: bool = False,
+             on_event: Callable[[Event, Master], object] | None = None):
+    """Run the system described by an SSP file; return the results as a DataFrame.
+
+    stop, step: stop time and communication step (default: the SSP's default
+        experiment). start: start time (default: the SSP's, else 0).
+    jacobi: Jacobi instead of Gauss-Seidel.
+    set: {"instance.variable": value} on top of the parameter set (strings are
+        converted to the variable's type). fmus: {"instance": "other.fmu"}
+        replaces components. parameter_set: which SSP parameter set (default:
+        the only one; "" for none). step_multiples: {"instance": m}, on top of
+        the SSP's.
+    out: folder for results.csv, results.parquet (with pyarrow) and run.json,
+        written also when the run fails. quiet: no progress bar.
+    record_every: keep every n-th communication point.
+    checkpoint_at: times at which to save whole-system checkpoints (into
+        checkpoint_dir, default `out`); resume_from: a checkpoint to continue.
+    stop_when: Boolean (or Integer) outputs; the run stops at the first time
+        one becomes true (keep_going: note the event and go on). on_event(event,
+        master) is called for each event; a true return value stops the run.
+
+    The DataFrame's attrs hold "run" (what run.json holds) and "events".
+    Errors raise OrchestratorError (one line: component, variable, time) with
+    `.results` set to the DataFrame up to the failure.
+    """
+    wall = clock.perf_counter()
+    info: dict = {"ssp": str(ssp_path), "ssp_sha256": provenance.sha256(Path(ssp_path)),
+                  "versions": provenance.versions(), "error": None}
+    master = None
+    frame = None
+    progress = None
+    with tempfile.TemporaryDirectory(prefix="orchestrator-") as workdir:
+        try:
+            system = read_ssp(ssp_path)
+            experiment = system.default_experiment
+            start = experiment.start if start is None else float(start)
+            stop = experiment.stop if stop is None else float(stop)
+            step = experiment.step if step is None else float(step)
+            if stop is None or step is None:
+                raise OrchestratorError("no stop time or step: give them (--stop, --step) or "
+                                        "put them in the SSP's DefaultExperiment")
+            if resume_from is not None and set:
+                raise CheckpointError("cannot change parameters when resuming a checkpoint")
+            plan = resolve(system, Path(workdir), fmus, parameter_set, set, step_multiples)
+            info.update(describe_plan(plan, start, stop, step, jacobi, set))
+            master = Master(plan, step, Path(workdir), start, stop, jacobi, record_every)
+            master.load()
+            for variable in as_list(stop_when):
+                master.watch(variable, stop=not keep_going)
+            master.on_event = on_event
+            plan_checkpoints(master, checkpoint_at, checkpoint_dir or out)
+            master.initialize()
+            if resume_from is not None:
+                restore_checkpoint(master, Path(resume_from))
+                info["resumed_from"] = str(resume_from)
+                info["resumed_at"] = master.time
+            if Progress.wanted(quiet):
+                progress = Progress(stop)
+            steps_before = master.k
+            master.run_until(stop, progress)
+            info["steps"] = master.k - steps_before
+        except BaseException as error:
+            frame = master.results() if master is not None else None
+            info["error"] = describe_error(error, master, start)
+            if isinstance(error, OrchestratorError):
+                error.results = frame
+            raise
+        else:
+            frame = master.results()
+        finally:
+            if progress is not None:
+                progress.close()
+            finish(info, master, wall)
+            if master is not None:
+                master.close()
+            if frame is not None:
+                frame.attrs["run"] = info
+                frame.attrs["events"] = info.get("events", [])
+            if out is not None:
+                write_results(Path(out), frame, info)
+    return frame
+
+
+def as_list(value) -> list:
+    if value is None:
+        return []
+    return [value] if isinstance(value, str) else list(value)
+
+
+def plan_checkpoints(master: Master, times, folder) -> None:
+    times = [] if times is None else ([times] if isinstance(times, (int, float)) else list(times))
+    if not times:
+        return
+    if folder is None:
+        raise CheckpointError("checkpoint_at needs a folder (checkpoint_dir or out)")
+    check_can_checkpoint(master)
+    for t in times:
+        k = master.steps_to(float(t))
+        master.checkpoint_steps[k] = Path(folder) / f"checkpoint_{k:09d}.ckpt"
+
+
+def describe_plan(plan, start, stop, step, jacobi, overrides) -> dict:
+    components = {}
+    for name, c in plan.components.items():
+        i = c.interface
+        components[name] = {
+            "fmu": str(c.fmu_path) if c.replaced else plan.system.components[name].source,
+            "sha256": provenance.sha256(c.fmu_path), "model_name": i.model_name,
+            "guid": i.guid, "generation_tool": i.generation_tool,
+            "fmi_version": i.fmi_version, "replaced": c.replaced,
+            "step_multiple": c.step_multiple,
+        }
+    return {
+        "system": plan.system.name, "start": start, "stop": stop, "step": step,
+        "algorithm": "jacobi" if jacobi else "gauss-seidel",
+        "order": list(plan.components) if jacobi else plan.order,
+        "parameter_set": plan.parameter_set,
+        "parameters": {f"{n}.{k}": v for n, values in plan.parameters.items()
+                       for k, v in values.items()},
+        "overrides": dict(overrides or {}),
+        "ignored_parameters": plan.ignored_parameters,
+        "unconnected_inputs": plan.unconnected_inputs,
+        "connections": [str(c) for c in plan.connections],
+        "components": components,
+    }
+
+
+def describe_error(error: BaseException, master: Master | None, start) -> dict:
+    if isinstance(error, OrchestratorError):
+        if error.phase is None:
+            error.phase = phase_of(master)
+        if error.time is None and master is not None and master.initialized:
+            error.time = master.time
+        return {"message": str(error), "type": type(error).__name__,
+                "component": error.component, "variable": error.variable,
+                "time": error.time, "phase": error.phase}
+    return {"message": f"{type(error).__name__}: {error}", "type": type(error).__name__,
+            "time": master.time if master is not None and master.initialized else None,
+            "phase": phase_of(master)}
+
+
+def phase_of(master: Master | None) -> str:
+    if master is None or not master.slaves:
+        return "loading"
+    return "stepping" if master.initialized else "initialization"
+
+
+def finish(info: dict, master: Master | None, wall: float) -> None:
+    info["wall_time_s"] = clock.perf_counter() - wall
+    if master is None:
+        return
+    info["end_time"] = master.time if master.initialized else None
+    info["events"] = [e.as_dict() for e in master.events]
+    info["stopped_by"] = master.stopped_by.as_dict() if master.stopped_by else None
+    info["checkpoints"] = [str(p) for p in master.checkpoints_written]

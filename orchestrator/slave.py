@@ -1,0 +1,251 @@
+"""One loaded FMU: fmpy's FMU2Slave plus raw FMI calls on preallocated buffers.
+
+fmpy's FMU2Slave.getReal/setReal build new ctypes arrays on every call. The
+master instead calls the FMI functions themselves (the ctypes functions fmpy
+loaded, `fmu.dll.fmi2GetReal` ...) with value-reference arrays and value
+pointers prepared once (see `Transfer`), and checks the returned status.
+
+Log messages of all FMUs go to one logger callback that keeps the last
+messages of each instance, so that an error can quote what the FMU said.
+"""
+from __future__ import annotations
+
+import collections
+import ctypes
+import re
+from pathlib import Path
+
+import numpy as np
+from fmpy import calloc, free
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+from .archive import safe_extract
+from .errors import FMUCallError
+from .variables import Interface
+
+STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+C_TYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
+NP_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
+
+MESSAGES: dict[str, collections.deque] = {}
+
+
+def _log_message(env, instance_name, status, category, message):
+    name = instance_name.decode("utf-8", "replace") if instance_name else "?"
+    text = message.decode("utf-8", "replace") if message else ""
+    MESSAGES.setdefault(name, collections.deque(maxlen=20)).append((status, text))
+
+
+CALLBACKS = fmi2CallbackFunctions()
+CALLBACKS.logger = fmi2CallbackLoggerTYPE(_log_message)
+CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+try:
+    from fmpy.logging import addLoggerProxy
+
+    addLoggerProxy(ctypes.byref(CALLBACKS))
+except Exception:  # pragma: no cover - without the proxy, messages lose their arguments
+    pass
+
+
+def last_message(instance: str) -> str | None:
+    """The last warning-or-worse message of the instance, on one line."""
+    for status, text in reversed(MESSAGES.get(instance, ())):
+        if status >= 1:
+            lines = [line.strip() for line in text.strip().splitlines() if line.strip()]
+            return lines[-1] if lines else None
+    return None
+
+
+class Transfer:
+    """Values of one type moved between an FMU and a slice of a master array.
+
+    vrs: value references; view: numpy view of the master's array where the
+    values live; pointer: the same memory as a C pointer for fmi2Get/SetXXX.
+    """
+
+    def __init__(self, type_name: str, vrs: list[int], array: np.ndarray, start: int,
+                 names: list[str]):
+        self.type = type_name
+        self.n = len(vrs)
+        self.vrs = (ctypes.c_uint * self.n)(*vrs)
+        self.view = array[start:start + self.n]
+        self.pointer = self.view.ctypes.data_as(ctypes.POINTER(C_TYPES[type_name]))
+        self.names = names
+        self.sources = None  # numpy index array into the master's array (inputs)
+        self.factor = None
+        self.offset = None
+        self.function = None  # the raw fmi2Get/SetXXX, bound by the slave
+
+
+class Slave:
+    """An instantiated FMU2Slave with its raw FMI functions."""
+
+    def __init__(self, name: str, fmu_path: Path, interface: Interface, workdir: Path):
+        self.name = name
+        self.interface = interface
+        self.step_multiple = 1
+        unzip = safe_extract(fmu_path, Path(workdir) / "unpacked" / name, name) \
+            if Path(fmu_path).is_file() else Path(fmu_path)
+        try:
+            self.fmu = FMU2Slave(guid=interface.guid, unzipDirectory=str(unzip),
+                                 modelIdentifier=interface.model_identifier, instanceName=name)
+            self.fmu.instantiate(callbacks=CALLBACKS, loggingOn=True)
+        except Exception as e:
+            raise FMUCallError(f"cannot load {Path(fmu_path).name}: {e}", name,
+                               function="fmi2Instantiate") from None
+        self.instance = self.fmu.component
+        dll = self.fmu.dll
+        self.get = {"Real": dll.fmi2GetReal, "Integer": dll.fmi2GetInteger,
+                    "Boolean": dll.fmi2GetBoolean}
+        self.set = {"Real": dll.fmi2SetReal, "Integer": dll.fmi2SetInteger,
+                    "Boolean": dll.fmi2SetBoolean}
+        self.do_step = dll.fmi2DoStep
+        self.outputs: list[Transfer] = []
+        self.inputs: list[Transfer] = []
+        self.terminated = False
+
+    # ----- errors ---------------------------------------------------------------------
+    def failure(self, function: str, status: int, time: float | None,
+                variable: str | None = None) -> FMUCallError:
+        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        said = last_message(self.name)
+        if variable is None:
+            variable = self.variable_in(said) or self.nonfinite_input()
+        message = f"{function} failed ({label})"
+        if said:
+            message += f": {said}"
+        return FMUCallError(message, self.name, variable, time, function, status)
+
+    def variable_in(self, text: str | None) -> str | None:
+        """The first of this FMU's variable names that the message mentions."""
+        if not text:
+            return None
+        for name in self.interface.variables:
+            if re.search(rf"(?<![\w.]){re.escape(name)}(?![\w])", text):
+                return name
+        return None
+
+    def nonfinite_input(self) -> str | None:
+        for transfer in self.inputs:
+            if transfer.type == "Real":
+                bad = np.flatnonzero(~np.isfinite(transfer.view))
+                if bad.size:
+                    return transfer.names[bad[0]]
+        return None
+
+    def call(self, function: str, time: float | None, *args):
+        """Call an fmpy FMU2Slave method; FMI errors become FMUCallError."""
+        try:
+            return getattr(self.fmu, function)(*args)
+        except FMICallException as e:
+            raise self.failure(e.function, e.status, time) from None
+
+    # ----- life cycle -------------------------------------------------------------------
+    def setup(self, start: float, stop: float | None) -> None:
+        self.call("setupExperiment", start, None, start, stop)
+
+    def write(self, values: dict[str, object], time: float | None) -> None:
+        """Set named variables, one call per type (initialisation only)."""
+        by_type: dict[str, tuple[list[int], list]] = {}
+        for name, value in values.items():
+            v = self.interface.variables[name]
+            vrs, vals = by_type.setdefault(v.transport, ([], []))
+            vrs.append(v.value_reference)
+            vals.append(value)
+        for kind, (vrs, vals) in by_type.items():
+            method = {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean",
+                      "String": "setString"}[kind]
+            try:
+                getattr(self.fmu, method)(vrs, vals)
+            except FMICallException as e:
+                names = [n for n in values if self.interface.variables[n].transport == kind]
+                raise self.failure(e.function, e.status, time,
+                                   names[0] if len(names) == 1 else None) from None
+
+    def read(self, names: list[str]) -> dict[str, object]:
+        """Get named variables (outside the hot path)."""
+        result = {}
+        for name in names:
+            v = self.interface.variables[name]
+            method = {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean",
+                      "String": "getString"}[v.transport]
+            result[name] = getattr(self.fmu, method)([v.value_reference])[0]
+        return result
+
+    def bind(self, arrays: dict[str, np.ndarray]) -> None:
+        """Prepare the per-step call lists (after the master laid out its arrays).
+
+        pulls: (fmi2GetXXX, instance, vrs, n, pointer, name)
+        pushes: (source array, sources, view, factor, offset, fmi2SetXXX, instance,
+                 vrs, n, pointer, name)
+        """
+        for t in self.outputs:
+            t.function = self.get[t.type]
+        for t in self.inputs:
+            t.function = self.set[t.type]
+        self.pulls = tuple((t.function, self.instance, t.vrs, t.n, t.pointer, f"fmi2Get{t.type}")
+                           for t in self.outputs)
+        self.pushes = tuple((arrays[t.type], t.sources, t.view, t.factor, t.offset, t.function,
+                             self.instance, t.vrs, t.n, t.pointer, f"fmi2Set{t.type}")
+                            for t in self.inputs)
+
+    def pull(self, time: float | None) -> None:
+        """Read all outputs into the master's arrays."""
+        for function, instance, vrs, n, pointer, name in self.pulls:
+            status = function(instance, vrs, n, pointer)
+            if status > 1:
+                raise self.failure(name, status, time)
+
+    def push(self, time: float | None) -> None:
+        """Copy connected values into the inputs and set them."""
+        for array, sources, view, factor, offset, function, instance, vrs, n, pointer, name \
+                in self.pushes:
+            array.take(sources, out=view)
+            if factor is not None:
+                view *= factor
+                view += offset
+            status = function(instance, vrs, n, pointer)
+            if status > 1:
+                raise self.failure(name, status, time)
+
+    def fill_inputs(self) -> None:
+        """Copy connected values into the input slots without setting them."""
+        for array, sources, view, factor, offset, *_ in self.pushes:
+            array.take(sources, out=view)
+            if factor is not None:
+                view *= factor
+                view += offset
+
+    def get_state(self, time: float | None) -> bytes:
+        if not self.interface.can_serialize_state:
+            return None
+        state = self.call("getFMUstate", time)
+        try:
+            return self.call("serializeFMUstate", time, state)
+        finally:
+            self.call("freeFMUstate", time, state)
+
+    def set_state(self, data: bytes, time: float | None) -> None:
+        state = self.call("deSerializeFMUstate", time, data)
+        try:
+            self.call("setFMUstate", time, state)
+        finally:
+            self.call("freeFMUstate", time, state)
+
+    def close(self) -> None:
+        """Terminate (if possible) and free the instance; never raises."""
+        if self.fmu is None:
+            return
+        try:
+            if not self.terminated:
+                self.fmu.terminate()
+        except Exception:
+            pass
+        try:
+            self.fmu.freeInstance()
+        except Exception:
+            pass
+        self.fmu = None
