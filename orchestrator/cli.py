@@ -1,0 +1,142 @@
+"""Command line: `python -m orchestrator run|doctor ...`.
+
+Other subcommands plug in from modules listed in EXTENSIONS: such a module
+defines `register(subparsers)`, which adds its parser (it may reuse
+`add_run_options` and `simulate_options`) and sets `func=handler`, where
+`handler(args) -> int` returns the exit code. A listed module that is not
+there is skipped.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from pathlib import Path
+
+from .errors import OrchestratorError
+
+EXTENSIONS = ("orchestrator.climb",)
+
+
+def key_value(text: str) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    return key.strip(), value.strip()
+
+
+def add_run_options(parser: argparse.ArgumentParser) -> None:
+    """Options shared by every command that runs a system."""
+    parser.add_argument("--stop", type=float, help="stop time (default: the SSP's)")
+    parser.add_argument("--step", type=float, help="communication step (default: the SSP's)")
+    parser.add_argument("--start", type=float, help="start time (default: the SSP's, else 0)")
+    parser.add_argument("--jacobi", action="store_true",
+                        help="Jacobi instead of Gauss-Seidel")
+    parser.add_argument("--set", type=key_value, action="append", default=[],
+                        metavar="INSTANCE.VARIABLE=VALUE", help="set a parameter or start value")
+    parser.add_argument("--fmu", type=key_value, action="append", default=[],
+                        metavar="INSTANCE=PATH.fmu", help="replace a component's FMU")
+    parser.add_argument("--parameter-set", help="SSP parameter set (default: the only one)")
+    parser.add_argument("--rate", type=key_value, action="append", default=[],
+                        metavar="INSTANCE=M", help="step INSTANCE every M communication steps")
+    parser.add_argument("--out", type=Path, default=Path("results"),
+                        help="folder for results.csv and run.json (default: ./results)")
+    parser.add_argument("--record-every", type=int, default=1, metavar="N",
+                        help="keep every N-th communication point")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def simulate_options(args) -> dict:
+    """simulate() keyword arguments from the options of add_run_options."""
+    try:
+        rates = {k: int(v) for k, v in args.rate}
+    except ValueError:
+        raise SystemExit(f"error: --rate takes INSTANCE=M with an integer M") from None
+    return dict(stop=args.stop, step=args.step, start=args.start, jacobi=args.jacobi,
+                set=dict(args.set), fmus=dict(args.fmu), parameter_set=args.parameter_set,
+                step_multiples=rates, out=args.out, quiet=args.quiet,
+                record_every=args.record_every)
+
+
+def command_run(args) -> int:
+    from .simulation import simulate
+
+    options = simulate_options(args)
+    try:
+        frame = simulate(args.ssp, **options, checkpoint_at=args.checkpoint_at or None,
+                         resume_from=args.resume, stop_when=args.stop_when or None,
+                         keep_going=args.keep_going)
+    except OrchestratorError as e:
+        return report_error(e, args.out)
+    report_run(frame, args.out)
+    return 0
+
+
+def report_error(error: OrchestratorError, out: Path | None) -> int:
+    print(f"error: {error}", file=sys.stderr)
+    if out is not None and error.results is not None:
+        print(f"results up to the failure ({len(error.results)} rows) in {out}/",
+              file=sys.stderr)
+    return 1
+
+
+def report_run(frame, out: Path | None) -> None:
+    run = frame.attrs.get("run", {})
+    for event in run.get("events", []):
+        verb = "stopped the run" if event["stopped"] else "noted"
+        print(f"event: {event['variable']} {event['kind']} at t={event['time']:.17g} ({verb})")
+    where = f" in {out}/" if out is not None else ""
+    print(f"{len(frame)} rows to t={frame['time'].iloc[-1]:.17g}, "
+          f"{run.get('algorithm')}, step {run.get('step')}, "
+          f"{run.get('wall_time_s', 0.0):.3f} s{where}")
+
+
+def command_doctor(args) -> int:
+    from .doctor import doctor
+
+    return doctor(fmu=args.fmu_path, run_ecos=args.ecos)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m orchestrator",
+                                     description="FMI 2.0 co-simulation master")
+    subparsers = parser.add_subparsers(dest="command", required=True)
+
+    run = subparsers.add_parser("run", help="run an SSP system")
+    run.add_argument("ssp", type=Path, help="SSP 1.0 archive (e.g. build/system.ssp)")
+    add_run_options(run)
+    run.add_argument("--checkpoint-at", type=float, action="append", default=[],
+                     metavar="T", help="save a whole-system checkpoint at time T (in --out)")
+    run.add_argument("--resume", type=Path, metavar="CHECKPOINT",
+                     help="continue from a checkpoint")
+    run.add_argument("--stop-when", action="append", default=[], metavar="INSTANCE.VARIABLE",
+                     help="stop at the first time this Boolean output becomes true")
+    run.add_argument("--keep-going", action="store_true",
+                     help="with --stop-when: report the event and continue")
+    run.set_defaults(func=command_run)
+
+    doctor = subparsers.add_parser(
+        "doctor", help="check what a non-Python FMI tool needs to load our FMUs")
+    doctor.add_argument("--fmu", dest="fmu_path", type=Path,
+                        help="also load this FMU in ecos (with --ecos) and in fmpy")
+    doctor.add_argument("--ecos", action="store_true", help="run the FMU in ecos")
+    doctor.set_defaults(func=command_doctor)
+
+    add_extensions(subparsers)
+    return parser
+
+
+def add_extensions(subparsers) -> None:
+    for name in EXTENSIONS:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name == name:
+                continue
+            raise
+        module.register(subparsers)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
