@@ -13,17 +13,21 @@ def check_connection(start: str, source: Variable, end: str, target: Variable) -
     """Raise WiringError unless source (an output) can feed target (an input)."""
     component, _, variable = end.partition(".")
     if source.causality != "output":
-        raise WiringError(f"connection {start} -> {end}: {start} is a {source.causality}, "
-                          "not an output", component, variable)
+        raise WiringError(f"connection {start} -> {end}: {start} is {article(source.causality)}"
+                          ", not an output", *start.split(".", 1))
     if target.causality != "input":
-        raise WiringError(f"connection {start} -> {end}: {end} is a {target.causality}, "
-                          "not an input", component, variable)
+        raise WiringError(f"connection {start} -> {end}: {end} is {article(target.causality)}"
+                          ", not an input: writing it would break causality", component, variable)
     if source.transport != target.transport or "String" in (source.type, target.type):
         raise WiringError(f"connection {start} -> {end}: type mismatch "
                           f"({source.type} -> {target.type})", component, variable)
     if not units.compatible(source.unit, target.unit):
         raise WiringError(f"connection {start} -> {end}: unit mismatch "
                           f"({source.unit} -> {target.unit})", component, variable)
+
+
+def article(word: str) -> str:
+    return ("an " if word[:1] in "aeiou" else "a ") + word
 
 
 def check_settable(component: str, variable: Variable, value) -> None:
@@ -91,5 +95,26 @@ def missing_ports(interface: Interface, needed: dict[str, Variable]) -> list[str
             missing.append(f"{name} ({wanted.causality} {wanted.type})")
         elif have.causality != wanted.causality or have.transport != wanted.transport:
             missing.append(f"{name} ({wanted.causality} {wanted.type}; "
-                           f"it has a {have.causality} {have.type})")
+                           f"it has {article(have.causality)} {have.type})")
     return missing
+
+
+def check_connections(connections, interfaces: dict[str, Interface]) -> None:
+    """Every connection: both ends exist, output -> input, types and units match;
+    no input is fed twice."""
+    fed: dict[str, str] = {}
+    for c in connections:
+        for element, connector in ((c.start_element, c.start_connector),
+                                   (c.end_element, c.end_connector)):
+            if element not in interfaces:
+                raise WiringError(f"connection {c}: no component named {element!r}",
+                                  element, connector)
+            if connector not in interfaces[element].variables:
+                raise WiringError(f"connection {c}: {element} has no variable {connector!r}",
+                                  element, connector)
+        check_connection(c.start, interfaces[c.start_element].variables[c.start_connector],
+                         c.end, interfaces[c.end_element].variables[c.end_connector])
+        if c.end in fed:
+            raise WiringError(f"input {c.end} is fed twice: by {fed[c.end]} and {c.start}",
+                              c.end_element, c.end_connector)
+        fed[c.end] = c.start

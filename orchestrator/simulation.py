@@ -155,8 +155,8 @@ def describe_error(error: BaseException, master: Master | None, start) -> dict:
     if isinstance(error, OrchestratorError):
         if error.phase is None:
             error.phase = phase_of(master)
-        if error.time is None and master is not None and master.initialized:
-            error.time = master.time
+        if error.time is None:
+            error.time = master.time if master is not None and master.initialized else start
         return {"message": str(error), "type": type(error).__name__,
                 "component": error.component, "variable": error.variable,
                 "time": error.time, "phase": error.phase}

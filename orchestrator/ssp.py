@@ -32,6 +32,7 @@ from pathlib import Path
 
 from . import units
 from .archive import check_archive
+from .checks import check_connections
 from .errors import SystemFileError
 from .variables import Interface, read_interface
 
@@ -128,6 +129,8 @@ def write_ssp(path, components: dict[str, str | Path], connections: list[Connect
     """
     path = Path(path)
     interfaces = {n: read_interface(p, n) for n, p in components.items()}
+    connections = [orient(c, interfaces) for c in connections]
+    check_connections(connections, interfaces)
     parameter_sets = parameter_sets or {}
     split = {s: split_parameters(values, interfaces) for s, values in parameter_sets.items()}
     ssd = ssd_document(name, interfaces, connections, split, default_experiment,
@@ -144,6 +147,19 @@ def write_ssp(path, components: dict[str, str | Path], connections: list[Connect
                             xml_bytes(ssv_document(set_name, values, interfaces[instance])))
     tmp.replace(path)
     return path
+
+
+def orient(c: Connection, interfaces: dict[str, Interface]) -> Connection:
+    """The connection written from output to input (SSP: start/end say no direction)."""
+    def kind(element, connector):
+        v = interfaces.get(element) and interfaces[element].variables.get(connector)
+        return v.causality if v else None
+
+    if (kind(c.start_element, c.start_connector), kind(c.end_element, c.end_connector)) == \
+            ("input", "output"):
+        return Connection(c.end_element, c.end_connector, c.start_element, c.start_connector,
+                          c.factor, c.offset)
+    return c
 
 
 def fmu_source(instance: str) -> str:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from . import graph
 from .archive import check_archive
-from .checks import check_connection, check_settable, missing_ports, parse_value
+from .checks import check_connections, check_settable, missing_ports, parse_value
 from .errors import SwapError, SystemFileError, WiringError
 from .ssp import Connection, System
 from .variables import Interface, Variable, read_interface
@@ -142,25 +142,6 @@ def check_replacements(connections, components) -> None:
         if missing:
             raise SwapError(f"replacement {component.fmu_path.name} lacks ports its "
                             f"connections use: {', '.join(missing)}", name)
-
-
-def check_connections(connections: list[Connection], interfaces: dict[str, Interface]) -> None:
-    fed: dict[str, str] = {}
-    for c in connections:
-        for element, connector in ((c.start_element, c.start_connector),
-                                   (c.end_element, c.end_connector)):
-            if element not in interfaces:
-                raise WiringError(f"connection {c}: no component named {element!r}",
-                                  element, connector)
-            if connector not in interfaces[element].variables:
-                raise WiringError(f"connection {c}: {element} has no variable {connector!r}",
-                                  element, connector)
-        check_connection(c.start, interfaces[c.start_element].variables[c.start_connector],
-                         c.end, interfaces[c.end_element].variables[c.end_connector])
-        if c.end in fed:
-            raise WiringError(f"input {c.end} is fed twice: by {fed[c.end]} and {c.start}",
-                              c.end_element, c.end_connector)
-        fed[c.end] = c.start
 
 
 def choose_parameter_set(system: System, name: str | None) -> str | None:

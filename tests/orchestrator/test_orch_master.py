@@ -1,0 +1,209 @@
+"""The master: Gauss-Seidel and Jacobi semantics, initialisation, step multiples,
+one FMI call per type per FMU per step, events, and the causality rules."""
+from __future__ import annotations
+
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import orchestrator
+from orch_helpers import (CHAIN_LINK, boost_at, chain_components, edit_ssd, chain_connections, gauss_seidel_loop,
+                          jacobi_loop, loop_components, make_ssp)
+from orchestrator.errors import CausalityError, WiringError
+from orchestrator.master import Master
+from orchestrator.ssp import Connection, read_ssp
+from orchestrator.system import resolve
+
+
+def test_gauss_seidel_follows_the_dependency_order_exactly(loop_ssp):
+    frame = orchestrator.simulate(loop_ssp)
+    assert frame.attrs["run"]["order"] == ["ramp", "integ", "flagger", "damper"]
+    assert frame["integ.x"].tolist() == gauss_seidel_loop(100)
+    # the damper's output is consistent with the integrator's output at every point
+    assert np.array_equal(frame["damper.u"], -2.0 * frame["integ.x"] *
+                          np.where(frame["ramp.flag"], 2.0, 1.0))
+
+
+def test_jacobi_uses_the_outputs_at_the_start_of_each_step(loop_ssp):
+    frame = orchestrator.simulate(loop_ssp, jacobi=True)
+    assert frame.attrs["run"]["algorithm"] == "jacobi"
+    assert frame["integ.x"].tolist() == jacobi_loop(100)
+
+
+def test_initial_values_propagate_in_dependency_order(chain_ssp):
+    frame = orchestrator.simulate(chain_ssp, stop=0.05)
+    first = frame.iloc[0]
+    # the damper (downstream, feedthrough) was initialised after the integrator
+    assert first["integ.x"] == 100.0 and first["damper.x"] == 100.0
+    assert first["damper.u"] == -200.0
+    assert first["ramp.v"] == 3000.0 and first["integ.u"] == 3000.0
+
+
+def test_columns_are_time_then_instance_variable(loop_ssp):
+    frame = orchestrator.simulate(loop_ssp, stop=0.1)
+    assert frame.columns[0] == "time"
+    assert frame["time"].tolist() == [k * 0.01 for k in range(11)]
+    assert {"integ.x", "integ.n_steps", "damper.u", "damper.x", "damper.boost",
+            "ramp.flag", "ramp.ticks"} <= set(frame.columns)
+    assert frame["ramp.flag"].dtype == bool and frame["ramp.ticks"].dtype == np.int64
+
+
+def test_step_multiple_holds_outputs_between_steps(loop_ssp):
+    frame = orchestrator.simulate(loop_ssp, step_multiples={"damper": 5})
+    assert frame.attrs["run"]["components"]["damper"]["step_multiple"] == 5
+    x = [1.0]
+    u = -2.0 * 1.0
+    for k in range(100):
+        x.append(x[k] + u * 0.01)
+        if k % 5 == 0:  # the damper stepped after the integrator, from fresh values
+            u = -2.0 * x[k + 1] * boost_at(k + 1)
+    assert frame["integ.x"].tolist() == x
+    assert frame["damper.calls"].iloc[-1] == 20
+    assert frame["damper.calls"].tolist()[:7] == [0, 1, 1, 1, 1, 1, 2]
+
+
+def test_step_multiple_from_the_ssp(fmus, tmp_path):
+    path = make_ssp(tmp_path / "m.ssp", chain_components(fmus), chain_connections(),
+                    step_multiples={"damper": 10})
+    frame = orchestrator.simulate(path)
+    assert frame["damper.calls"].iloc[-1] == 10
+
+
+def test_record_every(loop_ssp):
+    frame = orchestrator.simulate(loop_ssp, record_every=10)
+    assert len(frame) == 11 and frame["time"].iloc[-1] == pytest.approx(1.0)
+    assert frame["integ.x"].tolist() == gauss_seidel_loop(100)[::10]
+
+
+def counting(function, counter, key):
+    def wrapper(*args):
+        counter[key] = counter.get(key, 0) + 1
+        return function(*args)
+    return wrapper
+
+
+def test_one_call_per_type_per_fmu_per_step_and_no_allocation(loop_ssp, tmp_path):
+    plan = resolve(read_ssp(loop_ssp), tmp_path)
+    master = Master(plan, 0.01, tmp_path, stop=10.0)
+    try:
+        master.load()
+        calls = {}
+        for name, slave in master.slaves.items():
+            slave.pulls = tuple((counting(p[0], calls, (name, "get")),) + p[1:]
+                                for p in slave.pulls)
+            slave.pushes = tuple(p[:5] + (counting(p[5], calls, (name, "set")),) + p[6:]
+                                 for p in slave.pushes)
+        master.initialize()
+        calls.clear()
+        for _ in range(10):
+            master.step()
+        per_step = {k: v / 10 for k, v in calls.items()}
+        # ramp: Real, Integer, Boolean outputs; integ: Real, Integer; damper: Real, Integer;
+        # flagger: Boolean. Inputs: integ Real; damper Real + Boolean; flagger Boolean.
+        assert per_step == {("ramp", "get"): 3, ("integ", "get"): 2, ("integ", "set"): 1,
+                            ("damper", "get"): 2, ("damper", "set"): 2,
+                            ("flagger", "get"): 1, ("flagger", "set"): 1}
+        for slave in master.slaves.values():  # drop the counting wrappers
+            slave.bind(master.arrays)
+        for _ in range(100):
+            master.step()
+        tracemalloc.start()
+        before = tracemalloc.take_snapshot()
+        for _ in range(500):
+            master.step()
+        after = tracemalloc.take_snapshot()
+        tracemalloc.stop()
+        package = str(Path(orchestrator.__file__).parent)
+        grown = sum(s.size_diff for s in after.compare_to(before, "filename")
+                    if str(s.traceback).startswith(package))
+        top = [str(s) for s in after.compare_to(before, "filename")[:5]]
+        assert grown < 4096, f"the master allocated {grown} bytes in 500 steps: {top}"
+    finally:
+        master.close()
+
+
+# ----- events -------------------------------------------------------------------------
+def test_stop_when_a_boolean_becomes_true(loop_ssp):
+    frame = orchestrator.simulate(loop_ssp, stop_when="ramp.flag")
+    assert frame["time"].iloc[-1] == pytest.approx(0.5)
+    assert frame["ramp.flag"].iloc[-1] and not frame["ramp.flag"].iloc[-2]
+    [event] = frame.attrs["events"]
+    assert event["variable"] == "ramp.flag" and event["time"] == pytest.approx(0.5)
+    assert event["stopped"] and frame.attrs["run"]["stopped_by"] == event
+
+
+def test_keep_going_notes_the_event_and_continues(loop_ssp):
+    frame = orchestrator.simulate(loop_ssp, stop_when=["ramp.flag"], keep_going=True)
+    assert frame["time"].iloc[-1] == pytest.approx(1.0)
+    assert [e["time"] for e in frame.attrs["events"]] == [pytest.approx(0.5)]
+    assert not frame.attrs["events"][0]["stopped"]
+
+
+def test_on_event_hook_decides(loop_ssp):
+    seen = []
+
+    def hook(event, master):
+        seen.append((event.variable, master.time))
+        return True  # stop
+
+    frame = orchestrator.simulate(loop_ssp, stop_when="flagger.boost", keep_going=True,
+                                  on_event=hook)
+    assert seen == [("flagger.boost", pytest.approx(0.5))]
+    assert frame["time"].iloc[-1] == pytest.approx(0.5)
+
+
+def test_only_boolean_or_integer_outputs_can_be_watched(loop_ssp):
+    with pytest.raises(WiringError, match="integ.x"):
+        orchestrator.simulate(loop_ssp, stop_when="integ.x")
+
+
+# ----- parameters and causality --------------------------------------------------------
+def test_set_overrides_the_parameter_set(loop_ssp):
+    frame = orchestrator.simulate(loop_ssp, set={"damper.c": "3", "integ.x0": 2.0})
+    assert frame["integ.x"].tolist() == gauss_seidel_loop(100, x0=2.0, c=3.0)
+    assert frame.attrs["run"]["parameters"]["damper.c"] == 3.0
+
+
+def test_setting_an_unconnected_input_gives_its_start_value(fmus, tmp_path):
+    components = {"integ": fmus["integrator"], "damper": fmus["damper"]}
+    path = make_ssp(tmp_path / "u.ssp", components, parameters={"integ.x0": 1.0})
+    frame = orchestrator.simulate(path, stop=0.1, set={"damper.boost": "true"})
+    assert frame.attrs["run"]["unconnected_inputs"] == ["damper.boost"]
+    assert frame["damper.u"].iloc[0] == -2.0  # c = 1, boosted
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("integ.x", "1", r"integ\.x.*output"),
+    ("damper.u", "1", r"damper\.u.*output"),
+    ("damper.nope", "1", r"damper has no variable 'nope'"),
+    ("nobody.c", "1", r"no component named 'nobody'"),
+    ("damper.c", "abc", r"'abc' is not a Real"),
+    ("damper.boost", "maybe", r"'maybe' is not a Boolean"),
+])
+def test_writes_that_break_the_rules_are_refused(loop_ssp, key, value, message):
+    with pytest.raises((CausalityError, WiringError), match=message):
+        orchestrator.simulate(loop_ssp, set={key: value})
+
+
+def test_connection_into_an_output_is_refused(chain_ssp, tmp_path):
+    path = edit_ssd(chain_ssp, tmp_path / "c.ssp", CHAIN_LINK,
+                    CHAIN_LINK.replace('endConnector="x"', 'endConnector="u"'))
+    with pytest.raises(WiringError) as e:
+        orchestrator.simulate(path)
+    assert "integ.x -> damper.u: damper.u is an output, not an input" in str(e.value)
+    assert (e.value.component, e.value.variable) == ("damper", "u")
+
+
+def test_an_input_fed_twice_is_refused(chain_ssp, tmp_path):
+    twice = f"<ssd:Connection {CHAIN_LINK} />\n    <ssd:Connection {CHAIN_LINK} />"
+    path = edit_ssd(chain_ssp, tmp_path / "t.ssp", f"<ssd:Connection {CHAIN_LINK} />", twice)
+    with pytest.raises(WiringError, match="damper.x is fed twice"):
+        orchestrator.simulate(path)
+
+
+def test_write_ssp_refuses_what_the_master_would_refuse(fmus, tmp_path):
+    with pytest.raises(WiringError, match="damper.u is an output"):
+        make_ssp(tmp_path / "w.ssp", chain_components(fmus),
+                 chain_connections() + [Connection("ramp", "v", "damper", "u")])
