@@ -38,9 +38,11 @@ Plain floats and tuples: this runs every communication step.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
-from .design_model import dot, regressors
+from .design_model import dot, regressors, theta_true
+from .params import ENVELOPE, PHI_0, PHI_1, perturbed
 
 
 class Box(NamedTuple):
@@ -108,3 +110,183 @@ def theta1_rate(theta1_hat, x, phi: float, V_ref: float, gamma1, v1, theta1_set:
     psi1, b1 = regressors(x, phi)[:2]
     reg = tuple(p + b * phi for p, b in zip(psi1, b1))
     return adaptation_rate(theta1_hat, reg, x[0] - V_ref, gamma1, v1, theta1_set)
+
+
+def theta2_rate(theta2_hat, x, phi: float, delta, gamma_tilde: float, gamma2, v2,
+                theta2_set: Box):
+    """d theta2_hat/dt of eq. (4): Proj{Gamma2 [B2 delta + Psi2(x, Phi)] gamma~ + v2}."""
+    r = regressors(x, phi)
+    reg = _surface_regressor(r[2], r[3], r[4], delta)
+    return adaptation_rate(theta2_hat, reg, gamma_tilde, gamma2, v2, theta2_set)
+
+
+def theta3_rate(theta3_hat, x, phi: float, delta, Q_tilde: float, gamma3, theta3_set: Box):
+    """d theta3_hat/dt of eq. (4): Proj{Gamma3 [B3 delta + Psi3(x, Phi)] Q~}."""
+    r = regressors(x, phi)
+    reg = _surface_regressor(r[5], r[6], r[7], delta)
+    return adaptation_rate(theta3_hat, reg, Q_tilde, gamma3, None, theta3_set)
+
+
+def _surface_regressor(psi, bc, be, delta):
+    dc, de = delta
+    return tuple(p + c * dc + e * de for p, c, e in zip(psi, bc, be))
+
+
+# --- commanded trajectories ----------------------------------------------------
+def commands(x, ref, k_h: float, k_theta: float) -> tuple[float, float, float, float, float]:
+    """(gamma_cmd, gamma_cmd_dot, theta_ref, Q_cmd, Q_cmd_dot) at state x.
+
+    ref = reference.SIGNALS: (V_ref, V_ref', V_ref'', h_ref, h_ref', h_ref'',
+    h_ref''', alpha_ref, alpha_ref', alpha_ref'').
+    """
+    V, h, gamma, theta, Q = x[0], x[1], x[2], x[3], x[4]
+    vr, vr1, vr2, hr, hr1, hr2, hr3, ar, ar1, ar2 = ref
+    iv = 1.0 / vr
+    w = vr1 * iv                                   # V_ref' / V_ref
+    g_ref = hr1 * iv                               # gamma_ref = h_ref' / V_ref
+    g_ref1 = (hr2 - hr1 * w) * iv
+    g_ref2 = (hr3 - 2.0 * hr2 * w - hr1 * vr2 * iv + 2.0 * hr1 * w * w) * iv
+    h_err = h - hr
+    g_cmd = g_ref - k_h * h_err * iv
+    g_cmd1 = g_ref1 - k_h * (V * math.sin(gamma) - hr1) * iv + k_h * h_err * w * iv
+    th_ref = ar + g_ref
+    q_ref, q_ref1 = ar1 + g_ref1, ar2 + g_ref2
+    q_cmd = -k_theta * (theta - th_ref) + q_ref
+    q_cmd1 = -k_theta * (Q - q_ref) + q_ref1
+    return g_cmd, g_cmd1, th_ref, q_cmd, q_cmd1
+
+
+# --- surface law -----------------------------------------------------------------
+def delta_from_regressors(theta2_hat, theta3_hat, r, rhs2: float, rhs3: float):
+    """(delta_c, delta_e) = B_a^-1 [rhs2 - th2^T Psi2; rhs3 - th3^T Psi3], r = regressors(x, Phi)."""
+    a11, a12 = dot(theta2_hat, r[3]), dot(theta2_hat, r[4])
+    a21, a22 = dot(theta3_hat, r[6]), dot(theta3_hat, r[7])
+    c2 = rhs2 - dot(theta2_hat, r[2])
+    c3 = rhs3 - dot(theta3_hat, r[5])
+    det = a11 * a22 - a12 * a21
+    return (a22 * c2 - a12 * c3) / det, (a11 * c3 - a21 * c2) / det
+
+
+# --- the whole inner loop ----------------------------------------------------------
+class Gains(NamedTuple):
+    k_V: float
+    k_h: float
+    k_gamma: float
+    k_theta: float
+    k_Q: float
+
+
+class Evaluation(NamedTuple):
+    """Everything one evaluation of law (3) produces at one instant."""
+    Phi: float          # applied (saturated if the law saturates)
+    delta_c: float
+    delta_e: float
+    Phi_cmd: float      # law (3) before saturation
+    delta_c_cmd: float
+    delta_e_cmd: float
+    V_tilde: float
+    h_tilde: float
+    gamma_tilde: float
+    theta_tilde: float
+    Q_tilde: float
+    gamma_cmd: float
+    Q_cmd: float
+    reg1: tuple         # Psi1 + B1 Phi, Psi2 + B2 delta, Psi3 + B3 delta (applied inputs)
+    reg2: tuple
+    reg3: tuple
+
+
+def normalized_gamma(scale: float, nominal) -> tuple[float, ...]:
+    """Diagonal Gamma_j = scale * nominal_j^2: equal adaptation speed of every
+    parameter relative to its nominal value (theta_j / nominal_j)."""
+    return tuple(scale * v * v for v in nominal)
+
+
+def _clip(value: float, lo: float, hi: float) -> float:
+    return lo if value < lo else hi if value > hi else value
+
+
+class InnerLoop:
+    """Law (3) and update laws (4) with fixed gains, Gamma_i, sets Theta_i.
+
+    limits: ((Phi_min, Phi_max), (dc_min, dc_max), (de_min, de_max)) for the
+    static saturation, or None for none.
+    """
+
+    __slots__ = ("gains", "gamma", "boxes", "limits")
+
+    def __init__(self, gains: Gains, gamma, boxes, limits=None):
+        self.gains = Gains(*gains)
+        self.gamma = tuple(tuple(g) for g in gamma)
+        self.boxes = tuple(boxes)
+        self.limits = limits
+
+    def evaluate(self, x, ref, theta) -> Evaluation:
+        """Law (3) at plant state x, reference signals ref, estimates theta."""
+        k_V, k_h, k_gamma, k_theta, k_Q = self.gains
+        th1, th2, th3 = theta
+        V_ref, V_ref_dot = ref[0], ref[1]
+        r0 = regressors(x, 0.0)
+        phi_c = phi_from_regressors(th1, r0[0], r0[1], x[0], V_ref, V_ref_dot, k_V)
+        phi = phi_c if self.limits is None else _clip(phi_c, *self.limits[0])
+        r = regressors(x, phi)
+        g_cmd, g_cmd1, th_ref, q_cmd, q_cmd1 = commands(x, ref, k_h, k_theta)
+        e_g, e_q = x[2] - g_cmd, x[4] - q_cmd
+        dc_c, de_c = delta_from_regressors(th2, th3, r, -k_gamma * e_g + g_cmd1,
+                                           -k_Q * e_q + q_cmd1)
+        dc, de = dc_c, de_c
+        if self.limits is not None:
+            dc, de = _clip(dc_c, *self.limits[1]), _clip(de_c, *self.limits[2])
+        reg1 = tuple(p + b * phi for p, b in zip(r[0], r[1]))
+        reg2 = _surface_regressor(r[2], r[3], r[4], (dc, de))
+        reg3 = _surface_regressor(r[5], r[6], r[7], (dc, de))
+        return Evaluation(phi, dc, de, phi_c, dc_c, de_c, x[0] - V_ref, x[1] - ref[3], e_g,
+                          x[3] - th_ref, e_q, g_cmd, q_cmd, reg1, reg2, reg3)
+
+    def rates(self, ev: Evaluation, theta, v1=None, v2=None):
+        """(th1_dot, th2_dot, th3_dot) of the update laws (4)."""
+        g1, g2, g3 = self.gamma
+        b1, b2, b3 = self.boxes
+        return (adaptation_rate(theta[0], ev.reg1, ev.V_tilde, g1, v1, b1),
+                adaptation_rate(theta[1], ev.reg2, ev.gamma_tilde, g2, v2, b2),
+                adaptation_rate(theta[2], ev.reg3, ev.Q_tilde, g3, None, b3))
+
+    def advance(self, theta, ev: Evaluation, dt: float, v1=None, v2=None):
+        """Estimates after dt with the plant's signals held (sampled-data update:
+        forward Euler, then clipped into Theta_i so a finite step cannot leave it)."""
+        out = []
+        for th, rate, box in zip(theta, self.rates(ev, theta, v1, v2), self.boxes):
+            out.append(clip_to([a + dt * b for a, b in zip(th, rate)], box))
+        return tuple(out)
+
+
+# --- defaults (chosen; justified in docs/controller.md) -----------------------------
+NOMINAL = theta_true(perturbed())  # theta of the nominal vehicle: centre of Theta_i
+# Gains: rigid closed-loop eigenvalues are exactly -k_V, -k_h, -k_gamma, -k_theta,
+# -k_Q (error dynamics (5) are triangular). k_Q = 5 1/s: a quarter of the first
+# bending frequency (21.17 rad/s); k_theta = 2 1/s below it (cascade Q_cmd from
+# theta~); k_gamma = 0.5 1/s: gamma is steered by direct lift only (alpha is held),
+# 0.0086 rad/s of gamma_dot per rad of deflection at qbar = 1800 psf; k_h = 0.2 1/s
+# below k_gamma (cascade gamma_cmd from h~); k_V = 0.5 1/s: 1 ft/s of V~ asks
+# 0.02 of Phi.
+DEFAULT_GAINS = Gains(k_V=0.5, k_h=0.2, k_gamma=0.5, k_theta=2.0, k_Q=5.0)
+# Adaptation scales (Gamma_i = scale_i diag(nominal_i^2), normalized_gamma): the
+# pairs (error, estimate) then behave like s^2 + k s + scale sum_j rbar_j^2, rbar_j
+# the contribution of parameter j to the rate; these put the pairs at damping
+# 0.85-0.99 at both ends of the climb (docs/controller.md).
+DEFAULT_GAMMA_SCALES = (0.015, 4500.0, 5.0)   # [s^2/ft^2, 1/rad^2, s^2/rad^2]
+# Theta_i: boxes nominal (1 +- 0.25). Group multipliers within 0.9..1.1 put each
+# true theta_j (a ratio of at most two perturbed groups) within nominal
+# [0.9/1.1, 1.1/0.9] = [0.818, 1.222]; with eps = 0.2 the inner box (where the
+# projection is inactive) is nominal (1 +- 0.228) and contains them.
+DEFAULT_WIDTH, DEFAULT_EPS = 0.25, 0.2
+TABLE_I_LIMITS = ((PHI_0, PHI_1), ENVELOPE["delta_c"][:2], ENVELOPE["delta_e"][:2])
+
+
+def make_inner_loop(gains=DEFAULT_GAINS, gamma_scales=DEFAULT_GAMMA_SCALES,
+                    widths=(DEFAULT_WIDTH,) * 3, eps=DEFAULT_EPS, saturate=False) -> InnerLoop:
+    """The inner loop with Gamma_i = normalized_gamma(scale_i, NOMINAL_i) and boxes
+    NOMINAL_i (1 +- width_i); saturate: static Table I limits on Phi, delta."""
+    gamma = [normalized_gamma(s, n) for s, n in zip(gamma_scales, NOMINAL)]
+    boxes = [box_around(n, w, eps) for n, w in zip(NOMINAL, widths)]
+    return InnerLoop(gains, gamma, boxes, TABLE_I_LIMITS if saturate else None)

@@ -1,0 +1,143 @@
+"""Controller FMU: the robust adaptive inner loop of the seed, eqs. (3)-(4).
+
+A thin adapter over hypersonic.controller.InnerLoop. Sampled data: at every
+communication point the law (3) is evaluated from the inputs just set (in a
+Gauss-Seidel master, the plant's and the reference's newest outputs), and the
+inputs it returns are held by the plant over the next step; doStep first
+advances the estimates over [t, t + dt] with the rates of the evaluation at t
+(forward Euler, clipped into Theta_i), then evaluates the law at t + dt.
+
+Port names: the measured inputs are the plant's outputs (V, h, gamma, theta, Q),
+the references are the guidance's outputs (reference.SIGNALS), the tuning
+inputs v1_<name>, v2_<name> and the estimates theta<i>_<name> use the names of
+hypersonic.design_model.THETA1..3. Phi, delta_c, delta_e and the tracking
+errors depend directly on the inputs; the estimates are states.
+"""
+from hypersonic import controller as law
+from hypersonic.design_model import THETA1, THETA2, THETA3
+from hypersonic.fmu.ports import Port
+from hypersonic.fmu.slave import PortSlave
+from hypersonic.reference import SIGNALS
+
+THETAS = (THETA1, THETA2, THETA3)
+SCALAR_OUTPUTS = law.Evaluation._fields[:13]  # Phi .. Q_cmd, in Evaluation's order
+MEASURED = ("V", "h", "gamma", "theta", "Q")
+UNITS = {"V": "ft/s", "h": "ft", "gamma": "rad", "theta": "rad", "Q": "rad/s",
+         "V_ref": "ft/s", "V_ref_dot": "ft/s2", "V_ref_ddot": "ft/s3",
+         "h_ref": "ft", "h_ref_dot": "ft/s", "h_ref_ddot": "ft/s2", "h_ref_dddot": "ft/s3",
+         "alpha_ref": "rad", "alpha_ref_dot": "rad/s", "alpha_ref_ddot": "rad/s2"}
+# Units of theta_i components: theta1, theta2 = S/m * coefficient, theta3 =
+# zT S/Iyy or cbar S/Iyy * coefficient (coefficients per rad^n, rad dropped), and g.
+THETA_UNITS = ("ft2/slug", "ft2/slug", "ft/slug")
+V_UNITS = ("ft2/(slug.s)", "ft2/(slug.s)")
+
+# Direct feedthrough, by output (see hypersonic.controller.commands).
+_H_LOOP = ("h", "h_ref", "h_ref_dot", "V_ref")
+_THETA_LOOP = ("theta", "alpha_ref", "h_ref_dot", "V_ref")
+_Q_LOOP = ("Q", "alpha_ref_dot", "h_ref_ddot", "V_ref_dot") + _THETA_LOOP
+_V_LOOP = ("V", "h", "gamma", "theta", "V_ref", "V_ref_dot")
+DEPENDS = {
+    "Phi": _V_LOOP, "Phi_cmd": _V_LOOP,
+    "delta_c": MEASURED + SIGNALS, "delta_e": MEASURED + SIGNALS,
+    "delta_c_cmd": MEASURED + SIGNALS, "delta_e_cmd": MEASURED + SIGNALS,
+    "V_tilde": ("V", "V_ref"), "h_tilde": ("h", "h_ref"),
+    "gamma_tilde": ("gamma",) + _H_LOOP, "gamma_cmd": _H_LOOP,
+    "theta_tilde": _THETA_LOOP, "Q_tilde": _Q_LOOP, "Q_cmd": _Q_LOOP[1:],
+}
+
+
+def theta_names(i: int) -> tuple[str, ...]:
+    return tuple(f"theta{i + 1}_{n}" for n in THETAS[i])
+
+
+def _unit(i: int, name: str) -> str:
+    return "ft/s2" if name == "g" else THETA_UNITS[i]
+
+
+def _inputs():
+    ports = [Port(n, "input", unit=UNITS[n], start=0.0) for n in MEASURED + SIGNALS]
+    for i in (0, 1):
+        ports += [Port(f"v{i + 1}_{n}", "input", unit="ft/s3" if n == "g" else V_UNITS[i],
+                       start=0.0, description=f"guidance tuning input v{i + 1} (eq. 11)")
+                  for n in THETAS[i]]
+    return ports
+
+
+def _outputs():
+    units = {"Phi": "1", "Phi_cmd": "1", "delta_c": "rad", "delta_e": "rad",
+             "delta_c_cmd": "rad", "delta_e_cmd": "rad", "V_tilde": "ft/s", "h_tilde": "ft",
+             "gamma_tilde": "rad", "theta_tilde": "rad", "Q_tilde": "rad/s",
+             "gamma_cmd": "rad", "Q_cmd": "rad/s"}
+    text = {"Phi": "fuel-to-air ratio applied (law 3, saturated if saturate)",
+            "Phi_cmd": "law (3) before saturation"}
+    ports = [Port(n, "output", unit=u, depends_on=DEPENDS[n], description=text.get(n, ""))
+             for n, u in units.items()]
+    for i in range(3):
+        ports += [Port(f, "output", unit=_unit(i, n), depends_on=(),
+                       description=f"estimate of theta{i + 1} component {n}")
+                  for f, n in zip(theta_names(i), THETAS[i])]
+    ports.append(Port("saturated", "output", type="Boolean", depends_on=MEASURED + SIGNALS,
+                      description="a static saturation is active at this instant"))
+    return ports
+
+
+def _parameters():
+    g, s = law.DEFAULT_GAINS, law.DEFAULT_GAMMA_SCALES
+    ports = [Port(k, "parameter", unit="1/s", start=getattr(g, k), min=0.0,
+                  description="gain of law (3)") for k in law.Gains._fields]
+    ports += [Port(f"Gamma{i + 1}", "parameter", unit=u, start=s[i], min=0.0,
+                   description=f"Gamma{i + 1} = Gamma{i + 1} * diag(nominal^2)")
+              for i, u in enumerate(("s2/ft2", "1/rad2", "s2/rad2"))]
+    ports += [Port(f"Theta{i + 1}_width", "parameter", unit="1", start=law.DEFAULT_WIDTH,
+                   min=1e-3, max=0.9, description=f"Theta{i + 1}: box nominal (1 +- width)")
+              for i in range(3)]
+    ports.append(Port("Theta_eps", "parameter", unit="1", start=law.DEFAULT_EPS, min=1e-3,
+                      max=1.0, description="projection boundary layer (relative)"))
+    ports.append(Port("saturate", "parameter", type="Boolean", start=False,
+                      description="static saturation at the Table I limits of Phi, delta"))
+    for i in range(3):
+        ports += [Port(f"{f}_init", "parameter", unit=_unit(i, n), start=v,
+                       description="initial estimate (default: nominal)")
+                  for f, n, v in zip(theta_names(i), THETAS[i], law.NOMINAL[i])]
+    return ports
+
+
+class Controller(PortSlave):
+    author = "hypersonic-guidance"
+    description = "Robust adaptive inner-loop controller (Serrani et al., eqs. 3-4)"
+    PORTS = tuple(_inputs() + _outputs() + _parameters())
+    state_names = ("estimates", "evaluation")
+
+    def setup(self):
+        d = self.__dict__
+        gains = law.Gains(*(d[k] for k in law.Gains._fields))
+        self.loop = law.make_inner_loop(gains, (self.Gamma1, self.Gamma2, self.Gamma3),
+                                        (self.Theta1_width, self.Theta2_width, self.Theta3_width),
+                                        self.Theta_eps, self.saturate)
+        initial = tuple(tuple(d[f + "_init"] for f in theta_names(i)) for i in range(3))
+        self.estimates = tuple(law.clip_to(t, b) for t, b in zip(initial, self.loop.boxes))
+        self._measured = MEASURED
+        self._signals = SIGNALS
+        self._v_names = tuple(f"v1_{n}" for n in THETA1), tuple(f"v2_{n}" for n in THETA2)
+        self._theta_names = tuple(theta_names(i) for i in range(3))
+
+    def compute_outputs(self):
+        d = self.__dict__
+        x = tuple([d[n] for n in self._measured])
+        ref = tuple([d[n] for n in self._signals])
+        ev = self.loop.evaluate(x, ref, self.estimates)
+        self.evaluation = ev
+        for name, value in zip(SCALAR_OUTPUTS, ev):
+            d[name] = value
+        d["saturated"] = (ev.Phi != ev.Phi_cmd or ev.delta_c != ev.delta_c_cmd
+                          or ev.delta_e != ev.delta_e_cmd)
+        for names, values in zip(self._theta_names, self.estimates):
+            for n, v in zip(names, values):
+                d[n] = v
+
+    def step(self, t, dt):
+        d = self.__dict__
+        v1 = tuple([d[n] for n in self._v_names[0]])
+        v2 = tuple([d[n] for n in self._v_names[1]])
+        self.estimates = self.loop.advance(self.estimates, self.evaluation, dt, v1, v2)
+        self.compute_outputs()
