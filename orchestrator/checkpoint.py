@@ -111,5 +111,5 @@ def restore_checkpoint(master, path: Path) -> dict:
     for w in master.watches:
         w.last = bool(meta.get("watches", {}).get(w.variable, False))
     master.buffer.rows = 0
-    master.buffer.append(master.time, master.arrays)
+    master.buffer.append(master.time, master.recorded)
     return meta

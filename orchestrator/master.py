@@ -6,7 +6,8 @@ Each FMU's outputs occupy one contiguous slice of it, and so do its connected
 inputs; fmi2GetXXX writes straight into the output slice, np.take copies the
 connected outputs into the input slice, fmi2SetXXX reads from it. Per step
 and per FMU that is one get and one set call per type in use, one doStep, and
-no allocation. A results row is a copy of those arrays.
+no allocation. A results row is a copy of the output slices (an input's column
+is derived afterwards from its connection: its value at t is the source's at t).
 
 Time: t_k = start + k * step (never accumulated), so that a run resumed from
 a checkpoint computes the same times as the run it continues.
@@ -117,6 +118,7 @@ class Master:
                 vs = [v for v in component.interface.outputs if v.transport == kind]
                 outputs.setdefault(name, []).append((kind, vs))
                 names[kind] += [f"{name}.{v.name}" for v in vs]
+        self.output_names = {t: list(names[t]) for t in TYPES}
         fed = {c.end: c for c in self.plan.connections}
         inputs: dict[str, list[tuple[str, list]]] = {}
         for name, component in self.plan.components.items():
@@ -127,6 +129,11 @@ class Master:
                 names[kind] += [f"{name}.{v.name}" for v in vs]
         self.names = names
         self.arrays = {t: np.zeros(len(names[t]), dtype=NP_TYPES[t]) for t in TYPES}
+        # results record the outputs (the first slots of each array); an input's
+        # column is its connection's value at the same time
+        self.recorded = {t: self.arrays[t][:len(self.output_names[t])] for t in TYPES}
+        self.input_columns = {c.end: (c.start, c.factor, c.offset)
+                              for c in self.plan.connections}
         index = {t: {n: i for i, n in enumerate(names[t])} for t in TYPES}
         self.index = index
         for name, slave in self.slaves.items():
@@ -204,8 +211,8 @@ class Master:
             slave.fill_inputs()
         self.initialized = True
         rows = CHUNK if self.stop is None else self.steps_to(self.stop) // self.record_every + 2
-        self.buffer = ResultBuffer(self.names, min(max(rows, 16), 1 << 20))
-        self.buffer.append(self.time, self.arrays)
+        self.buffer = ResultBuffer(self.output_names, min(max(rows, 16), 1 << 20))
+        self.buffer.append(self.time, self.recorded)
         for w in self.watches:
             w.last = False
         self.check_watches()
@@ -233,7 +240,7 @@ class Master:
                 pull(t + dt)
         self.k = k = k + 1
         if k % self.record_every == 0:
-            self.buffer.append(self.start + k * self.h, self.arrays)
+            self.buffer.append(self.start + k * self.h, self.recorded)
         if self.k in self.checkpoint_steps:
             from .checkpoint import save_checkpoint
             self.checkpoints_written.append(save_checkpoint(self, self.checkpoint_steps[self.k]))
@@ -259,7 +266,7 @@ class Master:
     def columns(self) -> list[str]:
         """Column order: per component, its outputs then its connected inputs."""
         order = []
-        recorded = {n for t in TYPES for n in self.names[t]}
+        recorded = {n for t in TYPES for n in self.output_names[t]} | set(self.input_columns)
         for name, component in self.plan.components.items():
             for v in component.interface.outputs + component.interface.inputs:
                 q = f"{name}.{v.name}"
@@ -268,7 +275,10 @@ class Master:
         return order
 
     def results(self):
-        return self.buffer.frame(self.columns()) if self.initialized else None
+        """The results as a DataFrame: time, then every output and connected input."""
+        if not self.initialized:
+            return None
+        return self.buffer.frame(self.columns(), self.input_columns)
 
     def close(self) -> None:
         for slave in self.slaves.values():

@@ -18,7 +18,12 @@ NP_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
 
 
 class ResultBuffer:
-    """Rows of (time, Real values, Integer values, Boolean values), growing in chunks."""
+    """Rows of (time, Real values, Integer values, Boolean values), growing in chunks.
+
+    `names` per type are the recorded variables (outputs); `frame()` adds the
+    connected inputs as copies of their connection's source (with its linear
+    transformation): the value an input has at t is what its connection delivers at t.
+    """
 
     def __init__(self, names: dict[str, list[str]], capacity: int = CHUNK):
         self.names = names
@@ -45,7 +50,8 @@ class ResultBuffer:
             bigger[:self.rows] = data[:self.rows]
             self.data[kind] = bigger
 
-    def frame(self, columns: list[str] | None = None):
+    def frame(self, columns: list[str] | None = None, inputs: dict | None = None):
+        """DataFrame of the rows; inputs: {input: (source, factor, offset)}."""
         import pandas as pd
 
         n = self.rows
@@ -59,6 +65,10 @@ class ResultBuffer:
                     table[name] = column.astype(np.int64)
                 else:
                     table[name] = column.copy()
+        for name, (source, factor, offset) in (inputs or {}).items():
+            column = table[source]
+            table[name] = column * factor + offset if (factor, offset) != (1.0, 0.0) \
+                else column.copy()
         if columns is not None:
             table = {"time": table["time"], **{c: table[c] for c in columns}}
         return pd.DataFrame(table)

@@ -207,3 +207,16 @@ def test_write_ssp_refuses_what_the_master_would_refuse(fmus, tmp_path):
     with pytest.raises(WiringError, match="damper.u is an output"):
         make_ssp(tmp_path / "w.ssp", chain_components(fmus),
                  chain_connections() + [Connection("ramp", "v", "damper", "u")])
+
+
+def test_inputs_take_their_connections_value_and_transform(fmus, tmp_path):
+    connections = chain_connections()
+    connections[0] = Connection("ramp", "v", "integ", "u", factor=0.5, offset=1.0)
+    path = make_ssp(tmp_path / "t.ssp", chain_components(fmus), connections,
+                    {"ramp.offset": 4.0, "integ.x0": 0.0})
+    frame = orchestrator.simulate(path, stop=0.1)
+    assert np.array_equal(frame["integ.u"], frame["ramp.v"] * 0.5 + 1.0)
+    assert np.array_equal(frame["damper.x"], frame["integ.x"])
+    assert np.array_equal(frame["damper.boost"], frame["ramp.flag"])
+    # Gauss-Seidel: the integrator steps after the ramp and sees its output at t = 0.01
+    assert frame["integ.x"].iloc[1] == ((4.0 + 1.0 * 0.01) * 0.5 + 1.0) * 0.01

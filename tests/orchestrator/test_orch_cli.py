@@ -1,0 +1,136 @@
+"""The command line (`python -m orchestrator run|doctor`), results files, progress bar."""
+from __future__ import annotations
+
+import io
+import json
+import sys
+import types
+
+import pandas as pd
+import pytest
+
+import orchestrator
+from orchestrator import cli as cli_module
+from orchestrator.progress import Progress
+from orchestrator.system_file import write_system
+from orch_helpers import LOOP_PARAMETERS, gauss_seidel_loop, loop_components
+from test_orch_errors import cli
+
+
+def test_run_writes_results_and_run_json(loop_ssp, tmp_path):
+    result = cli("run", loop_ssp, "--stop", "0.5", "--step", "0.01", "--set", "damper.c=3",
+                 "--out", tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "51 rows to t=0.5, gauss-seidel, step 0.01" in result.stdout
+    assert result.stderr == ""  # not a terminal: no progress bar
+    frame = pd.read_csv(tmp_path / "results.csv")
+    assert frame.columns[0] == "time"
+    assert {"integ.x", "damper.u", "damper.x", "ramp.flag"} <= set(frame.columns)
+    assert frame["integ.x"].tolist() == gauss_seidel_loop(50, c=3.0)  # CSV round-trips
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["step"] == 0.01 and run["stop"] == 0.5 and run["algorithm"] == "gauss-seidel"
+    assert run["parameters"] == {**LOOP_PARAMETERS, "damper.c": 3.0}
+    assert run["overrides"] == {"damper.c": "3"}
+    assert run["parameter_set"] == "test"
+    assert run["versions"]["fmpy"] == "0.3.32" and run["versions"]["pythonfmu"] == "0.7.0"
+    assert run["versions"]["python"].startswith("3.")
+    damper = run["components"]["damper"]
+    assert damper["model_name"] == "OrchDamper" and len(damper["sha256"]) == 64
+    assert damper["guid"] and "PythonFMU" in damper["generation_tool"]
+    assert run["wall_time_s"] > 0 and run["steps"] == 50 and run["error"] is None
+    assert run["files"]["csv"] == "results.csv"
+
+
+def test_run_jacobi_and_events_from_the_cli(loop_ssp, tmp_path):
+    result = cli("run", loop_ssp, "--jacobi", "--stop-when", "ramp.flag", "--out", tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "event: ramp.flag became true at t=0.5 (stopped the run)" in result.stdout
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["algorithm"] == "jacobi" and run["stopped_by"]["time"] == 0.5
+
+
+def test_parquet_when_pyarrow_is_installed(loop_ssp, tmp_path):
+    frame = orchestrator.simulate(loop_ssp, stop=0.1, out=tmp_path)
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        assert not (tmp_path / "results.parquet").exists()
+        return
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "results.parquet"), frame)
+
+
+def test_progress_bar_only_on_a_terminal_and_after_a_second():
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    assert not Progress.wanted(quiet=False, stream=io.StringIO())
+    assert not Progress.wanted(quiet=True, stream=Terminal())
+    assert Progress.wanted(quiet=False, stream=Terminal())
+    stream = Terminal()
+    slow = Progress(10.0, stream=stream, delay=1e9)
+    slow.update(0.5, 5.0)
+    assert stream.getvalue() == ""
+    fast = Progress(10.0, stream=stream, delay=0.0)
+    fast.update(0.5, 5.0)
+    fast.close()
+    assert "50.0%" in stream.getvalue() and "t=5/10" in stream.getvalue()
+
+
+def test_extension_subcommands_register_themselves(monkeypatch):
+    calls = []
+    module = types.ModuleType("fake_climb")
+
+    def register(subparsers):
+        parser = subparsers.add_parser("climb")
+        cli_module.add_run_options(parser)
+        parser.set_defaults(func=lambda args: calls.append(cli_module.simulate_options(args)) or 7)
+
+    module.register = register
+    monkeypatch.setitem(sys.modules, "fake_climb", module)
+    monkeypatch.setattr(cli_module, "EXTENSIONS", ("fake_climb", "orchestrator.not_there"))
+    assert cli_module.main(["climb", "--jacobi", "--set", "plant.h0=1"]) == 7
+    assert calls[0]["jacobi"] and calls[0]["set"] == {"plant.h0": "1"}
+
+
+def test_write_system_wires_by_name(fmus, tmp_path):
+    path = write_system(tmp_path, loop_components(fmus), LOOP_PARAMETERS,
+                        experiment=(0.0, 0.2, 0.01))
+    assert path == tmp_path / "system.ssp"
+    frame = orchestrator.simulate(path)
+    assert frame.attrs["run"]["parameter_set"] == "climb"
+    assert sorted(frame.attrs["run"]["connections"]) == [
+        "damper.u -> integ.u", "flagger.boost -> damper.boost", "integ.x -> damper.x",
+        "ramp.flag -> flagger.flag"]
+    assert frame["integ.x"].tolist() == gauss_seidel_loop(20)
+
+
+def test_doctor_prints_and_checks_the_host(tmp_path):
+    from hypersonic.fmu.host import external_host_env
+
+    result = cli("doctor")
+    assert result.returncode == 0, result.stdout + result.stderr
+    env = external_host_env()
+    for key in ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH"):
+        assert f"export {key}={env[key]}" in result.stdout
+    assert "OK   libpython" in result.stdout and "OK   PYTHONPATH" in result.stdout
+
+
+def test_doctor_fails_on_a_broken_environment(monkeypatch):
+    from orchestrator import doctor as doctor_module
+    from hypersonic.fmu.host import external_host_env
+
+    broken = dict(external_host_env(), PYTHONPATH="/nonexistent", PYTHONHOME="/nonexistent")
+    monkeypatch.setattr(doctor_module, "host_env", lambda: broken)
+    out = io.StringIO()
+    assert doctor_module.doctor(stream=out) == 1
+    text = out.getvalue()
+    assert "FAIL PYTHONHOME" in text and "FAIL PYTHONPATH" in text
+
+
+@pytest.mark.skipif(__import__("hypersonic.fmu.host", fromlist=["x"]).ecos_executable() is None,
+                    reason="ecos not available (ecospy + libtbb12)")
+def test_doctor_runs_an_fmu_in_ecos(fmus):
+    result = cli("doctor", "--ecos", "--fmu", fmus["ramp"])
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "OK   ecos run" in result.stdout and "OK   FMU" in result.stdout
