@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import ctypes
+import hashlib
 import re
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 from .archive import safe_extract
-from .errors import FMUCallError
+from .errors import FMUCallError, SystemFileError
 from .variables import Interface
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -30,6 +31,7 @@ C_TYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c
 NP_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
 
 MESSAGES: dict[str, collections.deque] = {}
+SCRIPTS: dict[str, tuple[str, str]] = {}  # pythonfmu module -> (sha256, who loaded it)
 
 
 def _log_message(env, instance_name, status, category, message):
@@ -57,6 +59,29 @@ def last_message(instance: str) -> str | None:
             lines = [line.strip() for line in text.strip().splitlines() if line.strip()]
             return lines[-1] if lines else None
     return None
+
+
+def check_pythonfmu_script(unzip: Path, component: str, fmu_name: str) -> None:
+    """Refuse a pythonfmu script that differs from one of the same name already loaded.
+
+    All pythonfmu FMUs of a process share one interpreter and sys.modules: a
+    second, different script of the same module name would silently run the
+    first one's code.
+    """
+    marker = Path(unzip) / "resources" / "slavemodule.txt"
+    if not marker.is_file():
+        return
+    module = marker.read_text().strip()
+    script = marker.parent / f"{module}.py"
+    if not script.is_file():
+        return
+    digest = hashlib.sha256(script.read_bytes()).hexdigest()
+    known = SCRIPTS.setdefault(module, (digest, f"{component} ({fmu_name})"))
+    if known[0] != digest:
+        raise SystemFileError(
+            f"its pythonfmu script {module}.py differs from the {module}.py already loaded "
+            f"in this process by {known[1]}: pythonfmu FMUs share one interpreter, so run it "
+            "in a new process (or rename the script)", component)
 
 
 class Transfer:
@@ -89,6 +114,7 @@ class Slave:
         self.step_multiple = 1
         unzip = safe_extract(fmu_path, Path(workdir) / "unpacked" / name, name) \
             if Path(fmu_path).is_file() else Path(fmu_path)
+        check_pythonfmu_script(unzip, name, Path(fmu_path).name)
         try:
             self.fmu = FMU2Slave(guid=interface.guid, unzipDirectory=str(unzip),
                                  modelIdentifier=interface.model_identifier, instanceName=name)
