@@ -6,6 +6,8 @@ Gauss-Seidel master, the plant's and the reference's newest outputs), and the
 inputs it returns are held by the plant over the next step; doStep first
 advances the estimates over [t, t + dt] with the rates of the evaluation at t
 (forward Euler, clipped into Theta_i), then evaluates the law at t + dt.
+Outputs read after inputs are set without a doStep are recomputed from them
+(direct feedthrough); that evaluation is then the one the next doStep uses.
 
 Port names: the measured inputs are the plant's outputs (V, h, gamma, theta, Q),
 the references are the guidance's outputs (reference.SIGNALS), the tuning
@@ -13,10 +15,13 @@ inputs v1_<name>, v2_<name> and the estimates theta<i>_<name> use the names of
 hypersonic.design_model.THETA1..3. Phi, delta_c, delta_e and the tracking
 errors depend directly on the inputs; the estimates are states.
 """
+import math
+
 from hypersonic import controller as law
+from hypersonic.atmosphere import altitude
 from hypersonic.design_model import THETA1, THETA2, THETA3
 from hypersonic.fmu.ports import Port
-from hypersonic.fmu.slave import PortSlave
+from hypersonic.fmu.slave import FmuError, PortSlave
 from hypersonic.reference import SIGNALS
 
 THETAS = (THETA1, THETA2, THETA3)
@@ -54,8 +59,17 @@ def _unit(i: int, name: str) -> str:
     return "ft/s2" if name == "g" else THETA_UNITS[i]
 
 
+def _input_starts() -> dict[str, float]:
+    """Start values: at rest on the seed's initial trim (9000 ft/s, 1800 psf, 2 deg)."""
+    V, alpha = 9000.0, 2.0 * math.pi / 180.0
+    h = altitude(1800.0, V)
+    return {"V": V, "h": h, "theta": alpha, "V_ref": V, "h_ref": h, "alpha_ref": alpha}
+
+
 def _inputs():
-    ports = [Port(n, "input", unit=UNITS[n], start=0.0) for n in MEASURED + SIGNALS]
+    starts = _input_starts()
+    ports = [Port(n, "input", unit=UNITS[n], start=starts.get(n, 0.0))
+             for n in MEASURED + SIGNALS]
     for i in (0, 1):
         ports += [Port(f"v{i + 1}_{n}", "input", unit="ft/s3" if n == "g" else V_UNITS[i],
                        start=0.0, description=f"guidance tuning input v{i + 1} (eq. 11)")
@@ -107,6 +121,8 @@ class Controller(PortSlave):
     description = "Robust adaptive inner-loop controller (Serrani et al., eqs. 3-4)"
     PORTS = tuple(_inputs() + _outputs() + _parameters())
     state_names = ("estimates", "evaluation")
+    _ready = False   # setup() done
+    _fresh = True    # outputs consistent with the inputs last set
 
     def setup(self):
         d = self.__dict__
@@ -120,11 +136,30 @@ class Controller(PortSlave):
         self._signals = SIGNALS
         self._v_names = tuple(f"v1_{n}" for n in THETA1), tuple(f"v2_{n}" for n in THETA2)
         self._theta_names = tuple(theta_names(i) for i in range(3))
+        self._ready = True
+
+    # Direct feedthrough: outputs read after new inputs are set (without a doStep)
+    # are recomputed from those inputs, as the declared dependencies promise.
+    def set_real(self, vrs, values):
+        PortSlave.set_real(self, vrs, values)
+        self._fresh = False
+
+    def get_real(self, vrs):
+        if self._ready and not self._fresh:
+            self.compute_outputs()
+        return PortSlave.get_real(self, vrs)
+
+    def get_boolean(self, vrs):
+        if self._ready and not self._fresh:
+            self.compute_outputs()
+        return PortSlave.get_boolean(self, vrs)
 
     def compute_outputs(self):
         d = self.__dict__
         x = tuple([d[n] for n in self._measured])
         ref = tuple([d[n] for n in self._signals])
+        if not (x[0] > 0.0 and ref[0] > 0.0):
+            raise FmuError(f"V = {x[0]} and V_ref = {ref[0]} must be positive")
         ev = self.loop.evaluate(x, ref, self.estimates)
         self.evaluation = ev
         for name, value in zip(SCALAR_OUTPUTS, ev):
@@ -134,6 +169,7 @@ class Controller(PortSlave):
         for names, values in zip(self._theta_names, self.estimates):
             for n, v in zip(names, values):
                 d[n] = v
+        self._fresh = True
 
     def step(self, t, dt):
         d = self.__dict__

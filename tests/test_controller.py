@@ -1,0 +1,364 @@
+"""The inner-loop controller (seed eqs. 3-5): law, commands, projection, sets,
+closed-loop linearization (the numbers of docs/controller.md), and its FMU.
+
+    python tests/test_controller.py     prints the linearization tables of the docs
+"""
+import math
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from hypothesis import given, settings, strategies as st
+
+from hypersonic import controller as ctl, params
+from hypersonic.atmosphere import altitude
+from hypersonic.design_model import P1, P2, P3, theta_true
+from hypersonic.fmu.build import validate
+from hypersonic.integrate import advance
+from hypersonic.model import Vehicle
+from hypersonic.reference import SIGNALS, Reference
+from hypersonic.trim import trim
+
+DEG = math.pi / 180
+GROUPS = [g for g in params.GROUPS if g != "surface_drag"]
+multipliers = st.fixed_dictionaries({g: st.floats(0.9, 1.1) for g in GROUPS})
+CLIMB_ENDS = (9000.0, 10500.0)  # seed Sec. V
+
+
+# --- law (3) and commands -------------------------------------------------------------
+@settings(max_examples=200, deadline=None)
+@given(m=multipliers, V=st.floats(7500, 11000), qbar=st.floats(500, 2200),
+       gamma=st.floats(-3 * DEG, 3 * DEG), alpha=st.floats(-4 * DEG, 4 * DEG),
+       Q=st.floats(-10 * DEG, 10 * DEG), dV=st.floats(-50, 50), dh=st.floats(-200, 200),
+       rates=st.lists(st.floats(-1, 1), min_size=8, max_size=8))
+def test_law_3_imposes_the_error_dynamics_5_on_the_rigid_plant(m, V, qbar, gamma, alpha, Q,
+                                                               dV, dh, rates):
+    """With theta_hat = theta, the rigid plant under (3) has V~' = -k_V V~,
+    gamma~' = -k_gamma gamma~ (with gamma_cmd' as commanded), Q~' = -k_Q Q~."""
+    values = params.perturbed(m)
+    vehicle = Vehicle(values, flexible=False)
+    h = altitude(qbar, V)
+    x = (V, h, gamma, gamma + alpha, Q) + (0.0,) * 6
+    r = rates
+    ref = (V + dV, r[0], 0.1 * r[1], h + dh, 30 * r[2], r[3], 0.1 * r[4],
+           2 * DEG + r[5] * DEG, 0.01 * r[6], 0.01 * r[7])
+    loop = ctl.InnerLoop(ctl.DEFAULT_GAINS, [(0.0,) * n for n in (P1, P2, P3)],
+                         [ctl.box_around(t, 0.25, 0.2) for t in ctl.NOMINAL])
+    ev = loop.evaluate(x, ref, theta_true(values))
+    f = vehicle.derivatives(x, (ev.Phi, ev.delta_c, ev.delta_e))
+    s = vehicle.derivative_scales(x, (ev.Phi, ev.delta_c, ev.delta_e))
+    g = ctl.DEFAULT_GAINS
+    _, g_cmd1, _, _, q_cmd1 = ctl.commands(x, ref, g.k_h, g.k_theta)
+    assert f[0] == pytest.approx(ref[1] - g.k_V * ev.V_tilde, abs=1e-9 * s[0])
+    assert f[2] == pytest.approx(g_cmd1 - g.k_gamma * ev.gamma_tilde, abs=1e-9 * s[2])
+    assert f[4] == pytest.approx(q_cmd1 - g.k_Q * ev.Q_tilde, abs=1e-9 * s[4])
+    assert ctl.phi_command(theta_true(values)[0], x, ref[0], ref[1], g.k_V) == ev.Phi
+
+
+def _trajectory(t):
+    """A smooth flight and reference with consistent derivatives (h' = V sin gamma, theta' = Q)."""
+    V = 9000 + 5 * t + 0.1 * t * t
+    hd = 30 * math.sin(0.3 * t) + 10
+    h = 94000 - 100 * math.cos(0.3 * t) + 10 * t
+    gamma = math.asin(hd / V)
+    theta = 0.035 + gamma + 0.01 * math.sin(0.7 * t)
+    Q = 0.007 * math.cos(0.7 * t) + _d(lambda s: math.asin((30 * math.sin(0.3 * s) + 10) /
+                                                          (9000 + 5 * s + 0.1 * s * s)), t)
+    x = (V, h, gamma, theta, Q)
+    w = 0.2
+    ref = (9001 + 4 * t + 0.2 * t * t, 4 + 0.4 * t, 0.4,
+           94010 + 20 * math.sin(w * t), 20 * w * math.cos(w * t), -20 * w * w * math.sin(w * t),
+           -20 * w ** 3 * math.cos(w * t),
+           0.035 + 0.002 * math.sin(t), 0.002 * math.cos(t), -0.002 * math.sin(t))
+    return x, ref
+
+
+def _d(f, t, e=1e-4):
+    return (f(t + e) - f(t - e)) / (2 * e)
+
+
+@pytest.mark.parametrize("t", [0.0, 1.3, 4.0])
+def test_command_derivatives_are_the_time_derivatives_of_the_commands(t):
+    g = ctl.DEFAULT_GAINS
+
+    def cmd(s):
+        x, ref = _trajectory(s)
+        return ctl.commands(x, ref, g.k_h, g.k_theta)
+
+    g_cmd1, th_ref, q_cmd1 = cmd(t)[1], cmd(t)[2], cmd(t)[4]
+    assert g_cmd1 == pytest.approx(_d(lambda s: cmd(s)[0], t), rel=1e-6, abs=1e-10)
+    assert q_cmd1 == pytest.approx(_d(lambda s: cmd(s)[3], t), rel=1e-6, abs=1e-9)
+    # Q_ref = theta_ref' (k_theta = 0 makes Q_cmd = Q_ref)
+    x, ref = _trajectory(t)
+    q_ref = ctl.commands(x, ref, g.k_h, 0.0)[3]
+    assert q_ref == pytest.approx(_d(lambda s: cmd(s)[2], t), rel=1e-6)
+    assert abs(g_cmd1) > 1e-6 and abs(q_ref) > 1e-4  # the check is not vacuous
+    assert th_ref == pytest.approx(ref[7] + ref[4] / ref[0])
+
+
+def test_static_saturation_clips_to_table_i_and_feeds_the_applied_inputs_on():
+    loop = ctl.make_inner_loop(saturate=True)
+    t = trim(Vehicle(), 9000.0, 1800.0, 2 * DEG)
+    ref = (10500.0, 75 * 1500.0, 0.0, t.h, 0.0, 0.0, 0.0, 2 * DEG, 0.0, 0.0)
+    ev = loop.evaluate(t.x, ref, ctl.NOMINAL)
+    assert ev.Phi_cmd > 100 and ev.Phi == params.PHI_1
+    free = ctl.make_inner_loop().evaluate(t.x, ref, ctl.NOMINAL)
+    assert free.Phi == free.Phi_cmd and free.delta_e != ev.delta_e_cmd  # Psi2, Psi3 see Phi
+
+
+# --- projection and sets ------------------------------------------------------------
+BOX = ctl.Box((1.0, -2.0), (0.5, 0.1), 0.2)
+offsets = st.floats(-1.0, 1.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(u=st.lists(offsets, min_size=2, max_size=2), w=st.lists(offsets, min_size=2, max_size=2),
+       y=st.lists(st.floats(-10, 10), min_size=2, max_size=2))
+def test_projection_properties(u, w, y):
+    """Inside the inner box it does nothing; it never points out of the box at
+    its boundary; and (theta - theta_hat)^T Gamma^-1 (Proj(y) - y) >= 0 for any
+    true theta in the inner box (diagonal Gamma: component by component)."""
+    inner = [r / math.sqrt(1 + BOX.eps) for r in BOX.half_width]
+    th_hat = [c + a * r for c, a, r in zip(BOX.center, u, BOX.half_width)]
+    th = [c + a * r for c, a, r in zip(BOX.center, w, inner)]
+    p = ctl.project(th_hat, y, BOX)
+    for j in range(2):
+        d = th_hat[j] - BOX.center[j]
+        if abs(d) <= inner[j]:
+            assert p[j] == y[j]
+        if abs(d) >= BOX.half_width[j] * (1 - 1e-12):
+            assert p[j] * d <= 1e-9 * abs(y[j])
+        assert (th[j] - th_hat[j]) * (p[j] - y[j]) >= -1e-12
+
+
+def test_projection_is_lipschitz_across_the_inner_boundary():
+    """Just outside the inner box Proj(y) departs from y at the rate df/dd =
+    2 sqrt(1 + eps) / (eps r): continuous, with that Lipschitz constant."""
+    r, eps = BOX.half_width[0], BOX.eps
+    r_in, lip = r / math.sqrt(1 + eps), 2 * math.sqrt(1 + eps) / (eps * r)
+    for e in (1e-3, 1e-6, 1e-9):
+        a = ctl.project((BOX.center[0] + r_in + e, -2.0), (1.0, 0.0), BOX)[0]
+        assert 0 < 1.0 - a <= lip * e + (1 + eps) * e * e / (eps * r * r) + 1e-12
+
+
+@settings(max_examples=200, deadline=None)
+@given(m=multipliers)
+def test_theta_sets_hold_every_10_percent_vehicle_in_their_inner_box(m):
+    for true, box in zip(theta_true(params.perturbed(m)), ctl.make_inner_loop().boxes):
+        for t, c, r in zip(true, box.center, box.half_width):
+            assert abs(t - c) <= r / math.sqrt(1 + box.eps)
+
+
+unit = st.floats(-1.0, 1.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(f1=st.lists(unit, min_size=P1, max_size=P1), f2=st.lists(unit, min_size=P2, max_size=P2),
+       f3=st.lists(unit, min_size=P3, max_size=P3), V=st.floats(7500, 11000),
+       qbar=st.floats(182.5, 2200), alpha=st.floats(-5 * DEG, 5 * DEG))
+def test_law_is_defined_everywhere_in_theta(f1, f2, f3, V, qbar, alpha):
+    """theta1^T B1 > 0 and det B_a bounded away from 0 for every estimate in Theta."""
+    from hypersonic.design_model import dot, regressors
+    boxes = ctl.make_inner_loop().boxes
+    th = [tuple(c + f * r for c, f, r in zip(b.center, fs, b.half_width))
+          for b, fs in zip(boxes, (f1, f2, f3))]
+    x = (V, altitude(qbar, V), 0.0, alpha, 0.0)
+    r = regressors(x, 0.5)
+    assert dot(th[0], r[1]) > 0
+    det = dot(th[1], r[3]) * dot(th[2], r[7]) - dot(th[1], r[4]) * dot(th[2], r[6])
+    nom = ctl.NOMINAL
+    det0 = dot(nom[1], r[3]) * dot(nom[2], r[7]) - dot(nom[1], r[4]) * dot(nom[2], r[6])
+    assert det0 < 0 and det / det0 >= 0.75 ** 2 - 1e-12
+
+
+# --- closed-loop linearization (docs/controller.md) -------------------------------------
+def closed_loop(V, flexible=True, adapt=True):
+    """(F, z0, scale): z = (plant state, theta_hat); F = dz/dt with the reference at
+    rest on the trim at V, qbar = 1800 psf, alpha = 2 deg, estimates nominal."""
+    vehicle = Vehicle(params.perturbed(), flexible=flexible)
+    t = trim(vehicle, V, 1800.0, 2 * DEG)
+    ref = Reference(V, 1800.0, 2 * DEG, 0.5, 1.0, 0.9)
+    sig = ref.signals(ref.initial_state(V, 2 * DEG), 0.0)
+    loop = ctl.make_inner_loop()
+
+    def split(z):
+        return tuple(z[:11]), (tuple(z[11:11 + P1]), tuple(z[11 + P1:11 + P1 + P2]),
+                               tuple(z[11 + P1 + P2:]))
+
+    def F(z):
+        x, th = split(z)
+        ev = loop.evaluate(x, sig, th)
+        f = vehicle.derivatives(x, (ev.Phi, ev.delta_c, ev.delta_e))
+        r = loop.rates(ev, th) if adapt else ((0.0,) * P1, (0.0,) * P2, (0.0,) * P3)
+        return np.array(list(f) + [v for a in r for v in a])
+
+    def step(z, dt):
+        x, th = split(z)
+        ev = loop.evaluate(x, sig, th)
+        u = (ev.Phi, ev.delta_c, ev.delta_e)
+        x1 = advance(lambda y: vehicle.derivatives(y, u), x, dt, 0.002)
+        th1 = [a + dt * b for A, B in zip(th, loop.rates(ev, th)) for a, b in zip(A, B)]
+        return np.array(list(x1) + th1)
+
+    z0 = np.array(list(t.x) + [v for a in ctl.NOMINAL for v in a])
+    scale = np.array([V, 1e3, 1e-2, 1e-2, 1e-2] + [0.1, 1.0] * 3
+                     + [abs(v) for a in ctl.NOMINAL for v in a])
+    return F, step, z0, scale
+
+
+def jacobian(F, z0, scale, rel=1e-6):
+    J = np.zeros((len(z0), len(z0)))
+    for j in range(len(z0)):
+        d = rel * scale[j]
+        zp, zm = z0.copy(), z0.copy()
+        zp[j] += d
+        zm[j] -= d
+        J[:, j] = (F(zp) - F(zm)) / (2 * d)
+    return J
+
+
+def eigenvalues(V, flexible=True, adapt=True):
+    F, _, z0, scale = closed_loop(V, flexible, adapt)
+    ev = np.linalg.eigvals(jacobian(F, z0, scale))
+    return np.array(sorted(ev, key=lambda e: (abs(e.imag), e.real)))
+
+
+def bending(ev):
+    """(frequency, damping) of the three lightly damped pairs, by frequency."""
+    pairs = [e for e in ev if e.imag > 5.0]
+    return sorted((abs(e), -e.real / abs(e)) for e in pairs)
+
+
+def discrete_eigenvalues(V, dt):
+    _, step, z0, scale = closed_loop(V)
+    return np.linalg.eigvals(jacobian(lambda z: step(z, dt), z0, scale))
+
+
+@pytest.mark.parametrize("V", CLIMB_ENDS)
+def test_rigid_closed_loop_eigenvalues_are_minus_the_gains(V):
+    ev = eigenvalues(V, flexible=False, adapt=False)
+    ev = sorted(e.real for e in ev if abs(e) > 1e-7)
+    assert all(abs(e.imag) < 1e-9 for e in eigenvalues(V, False, False))
+    assert ev == pytest.approx(sorted(-g for g in ctl.DEFAULT_GAINS), rel=1e-5)
+
+
+@pytest.mark.parametrize("V", CLIMB_ENDS)
+def test_flexible_closed_loop_is_stable_and_keeps_the_bending_damping(V):
+    for adapt in (False, True):
+        ev = eigenvalues(V, adapt=adapt)
+        moving = ev[np.abs(ev) > 1e-6]
+        assert np.all(moving.real < 0)
+        modes = bending(ev)
+        assert [w for w, _ in modes] == pytest.approx([21.17, 53.92, 109.1], rel=0.01)
+        assert all(z > 0.019 for _, z in modes)
+    # 35 = 38 - 3 parameter directions that no error excites: marginal, not unstable
+    assert len(ev) - len(moving) == P1 + P2 + P3 - 3
+
+
+@pytest.mark.parametrize("V", CLIMB_ENDS)
+def test_sampled_closed_loop_is_stable_at_the_climb_step(V):
+    from orchestrator.climb import STEP
+    mu = discrete_eigenvalues(V, STEP)
+    moving = mu[np.abs(mu - 1) > 1e-7]
+    assert np.max(np.abs(moving)) < 1.0
+    assert len(mu) - len(moving) == P1 + P2 + P3 - 3
+
+
+# --- the FMU --------------------------------------------------------------------------
+def test_controller_fmu_validates_and_declares_units_and_dependencies(project_fmus):
+    fmu = project_fmus["controller"]
+    assert validate(fmu) == []
+    md = read_model_description(fmu)
+    names = {v.valueReference: v.name for v in md.modelVariables}
+    deps = {o.variable.name: sorted(names[d.valueReference] for d in o.dependencies)
+            for o in md.outputs}
+    assert deps["Phi"] == sorted(("V", "h", "gamma", "theta", "V_ref", "V_ref_dot"))
+    assert deps["theta1_CT_Phi_0"] == [] and deps["theta3_CM_de"] == []
+    assert set(deps["delta_e"]) == set(("V", "h", "gamma", "theta", "Q") + SIGNALS)
+    by_name = {v.name: v for v in md.modelVariables}
+    assert by_name["V"].unit == "ft/s" and by_name["Phi"].unit == "1"
+    assert md.coSimulation.canGetAndSetFMUstate
+
+
+def _operating_point():
+    """Plant state slightly off a moving reference: every term of the law is active."""
+    t = trim(Vehicle(), 9000.0, 1800.0, 2 * DEG)
+    x = dict(V=9000.5, h=t.h - 3.0, gamma=1e-4, theta=2.1 * DEG, Q=1e-3)
+    ref = dict(zip(SIGNALS, (9001.0, 6.0, -0.12, t.h, 20.0, 0.5, 0.01,
+                             2 * DEG, 1e-3, 1e-4)))
+    return {**x, **ref}
+
+
+def test_controller_fmu_outputs_depend_exactly_on_the_declared_inputs(project_fmus):
+    from fmi_run import SingleFmu
+    md = read_model_description(project_fmus["controller"])
+    names = {v.valueReference: v.name for v in md.modelVariables}
+    real_outputs = [o for o in md.outputs if o.variable.type == "Real"]
+    fmu = SingleFmu(project_fmus["controller"])
+    try:
+        point = _operating_point()
+        fmu.set(point)
+        out_names = [o.variable.name for o in real_outputs]
+        base = fmu.get(*out_names)
+        for name, value in point.items():
+            fmu.set({name: value * (1 + 1e-6) + 1e-7})
+            moved = {n for n, a, b in zip(out_names, base, fmu.get(*out_names)) if a != b}
+            fmu.set({name: value})
+            declared = {o.variable.name for o in real_outputs
+                        if name in {names[d.valueReference] for d in o.dependencies}}
+            assert moved == declared, name
+    finally:
+        fmu.close()
+
+
+def test_controller_fmu_state_get_set_restores_the_estimates(project_fmus):
+    from fmi_run import SingleFmu
+    fmu = SingleFmu(project_fmus["controller"])
+    try:
+        fmu.set(_operating_point())
+        watch = ("theta1_CT_Phi_0", "theta2_CL_a", "theta3_CM_0", "delta_e")
+        for _ in range(20):
+            fmu.step(0.02)
+        state = fmu.fmu.getFMUstate()
+        blob = fmu.fmu.serializeFMUstate(state)
+        first = []
+        for _ in range(10):
+            fmu.step(0.02)
+            first.append(fmu.get(*watch))
+        fmu.fmu.setFMUstate(state)
+        again = []
+        for _ in range(10):
+            fmu.step(0.02)
+            again.append(fmu.get(*watch))
+        fmu.fmu.setFMUstate(fmu.fmu.deSerializeFMUstate(blob))
+        fmu.step(0.02)
+        assert again == first and fmu.get(*watch) == first[0]
+        nominal = [ctl.NOMINAL[0][3], ctl.NOMINAL[1][0], ctl.NOMINAL[2][10]]
+        assert all(a != b for a, b in zip(first[-1], nominal))  # the estimates moved
+    finally:
+        fmu.close()
+
+
+def table(V):
+    """The numbers of docs/controller.md at speed V."""
+    lines = [f"V = {V:g} ft/s, qbar = 1800 psf, alpha = 2 deg"]
+    for label, flexible, adapt in (("rigid, estimates frozen", False, False),
+                                   ("flexible, estimates frozen", True, False),
+                                   ("flexible, adaptive", True, True)):
+        ev = eigenvalues(V, flexible, adapt)
+        moving = [e for e in ev if abs(e) > 1e-6 and e.imag >= 0]
+        slow = [f"{e.real:.4f}{e.imag:+.4f}j" for e in moving if abs(e.imag) < 5]
+        lines.append(f"  {label}: {', '.join(slow)}")
+        if flexible:
+            lines.append("    bending: " + ", ".join(f"{w:.2f} rad/s zeta {z:.5f}"
+                                                    for w, z in bending(ev)))
+    for dt in (0.01, 0.02, 0.05, 0.1):
+        mu = discrete_eigenvalues(V, dt)
+        moving = mu[np.abs(mu - 1) > 1e-7]
+        lines.append(f"  sampled at {dt:g} s: spectral radius {np.max(np.abs(moving)):.6f}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    for V in CLIMB_ENDS:
+        print(table(V))
