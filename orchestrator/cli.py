@@ -68,6 +68,9 @@ def command_run(args) -> int:
                          keep_going=args.keep_going)
     except OrchestratorError as e:
         return report_error(e, args.out)
+    except KeyboardInterrupt:
+        print(f"interrupted: the results so far are in {args.out}/", file=sys.stderr)
+        return 130
     report_run(frame, args.out)
     return 0
 

@@ -115,6 +115,7 @@ class Slave:
         unzip = safe_extract(fmu_path, Path(workdir) / "unpacked" / name, name) \
             if Path(fmu_path).is_file() else Path(fmu_path)
         check_pythonfmu_script(unzip, name, Path(fmu_path).name)
+        MESSAGES.pop(name, None)  # messages of an earlier instance of that name
         try:
             self.fmu = FMU2Slave(guid=interface.guid, unzipDirectory=str(unzip),
                                  modelIdentifier=interface.model_identifier, instanceName=name)
