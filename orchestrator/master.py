@@ -111,45 +111,46 @@ class Master:
         self.period = len(self.schedule)
 
     def layout(self) -> None:
-        names = {t: [] for t in TYPES}
-        outputs: dict[str, list[tuple[str, list]]] = {}
-        for name, component in self.plan.components.items():
-            for kind in TYPES:
-                vs = [v for v in component.interface.outputs if v.transport == kind]
-                outputs.setdefault(name, []).append((kind, vs))
-                names[kind] += [f"{name}.{v.name}" for v in vs]
-        self.output_names = {t: list(names[t]) for t in TYPES}
+        """One array per type: all outputs first (recorded), then connected inputs."""
         fed = {c.end: c for c in self.plan.connections}
-        inputs: dict[str, list[tuple[str, list]]] = {}
-        for name, component in self.plan.components.items():
-            for kind in TYPES:
-                vs = [v for v in component.interface.inputs
-                      if v.transport == kind and f"{name}.{v.name}" in fed]
-                inputs.setdefault(name, []).append((kind, vs))
-                names[kind] += [f"{name}.{v.name}" for v in vs]
+        outputs = {name: self.ports(name, "output", fed) for name in self.plan.components}
+        inputs = {name: self.ports(name, "input", fed) for name in self.plan.components}
+        names = {t: [] for t in TYPES}
+        append_names(names, outputs)
+        self.output_names = {t: list(names[t]) for t in TYPES}
+        append_names(names, inputs)
         self.names = names
         self.arrays = {t: np.zeros(len(names[t]), dtype=NP_TYPES[t]) for t in TYPES}
+        self.index = {t: {n: i for i, n in enumerate(names[t])} for t in TYPES}
         # results record the outputs (the first slots of each array); an input's
         # column is its connection's value at the same time
         self.recorded = {t: self.arrays[t][:len(self.output_names[t])] for t in TYPES}
         self.input_columns = {c.end: (c.start, c.factor, c.offset)
                               for c in self.plan.connections}
-        index = {t: {n: i for i, n in enumerate(names[t])} for t in TYPES}
-        self.index = index
         for name, slave in self.slaves.items():
-            slave.outputs = [self.transfer(kind, name, vs) for kind, vs in outputs[name] if vs]
-            slave.inputs = []
-            for kind, vs in inputs[name]:
-                if not vs:
-                    continue
-                t = self.transfer(kind, name, vs)
-                links = [fed[f"{name}.{v.name}"] for v in vs]
-                t.sources = np.array([index[kind][c.start] for c in links], dtype=np.intp)
-                if kind == "Real" and any(c.factor != 1.0 or c.offset != 0.0 for c in links):
-                    t.factor = np.array([c.factor for c in links])
-                    t.offset = np.array([c.offset for c in links])
-                slave.inputs.append(t)
+            slave.outputs = [self.transfer(kind, name, vs) for kind, vs in outputs[name]]
+            slave.inputs = [self.input_transfer(kind, name, vs, fed) for kind, vs in inputs[name]]
             slave.bind(self.arrays)
+
+    def ports(self, name: str, causality: str, fed: dict) -> list[tuple[str, list]]:
+        """(type, variables) of a component's outputs, or of its connected inputs."""
+        interface = self.plan.components[name].interface
+        result = []
+        for kind in TYPES:
+            vs = [v for v in interface.of_causality(causality) if v.transport == kind
+                  and (causality == "output" or f"{name}.{v.name}" in fed)]
+            if vs:
+                result.append((kind, vs))
+        return result
+
+    def input_transfer(self, kind: str, name: str, variables, fed: dict) -> Transfer:
+        t = self.transfer(kind, name, variables)
+        links = [fed[f"{name}.{v.name}"] for v in variables]
+        t.sources = np.array([self.index[kind][c.start] for c in links], dtype=np.intp)
+        if kind == "Real" and any(c.factor != 1.0 or c.offset != 0.0 for c in links):
+            t.factor = np.array([c.factor for c in links])
+            t.offset = np.array([c.offset for c in links])
+        return t
 
     def transfer(self, kind: str, name: str, variables) -> Transfer:
         first = self.index[kind][f"{name}.{variables[0].name}"]
@@ -283,6 +284,12 @@ class Master:
     def close(self) -> None:
         for slave in self.slaves.values():
             slave.close()
+
+
+def append_names(names: dict[str, list[str]], ports: dict[str, list[tuple[str, list]]]) -> None:
+    for name, by_type in ports.items():
+        for kind, variables in by_type:
+            names[kind] += [f"{name}.{v.name}" for v in variables]
 
 
 def make_schedule(sequence: list[Slave], h: float) -> list[list[tuple[Slave, float]]]:
