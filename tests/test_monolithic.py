@@ -1,0 +1,105 @@
+"""The monolithic references of hypersonic.closed_loop against the co-simulation.
+
+(a) must reproduce the co-simulation to rounding (same core objects, same
+schedule, same holds); (b) must be the continuous limit of the same equations.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hypersonic import closed_loop
+from hypersonic.closed_loop import COLUMNS, ContinuousLoop, SampledLoop, component_parameters
+from orchestrator.climb import parameters, run_unguided
+
+DEG = math.pi / 180.0
+# A climb that does not choke: kappa = 0.005 1/s asks V_ref_dot = 7.5 ft/s^2 at the
+# start, within the Phi margin (the seed's kappa = 75 chokes at the first step).
+SLOW = 0.005
+
+
+def values(kappa=SLOW, saturate=True, multipliers=None):
+    return parameters(kappa, 9000.0, 10500.0, 1800.0, 2.0 * DEG, saturate, multipliers)
+
+
+def compare(mono, cosim):
+    assert len(mono) == len(cosim)
+    worst = {}
+    for column in ("time",) + COLUMNS:
+        a = mono[column].to_numpy(float)
+        b = cosim[column].to_numpy(float)
+        scale = max(1.0, float(np.max(np.abs(b))))
+        worst[column] = float(np.max(np.abs(a - b))) / scale
+    return worst
+
+
+@pytest.mark.parametrize("case", ["nominal", "perturbed"])
+def test_sampled_loop_reproduces_the_cosimulation(case, project_fmus, tmp_path):
+    multipliers = {"thrust": 0.93, "drag": 1.08, "mass": 1.05} if case == "perturbed" else None
+    cosim, _ = run_unguided(tmp_path, kappa=SLOW, stop=3.0, step=0.02, fmus=project_fmus,
+                            multipliers=multipliers)
+    mono = SampledLoop(values(multipliers=multipliers)).run(3.0, 0.02)
+    worst = compare(mono, cosim)
+    # the same floating-point operations in the same order: equal to rounding
+    assert max(worst.values()) < 1e-12, worst
+    # and the run did something (the reference moved, the estimates adapted)
+    assert mono["guidance.V_ref"].iloc[-1] > 9000.0 + 10.0
+
+
+def test_sampled_loop_stops_at_the_first_choke_as_the_climb_does(project_fmus, tmp_path):
+    """The seed's kappa = 75: the fuel saturates and the engine chokes at once."""
+    cosim, summary = run_unguided(tmp_path, kappa=75.0, stop=2.0, step=0.02, fmus=project_fmus)
+    mono = SampledLoop(values(kappa=75.0)).run(2.0, 0.02, stop_when_choked=True)
+    assert summary["choke"] is not None
+    assert mono.attrs["events"][0]["time"] == pytest.approx(summary["choke"]["time"], abs=1e-12)
+    assert max(compare(mono, cosim).values()) < 1e-12
+    assert bool(mono["plant.choked"].iloc[-1])
+    assert mono["plant.Phi"].iloc[-1] == pytest.approx(1.5)  # Table I saturation
+
+
+def test_parameters_default_to_the_fmus_declared_starts():
+    p = component_parameters({"plant.k_thrust": "0.9", "controller.saturate": "false"})
+    assert p["plant"]["k_thrust"] == 0.9
+    assert p["controller"]["saturate"] is False
+    assert p["plant"]["substep"] == pytest.approx(0.002)
+    assert p["guidance"]["kappa_star"] == pytest.approx(75.0)
+    with pytest.raises(KeyError, match="plant.no_such"):
+        component_parameters({"plant.no_such": 1.0})
+
+
+def test_continuous_loop_starts_at_rest_on_the_trim():
+    """At t = 0 the vehicle is trimmed and every tracking error is zero: with a
+    fixed reference (kappa = 0) V, h, the reference and the estimates are at
+    rest. (The surfaces are not exactly the trim's: law (3) leaves out the static
+    bending, so Q and the modes start to move.)"""
+    loop = ContinuousLoop(values(kappa=0.0))
+    rates = loop.rhs(0.0, loop.initial_state())
+    n_x = loop.n_x
+    assert abs(rates[0]) < 1e-9 and abs(rates[1]) < 1e-9       # V_dot, h_dot
+    assert max(abs(r) for r in rates[n_x:]) < 1e-12            # reference, estimates
+    assert abs(rates[4]) > 1e-4                                # Q_dot: bending left out
+
+
+def test_continuous_loop_is_the_limit_of_the_sampled_loop():
+    """Halving the step halves the gap between (a) and (b): first order, from the
+    zero-order holds and the Euler update of the estimates."""
+    T = 4.0
+    t_eval = np.arange(0.0, T + 1e-9, 0.1)
+    ref = ContinuousLoop(values()).run(T, t_eval, rtol=1e-10)
+    tight = ContinuousLoop(values()).run(T, t_eval, rtol=1e-8)
+    assert np.max(np.abs(ref["plant.V"] - tight["plant.V"])) < 1e-7
+    gaps = []
+    for step in (0.02, 0.01, 0.005):
+        a = SampledLoop(values()).run(T, step)
+        a = a.iloc[::round(0.1 / step)].reset_index(drop=True)
+        gaps.append(float(np.max(np.abs(a["plant.V"] - ref["plant.V"]))))
+    orders = [math.log2(gaps[i] / gaps[i + 1]) for i in range(2)]
+    assert all(0.85 < p < 1.15 for p in orders), (gaps, orders)
+    assert gaps[-1] < 1e-4  # ft/s
+
+
+def test_unknown_guidance_mode_is_refused():
+    with pytest.raises(NotImplementedError, match="fixed-kappa"):
+        closed_loop.Parts({**values(), "guidance.fixed_kappa": False})
