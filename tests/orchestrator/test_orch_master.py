@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import orchestrator
-from orch_helpers import (CHAIN_LINK, boost_at, chain_components, edit_ssd, chain_connections, gauss_seidel_loop,
-                          jacobi_loop, loop_components, make_ssp)
+from orch_helpers import (CHAIN_LINK, boost_at, chain_components, chain_connections, edit_ssd,
+                          gauss_seidel_loop, jacobi_loop, make_ssp)
 from orchestrator.errors import CausalityError, WiringError
 from orchestrator.master import Master
 from orchestrator.ssp import Connection, read_ssp
