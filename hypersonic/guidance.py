@@ -1,0 +1,380 @@
+"""Adaptive guidance for the velocity loop: the seed's Section IV, eqs. (6)-(11).
+
+The prefilter (6) with a variable bandwidth kappa,
+
+    V_ref_dot = kappa (V_inf - V_ref),        V_ref(0) = V0_star,
+
+is tuned on line so that the controller's fuel command Phi (eq. 3, first line)
+stays inside the state-dependent constraint Phi_0 < Phi < Phi_ch(alpha, qbar, V).
+With the logarithmic barrier and the cost of the seed,
+
+    b = b_0 - ln(Phi - Phi_0) - ln(Phi_ch - Phi),
+    J = (kappa - kappa_star)^2 / 2 + rho b + rho^3 / 3,
+
+the barrier's rate along the closed loop of the design model (2) splits as (8)
+
+    b_dot = l_0 + l_1^T theta_1 + l_2^T theta_2 + l_kappa kappa_dot,
+
+and the update laws (10) and the tuning inputs (11) are, with certainty
+equivalence (theta_hat in place of the unknown theta, reading-the-paper.md 2):
+
+    kappa_dot = -eps_1 [kappa - kappa_star + rho l_kappa]
+    rho_dot   = -rho [eps_2 rho + l_0 + l_1^T theta1_hat + l_2^T theta2_hat] / (rho^2 + b)
+    v_1 = Gamma_1 l_1 rho,   v_2 = Gamma_2 l_2 rho.
+
+The rho law is derived, not transcribed: the seed prints "- l_0" without the
+factor rho in (9)-(10), but its own (7) gives J_dot = ... + rho b_dot, and only
+with rho multiplying l_0 is rho = 0 an equilibrium of (10), as the proof of
+Proposition 4.1 states. The derivation of every l is in docs/guidance.md; each
+partial derivative is checked against finite differences in tests/test_guidance.py.
+
+The l's are functions of the measured state x = (V, h, gamma, theta, Q), the
+estimates, the surface deflections delta (they drive gamma_dot), and the guidance
+states (V_ref, kappa, rho); l_0 also depends on v_1 through theta1_hat_dot. The
+dependence is not circular: l_1 does not involve v_1, so l_1 is computed first,
+then v_1 = Gamma_1 l_1 rho, then theta1_hat_dot from the update law (4) with that
+v_1 (the controller's own function, projection included), then l_0.
+
+Integration (GuidanceState.advance): the kappa law is very stiff. Phi is affine
+in kappa (through V_ref_dot), so d(rho l_kappa)/d kappa = rho c^2 b_PhiPhi with
+c = (V_ref - V_inf) / (theta1_hat^T B1): about 2e6 at the start of the seed's
+climb, a time constant of microseconds with eps_1 = 0.1. kappa is therefore
+advanced by backward Euler, solved exactly (safeguarded Newton) on the affine
+Phi(kappa): the function is monotone and diverges at both ends of the barrier's
+domain, so the new kappa always puts Phi strictly inside (Phi_0, Phi_ch) at the
+held state. V_ref then moves by the exact solution of (6) for that kappa, and
+rho by an exponential (positivity-preserving) Euler step of its law.
+
+Plain floats and tuples: this runs on every communication step.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from .atmosphere import altitude, dqbar_dh, dqbar_dV, qbar as dynamic_pressure
+from .design_model import P1, regressors
+from .params import DEG, PHI_0, PHI_1
+from .spline import phi_ch, phi_ch_with_gradient
+
+# b_0 (chosen): the seed asks only for b_0 > 0 with b >= b0_bar > 0 on the domain.
+# -ln(Phi - Phi_0) - ln(Phi_ch - Phi) >= 2 ln(2 / (Phi_ch - Phi_0)), and the spline's
+# Phi_ch stays below Phi_1 = 1.5 over Table I (max 1.494), so b >= b_0 + 0.643 for
+# any b_0 >= 0. b_0 enters only b itself, i.e. J and the denominator rho^2 + b of
+# the rho law (b_dot does not depend on it); a small b_0 keeps the final decay of
+# rho, rho_dot = -eps_2 rho^2 / (rho^2 + b), as fast as the seed's form allows.
+B0 = 0.1
+
+
+def b0_bar(b0: float = B0, phi_max: float = PHI_1, phi_0: float = PHI_0) -> float:
+    """Lower bound of b over Phi_0 < Phi < Phi_ch <= phi_max."""
+    return b0 + 2.0 * math.log(2.0 / (phi_max - phi_0))
+
+
+@dataclass(frozen=True)
+class GuidanceParams:
+    """Parameters of the adaptive guidance. Defaults: the seed's Section V."""
+
+    eps1: float = 0.1            # seed Sec. V
+    eps2: float = 0.05           # seed Sec. V
+    kappa0: float = 0.0          # seed Sec. V
+    rho0: float = 1.0            # seed Sec. V
+    kappa_star: float = 75.0     # seed Sec. V [1/s]
+    V0_star: float = 9000.0      # seed Sec. V [ft/s]
+    Vinf_star: float = 10500.0   # seed Sec. V [ft/s]
+    qbar_star: float = 1800.0    # seed Sec. V [psf]
+    alpha_star: float = 2.0 * DEG  # seed Sec. V [rad]
+    b0: float = B0               # chosen, see B0
+    phi_0: float = PHI_0         # seed Table I
+
+    def __post_init__(self):
+        for name in ("eps1", "eps2", "rho0", "kappa_star", "V0_star", "Vinf_star",
+                     "qbar_star", "b0"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"guidance parameter {name} = {getattr(self, name)} must be > 0")
+        if not self.kappa0 >= 0.0:
+            raise ValueError(f"guidance parameter kappa0 = {self.kappa0} must be >= 0")
+
+
+# --- barrier and cost ---------------------------------------------------------------
+def barrier(phi: float, phi_ch_: float, b0: float = B0, phi_0: float = PHI_0) -> float:
+    """b(Phi, Phi_ch) = b_0 - ln(Phi - Phi_0) - ln(Phi_ch - Phi); inf outside the domain."""
+    lo, hi = phi - phi_0, phi_ch_ - phi
+    if lo <= 0.0 or hi <= 0.0:
+        return math.inf
+    return b0 - math.log(lo) - math.log(hi)
+
+
+def barrier_gradient(phi: float, phi_ch_: float, phi_0: float = PHI_0) -> tuple[float, float, float]:
+    """(db/dPhi, db/dPhi_ch, d2b/dPhi2) inside the domain."""
+    r_lo, r_hi = 1.0 / (phi - phi_0), 1.0 / (phi_ch_ - phi)
+    return r_hi - r_lo, -r_hi, r_lo * r_lo + r_hi * r_hi
+
+
+def cost(kappa: float, rho: float, b: float, kappa_star: float) -> float:
+    """J(kappa, rho, Phi, Phi_ch) = (kappa - kappa*)^2 / 2 + rho b + rho^3 / 3."""
+    dk = kappa - kappa_star
+    return 0.5 * dk * dk + rho * b + rho * rho * rho / 3.0
+
+
+# --- partial derivatives of the controller's Phi (eq. 3) ------------------------------
+def phi_partials(theta1_hat, alpha: float, gamma: float, qbar: float, phi: float, k_V: float):
+    """Partials of Phi = [-k_V (V - V_ref) - th^T Psi1 + V_ref_dot] / (th^T B1) at value phi.
+
+    Independent variables (alpha, gamma, qbar, V, V_ref, V_ref_dot): Psi1 and B1
+    depend on alpha, qbar and (gravity) gamma only. Returns
+    (dPhi/dalpha, dPhi/dgamma, dPhi/dqbar, dPhi/dV, dPhi/dV_ref, dPhi/dV_ref_dot, den)
+    with den = th^T B1; dPhi/dtheta1_hat = -(Psi1 + B1 Phi) / den (a vector).
+    The theta1 layout is design_model.THETA1 (S/m times CT_Phi_a3..0, CT_a3..0,
+    CD_a2, CD_a, CD_0; then g).
+    """
+    t = theta1_hat
+    a = alpha
+    ca, sa = math.cos(a), math.sin(a)
+    ctp = ((t[0] * a + t[1]) * a + t[2]) * a + t[3]
+    ctp_a = (3.0 * t[0] * a + 2.0 * t[1]) * a + t[2]
+    ct = ((t[4] * a + t[5]) * a + t[6]) * a + t[7]
+    ct_a = (3.0 * t[4] * a + 2.0 * t[5]) * a + t[6]
+    cd = (t[8] * a + t[9]) * a + t[10]
+    cd_a = 2.0 * t[8] * a + t[9]
+    den = qbar * ca * ctp                                  # th^T B1
+    num_a = qbar * (ca * ct_a - sa * ct - cd_a)            # d(th^T Psi1)/dalpha
+    num_q = ca * ct - cd                                   # d(th^T Psi1)/dqbar
+    num_g = -t[11] * math.cos(gamma)                       # d(th^T Psi1)/dgamma
+    den_a = qbar * (ca * ctp_a - sa * ctp)
+    den_q = ca * ctp
+    inv = 1.0 / den
+    return ((-num_a - phi * den_a) * inv, -num_g * inv, (-num_q - phi * den_q) * inv,
+            -k_V * inv, k_V * inv, inv, den)
+
+
+# --- the split (8) of b_dot -----------------------------------------------------------
+@dataclass
+class Sensitivity:
+    """The pieces of b_dot = l_0 + l_1^T theta_1 + l_2^T theta_2 + l_kappa kappa_dot.
+
+    l0_base + g_theta1^T theta1_hat_dot = l_0 (see l0()).
+    """
+
+    phi: float
+    phi_ch: float
+    b: float
+    b_phi: float
+    b_ch: float
+    b_phiphi: float
+    l0_base: float
+    g_theta1: tuple
+    l1: tuple
+    l2: tuple
+    l_kappa: float
+    dphi_dkappa: float      # d Phi / d kappa at the held state (Phi is affine in kappa)
+    w1: tuple               # Psi1 + B1 Phi: V_dot = theta1^T w1
+    w2: tuple               # Psi2 + B2 delta: gamma_dot = theta2^T w2
+
+    @property
+    def inside(self) -> bool:
+        return math.isfinite(self.b)
+
+    def l0(self, theta1_hat_dot) -> float:
+        g = self.g_theta1
+        return self.l0_base + sum(g[i] * theta1_hat_dot[i] for i in range(len(g)))
+
+
+def sensitivities(x, theta1_hat, delta, phi: float, V_ref: float, V_ref_dot: float,
+                  kappa: float, Vinf: float, k_V: float, b0: float = B0,
+                  phi_0: float = PHI_0) -> Sensitivity:
+    """l_1, l_2, l_kappa and l_0 without its theta1_hat_dot term, at Phi = phi.
+
+    x = (V, h, gamma, theta, Q, ...); delta = (delta_c, delta_e); phi is the value
+    of the controller's law (3) at (theta1_hat, x, V_ref, V_ref_dot). Derivation
+    (docs/guidance.md), with Phi = Phi(alpha, gamma, qbar, V, V_ref, V_ref_dot,
+    theta1_hat), Phi_ch = Phi_ch(alpha, qbar, V), subscripts for partials:
+      alpha_dot = Q - gamma_dot,  gamma_dot = theta2^T w2,  V_dot = theta1^T w1,
+      qbar_dot = qbar_h V sin(gamma) + qbar_V V_dot,
+      d/dt V_ref_dot = -kappa_dot (V_ref - Vinf) - kappa V_ref_dot, so
+      l_1 = [(b_Phi Phi_q + b_ch Ch_q) qbar_V + b_Phi Phi_V + b_ch Ch_V] w1
+      l_2 = [b_Phi Phi_gamma - (b_Phi Phi_alpha + b_ch Ch_alpha)] w2
+      l_kappa = -b_Phi Phi_Vrefdot (V_ref - Vinf)
+      l_0 = (b_Phi Phi_alpha + b_ch Ch_alpha) Q + (b_Phi Phi_q + b_ch Ch_q) qbar_h V sin(gamma)
+            + b_Phi (Phi_Vref - kappa Phi_Vrefdot) V_ref_dot + b_Phi Phi_theta1^T theta1_hat_dot.
+    """
+    V, h, gamma, theta, Q = x[0], x[1], x[2], x[3], x[4]
+    alpha = theta - gamma
+    q = dynamic_pressure(h, V)
+    psi1, b1, psi2, b2c, b2e, _, _, _ = regressors(x, phi)
+    dc, de = delta[0], delta[1]
+    w1 = tuple([p + phi * b for p, b in zip(psi1, b1)])
+    w2 = tuple([p + dc * c + de * e for p, c, e in zip(psi2, b2c, b2e)])
+    ch, ch_a, ch_q, ch_V = phi_ch_with_gradient(alpha, q, V)
+    p_a, p_g, p_q, p_V, p_Vr, p_Vrd, den = phi_partials(theta1_hat, alpha, gamma, q, phi, k_V)
+    dphi_dkappa = p_Vrd * (Vinf - V_ref)
+    b = barrier(phi, ch, b0, phi_0)
+    nan = math.nan
+    if not math.isfinite(b):
+        z1, z2 = (nan,) * len(w1), (nan,) * len(w2)
+        return Sensitivity(phi, ch, b, nan, nan, nan, nan, z1, z1, z2, nan, dphi_dkappa, w1, w2)
+    b_p, b_c, b_pp = barrier_gradient(phi, ch, phi_0)
+    s_alpha = b_p * p_a + b_c * ch_a
+    s_q = b_p * p_q + b_c * ch_q
+    c1 = s_q * dqbar_dV(h, V) + b_p * p_V + b_c * ch_V
+    c2 = b_p * p_g - s_alpha
+    l1 = tuple([c1 * w for w in w1])
+    l2 = tuple([c2 * w for w in w2])
+    l_kappa = -b_p * p_Vrd * (V_ref - Vinf)
+    l0_base = (s_alpha * Q + s_q * dqbar_dh(h, V) * V * math.sin(gamma)
+               + b_p * (p_Vr - kappa * p_Vrd) * V_ref_dot)
+    g = -b_p / den
+    g_theta1 = tuple([g * w for w in w1])
+    return Sensitivity(phi, ch, b, b_p, b_c, b_pp, l0_base, g_theta1, l1, l2, l_kappa,
+                       dphi_dkappa, w1, w2)
+
+
+# --- update laws (10) and tuning inputs (11) ------------------------------------------
+def kappa_rate(kappa: float, rho: float, l_kappa: float, eps1: float, kappa_star: float) -> float:
+    """kappa_dot = -eps_1 [kappa - kappa_star + rho l_kappa]  (eq. 10, first line)."""
+    return -eps1 * (kappa - kappa_star + rho * l_kappa)
+
+
+def rho_rate(rho: float, b: float, l0: float, l1, l2, theta1_hat, theta2_hat, eps2: float) -> float:
+    """rho_dot = -rho [eps_2 rho + l_0 + l_1^T th1_hat + l_2^T th2_hat] / (rho^2 + b).
+
+    Eq. (10), second line, with certainty equivalence and the factor rho on l_0
+    that (7) implies (module docstring)."""
+    beta = l0 + sum(a * t for a, t in zip(l1, theta1_hat)) + sum(a * t for a, t in zip(l2, theta2_hat))
+    return -rho * (eps2 * rho + beta) / (rho * rho + b)
+
+
+def tuning_inputs(l1, l2, rho: float, gamma1, gamma2) -> tuple[tuple, tuple]:
+    """(v_1, v_2) = (Gamma_1 l_1 rho, Gamma_2 l_2 rho) (eq. 11); Gamma_i diagonal (tuples)."""
+    return (tuple([g * l * rho for g, l in zip(gamma1, l1)]),
+            tuple([g * l * rho for g, l in zip(gamma2, l2)]))
+
+
+def kappa_backward_euler(kappa_n: float, h: float, rho: float, s: Sensitivity, eps1: float,
+                         kappa_star: float, phi_0: float = PHI_0, tol: float = 1e-13,
+                         max_iter: int = 100) -> float:
+    """kappa_{n+1} solving k = kappa_n + h kappa_dot(k), Phi affine in k at the held state.
+
+    Phi(k) = s.phi + s.dphi_dkappa (k - kappa_n); l_kappa(k) = -b_Phi(Phi(k)) c with
+    c = Phi_Vrefdot (V_ref - Vinf) = -s.dphi_dkappa. F(k) = k - kappa_n - h kappa_dot(k)
+    increases strictly and, for rho > 0 and c != 0, tends to -/+ infinity at the ends
+    of the interval where Phi_0 < Phi(k) < Phi_ch: the root is unique and inside.
+    Safeguarded Newton (bisection whenever a Newton step leaves the bracket).
+    """
+    d = s.dphi_dkappa
+    he = h * eps1
+    if rho <= 0.0 or abs(d) < 1e-300:
+        return (kappa_n + he * kappa_star) / (1.0 + he)
+    ch, phi_n = s.phi_ch, s.phi
+    # bracket in k where Phi(k) is inside
+    k_a = kappa_n + (phi_0 - phi_n) / d
+    k_b = kappa_n + (ch - phi_n) / d
+    lo, hi = (k_a, k_b) if k_a < k_b else (k_b, k_a)
+    if not hi > lo:
+        raise ValueError(f"barrier domain empty: Phi_0 = {phi_0}, Phi_ch = {ch}")
+
+    def F(k):
+        phi = phi_n + d * (k - kappa_n)
+        r_lo, r_hi = 1.0 / (phi - phi_0), 1.0 / (ch - phi)
+        b_p = r_hi - r_lo
+        f = k - kappa_n + he * (k - kappa_star + rho * b_p * d)
+        df = 1.0 + he * (1.0 + rho * d * d * (r_lo * r_lo + r_hi * r_hi))
+        return f, df
+
+    k = min(max(kappa_n, lo), hi)
+    if not lo < k < hi:
+        k = 0.5 * (lo + hi)
+    for _ in range(max_iter):
+        f, df = F(k)
+        if f > 0.0:
+            hi = k
+        else:
+            lo = k
+        k_new = k - f / df
+        if not lo < k_new < hi:
+            k_new = 0.5 * (lo + hi)
+        if abs(k_new - k) <= tol * max(1.0, abs(k)) or hi - lo <= tol * max(1.0, abs(k)):
+            return k_new
+        k = k_new
+    return k
+
+
+# --- set-point feasibility (Section IV, and reading-the-paper.md point 6) --------------
+class InfeasibleSetpoint(ValueError):
+    """An initial or final set-point whose steady-state Phi is not inside (Phi_0, Phi_ch)."""
+
+
+def steady_state_phi(theta1, alpha: float, qbar: float, V: float = 1.0) -> float:
+    """Phi_ss = -theta1^T Psi1 / theta1^T B1 at level trim (gamma = 0)."""
+    x = (V, altitude(qbar, V), 0.0, alpha, 0.0)
+    psi1, b1 = regressors(x, 0.0)[:2]
+    return -sum(t * p for t, p in zip(theta1, psi1)) / sum(t * p for t, p in zip(theta1, b1))
+
+
+def steady_state_phi_range(theta1_lo, theta1_hi, alpha: float, qbar: float) -> tuple[float, float]:
+    """Exact (min, max) of Phi_ss over the box theta1_lo <= theta1 <= theta1_hi.
+
+    At gamma = 0, Psi1 and B1 have disjoint supports (B1: the CT_Phi entries,
+    Psi1: the CT and CD entries, the gravity entry vanishes), so Phi_ss = n / d with
+    n = -theta^T Psi1 and d = theta^T B1 varying independently over intervals; the
+    extremes of n / d over that rectangle (d > 0 required) are at its corners.
+    """
+    x = (1.0, altitude(qbar, 1.0), 0.0, alpha, 0.0)
+    psi1, b1 = regressors(x, 0.0)[:2]
+    n_lo = n_hi = d_lo = d_hi = 0.0
+    for lo, hi, p, bb in zip(theta1_lo, theta1_hi, psi1, b1):
+        if p != 0.0 and bb != 0.0:
+            raise ValueError("Psi1 and B1 overlap: the separable range does not apply")
+        n_lo += min(-p * lo, -p * hi)
+        n_hi += max(-p * lo, -p * hi)
+        d_lo += min(bb * lo, bb * hi)
+        d_hi += max(bb * lo, bb * hi)
+    if not d_lo > 0.0:
+        raise InfeasibleSetpoint(f"theta1^T B1 (thrust per unit Phi) reaches {d_lo:.4g} <= 0 "
+                                 f"over the parameter box at alpha = {alpha / DEG:.3f} deg")
+    corners = (n_lo / d_lo, n_lo / d_hi, n_hi / d_lo, n_hi / d_hi)
+    return min(corners), max(corners)
+
+
+@dataclass(frozen=True)
+class SetpointCheck:
+    name: str
+    V: float
+    qbar: float
+    alpha: float
+    phi_ss_nominal: float
+    phi_ss_min: float
+    phi_ss_max: float
+    phi_ch: float
+    phi_0: float
+
+    @property
+    def feasible(self) -> bool:
+        return self.phi_0 < self.phi_ss_min and self.phi_ss_max < self.phi_ch
+
+    def line(self) -> str:
+        return (f"{self.name} set-point V = {self.V:.1f} ft/s, qbar = {self.qbar:.1f} psf, "
+                f"alpha = {self.alpha / DEG:.3f} deg: steady-state Phi in "
+                f"[{self.phi_ss_min:.4f}, {self.phi_ss_max:.4f}] (nominal {self.phi_ss_nominal:.4f}), "
+                f"needs Phi_0 = {self.phi_0:.4f} < Phi_ss < Phi_ch = {self.phi_ch:.4f}")
+
+
+def check_setpoints(p: GuidanceParams, theta1_nominal, theta1_box=None,
+                    raise_error: bool = True) -> list[SetpointCheck]:
+    """Check the initial (V0_star) and final (Vinf_star) set-points at qbar_star, alpha_star.
+
+    theta1_box = (lo, hi), the parameter set Theta_1 (the seed's definition of the
+    feasible set: for all theta1_hat in Theta_1); None checks theta1_nominal only.
+    Raises InfeasibleSetpoint with a one-line message per failing set-point.
+    """
+    out = []
+    for name, V in (("initial", p.V0_star), ("final", p.Vinf_star)):
+        nom = steady_state_phi(theta1_nominal, p.alpha_star, p.qbar_star, V)
+        lo, hi = (nom, nom) if theta1_box is None else steady_state_phi_range(
+            theta1_box[0], theta1_box[1], p.alpha_star, p.qbar_star)
+        out.append(SetpointCheck(name, V, p.qbar_star, p.alpha_star, nom, min(lo, nom),
+                                 max(hi, nom), phi_ch(p.alpha_star, p.qbar_star, V), p.phi_0))
+    bad = [c for c in out if not c.feasible]
+    if bad and raise_error:
+        raise InfeasibleSetpoint("infeasible: " + "; ".join(c.line() for c in bad))
+    return out

@@ -1,0 +1,386 @@
+"""The adaptive guidance core (hypersonic.guidance): every partial derivative
+against finite differences, the split (8) of b_dot against the actual rate of b
+along the design-model closed loop, the update laws (10) against the cost's
+actual rate, the stiff kappa step, and set-point feasibility."""
+import math
+import random
+
+import pytest
+from hypothesis import assume, given, settings, strategies as st
+
+from hypersonic import params
+from hypersonic.atmosphere import altitude, dqbar_dh, dqbar_dV, qbar as qbar_of
+from hypersonic.design_model import P1, P2, dot, regressors, rigid_rates, theta_true
+from hypersonic.guidance import (B0, GuidanceParams, InfeasibleSetpoint, Sensitivity, barrier,
+                                 barrier_gradient, b0_bar, check_setpoints, cost,
+                                 kappa_backward_euler, kappa_rate, phi_partials, rho_rate,
+                                 sensitivities, steady_state_phi, steady_state_phi_range,
+                                 tuning_inputs)
+from hypersonic.params import DEG, PHI_0
+from hypersonic.spline import phi_ch, phi_ch_with_gradient
+
+try:  # the controller's law (3) and update law (4), once committed
+    from hypersonic.controller import phi_command
+except ImportError:  # pragma: no cover - until hypersonic/controller.py exists
+    def phi_command(theta1_hat, x, V_ref, V_ref_dot, k_V):
+        psi1, b1 = regressors(x, 0.0)[:2]
+        return (-k_V * (x[0] - V_ref) - dot(theta1_hat, psi1) + V_ref_dot) / dot(theta1_hat, b1)
+
+K_V = 1.0      # test value of the controller's velocity gain [1/s]
+GROUPS = [g for g in params.GROUPS if g not in ("surface_drag", "flex")]
+
+
+def state(V, qbar, gamma, alpha, Q):
+    return (V, altitude(qbar, V), gamma, gamma + alpha, Q)
+
+
+def theta_of(multipliers):
+    return theta_true(params.perturbed(multipliers))
+
+
+multipliers = st.fixed_dictionaries({g: st.floats(0.9, 1.1) for g in GROUPS})
+flight = dict(V=st.floats(7600, 10900), qbar=st.floats(300, 2100), gamma=st.floats(-3 * DEG, 3 * DEG),
+              alpha=st.floats(-4 * DEG, 4.5 * DEG), Q=st.floats(-5 * DEG, 5 * DEG))
+
+
+def central(f, x0, h):
+    return (f(x0 + h) - f(x0 - h)) / (2 * h)
+
+
+# --- partials of Phi, Phi_ch, qbar, b ----------------------------------------------------
+@settings(max_examples=200, deadline=None)
+@given(**flight, m=multipliers, V_ref=st.floats(8000, 11000), V_ref_dot=st.floats(-20, 20))
+def test_phi_partials_match_finite_differences(V, qbar, gamma, alpha, Q, m, V_ref, V_ref_dot):
+    th1 = theta_of(m)[0]
+
+    def phi(alpha=alpha, gamma=gamma, qbar=qbar, V=V, V_ref=V_ref, V_ref_dot=V_ref_dot):
+        # independent variables (alpha, gamma, qbar, V): the altitude follows from qbar, V
+        return phi_command(th1, state(V, qbar, gamma, alpha, Q), V_ref, V_ref_dot, K_V)
+
+    p0 = phi()
+    got = phi_partials(th1, alpha, gamma, qbar, p0, K_V)
+    want = (central(lambda a: phi(alpha=a), alpha, 1e-6),
+            central(lambda g: phi(gamma=g), gamma, 1e-6),
+            central(lambda q: phi(qbar=q), qbar, 1e-3 * qbar),
+            central(lambda v: phi(V=v), V, 1e-2),
+            central(lambda v: phi(V_ref=v), V_ref, 1e-2),
+            central(lambda v: phi(V_ref_dot=v), V_ref_dot, 1e-3))
+    scale = abs(p0) + 1.0
+    for name, g, w in zip(("alpha", "gamma", "qbar", "V", "V_ref", "V_ref_dot"), got, want):
+        assert g == pytest.approx(w, rel=1e-5, abs=1e-7 * scale / {"qbar": qbar}.get(name, 1.0)), name
+    # den = theta1^T B1, and dPhi/dtheta1_hat = -(Psi1 + B1 Phi) / den, entry by entry
+    x = state(V, qbar, gamma, alpha, Q)
+    psi1, b1 = regressors(x, p0)[:2]
+    assert got[6] == pytest.approx(dot(th1, b1), rel=1e-12)
+    for i in range(P1):
+        def phi_i(t, i=i):
+            th = list(th1)
+            th[i] = t
+            return phi_command(tuple(th), x, V_ref, V_ref_dot, K_V)
+        step = 1e-6 * max(abs(th1[i]), 1e-3)
+        assert -(psi1[i] + b1[i] * p0) / got[6] == pytest.approx(
+            central(phi_i, th1[i], step), rel=1e-5, abs=1e-9 * scale / step), i
+
+
+@settings(max_examples=200, deadline=None)
+@given(**flight)
+def test_phi_ch_gradient_matches_finite_differences(V, qbar, gamma, alpha, Q):
+    value, d_a, d_q, d_V = phi_ch_with_gradient(alpha, qbar, V)
+    assert value == phi_ch(alpha, qbar, V)
+    assert d_a == pytest.approx(central(lambda a: phi_ch(a, qbar, V), alpha, 1e-6), rel=1e-5, abs=1e-6)
+    assert d_q == pytest.approx(central(lambda q: phi_ch(alpha, q, V), qbar, 1e-5 * qbar), rel=1e-5, abs=1e-10)
+    assert d_V == pytest.approx(central(lambda v: phi_ch(alpha, qbar, v), V, 1e-2), rel=1e-5, abs=1e-9)
+
+
+@given(V=st.floats(7500, 11000), h=st.floats(85000, 135000))
+def test_qbar_partials(V, h):
+    assert dqbar_dh(h, V) == pytest.approx(central(lambda z: qbar_of(z, V), h, 1.0), rel=1e-7)
+    assert dqbar_dV(h, V) == pytest.approx(central(lambda z: qbar_of(h, z), V, 0.1), rel=1e-7)
+
+
+@given(phi=st.floats(0.051, 1.4), gap=st.floats(1e-3, 1.0))
+def test_barrier_gradient_and_domain(phi, gap):
+    ch = phi + gap
+    b_p, b_c, b_pp = barrier_gradient(phi, ch)
+    hp = 1e-5 * min(phi - PHI_0, gap)
+    size = 1.0 / (phi - PHI_0) + 1.0 / gap
+    assert b_p == pytest.approx(central(lambda p: barrier(p, ch), phi, hp), rel=1e-6, abs=1e-7 * size)
+    assert b_c == pytest.approx(central(lambda c: barrier(phi, c), ch, hp), rel=1e-6)
+    assert b_pp == pytest.approx(central(lambda p: barrier_gradient(p, ch)[0], phi, hp), rel=1e-6)
+    assert barrier(phi, ch) >= b0_bar() if ch <= params.PHI_1 else True
+    assert barrier(ch + 1e-9, ch) == math.inf and barrier(PHI_0, ch) == math.inf
+
+
+def test_b0_bar_positive_over_table_one():
+    # the spline's Phi_ch stays below Phi_1 over Table I, so b0_bar bounds b from below
+    rng = random.Random(3)
+    env = params.ENVELOPE
+    worst = max(phi_ch(rng.uniform(*env["alpha"][:2]), rng.uniform(*env["qbar"][:2]),
+                       rng.uniform(*env["V"][:2])) for _ in range(3000))
+    assert worst < params.PHI_1
+    assert b0_bar(B0) > 0.7
+    assert barrier(0.5 * (PHI_0 + worst), worst) >= b0_bar(B0)
+
+
+# --- the split (8): l_0 + l_1^T theta_1 + l_2^T theta_2 + l_kappa kappa_dot = b_dot -------
+GAMMA1 = tuple(1e-8 * (1 + i) for i in range(P1))   # test adaptation gains (diagonal)
+GAMMA2 = tuple(2e-9 * (1 + i) for i in range(P2))
+
+
+def theta1_rate_test(th1, x, phi, V_ref, v1):
+    """Update law (4) without projection, test-local: Gamma_1 (B1 Phi + Psi1) V_tilde + v1."""
+    psi1, b1 = regressors(x, phi)[:2]
+    vt = x[0] - V_ref
+    return tuple(g * (p + bb * phi) * vt + v for g, p, bb, v in zip(GAMMA1, psi1, b1, v1))
+
+
+class ClosedLoop:
+    """Design model (2) (bending neglected) with the controller's Phi, delta held,
+    the prefilter (6), the update law (4) with v1 = Gamma_1 l_1 rho; kappa_dot and
+    rho_dot are constants (the split (8) holds for any kappa_dot).
+    State z = (V, h, gamma, theta, Q, V_ref, kappa, rho) + theta1_hat."""
+
+    def __init__(self, theta, delta, kappa_dot, Vinf, rho_dot=0.0):
+        self.theta, self.delta, self.kappa_dot, self.Vinf = theta, delta, kappa_dot, Vinf
+        self.rho_dot = rho_dot
+
+    def phi(self, z):
+        x, V_ref, kappa, th1 = z[:5], z[5], z[6], z[8:]
+        return phi_command(th1, x, V_ref, kappa * (self.Vinf - V_ref), K_V)
+
+    def sens(self, z):
+        x, V_ref, kappa, th1 = z[:5], z[5], z[6], z[8:]
+        phi = self.phi(z)
+        return sensitivities(x, th1, self.delta, phi, V_ref, kappa * (self.Vinf - V_ref),
+                             kappa, self.Vinf, K_V), phi
+
+    def theta1_hat_dot(self, z, s, phi):
+        v1, _ = tuning_inputs(s.l1, s.l2, z[7], GAMMA1, GAMMA2)
+        return theta1_rate_test(z[8:], z[:5], phi, z[5], v1)
+
+    def rhs(self, z):
+        x, V_ref, kappa = z[:5], z[5], z[6]
+        s, phi = self.sens(z)
+        v_dot, g_dot, q_dot = rigid_rates(self.theta, x, (phi,) + tuple(self.delta))
+        return ((v_dot, x[0] * math.sin(x[2]), g_dot, x[4], q_dot, kappa * (self.Vinf - V_ref),
+                 self.kappa_dot, self.rho_dot) + self.theta1_hat_dot(z, s, phi))
+
+    def integrate(self, z, t, n=2):
+        h = t / n
+        for _ in range(n):
+            k1 = self.rhs(z)
+            k2 = self.rhs(tuple(a + 0.5 * h * b for a, b in zip(z, k1)))
+            k3 = self.rhs(tuple(a + 0.5 * h * b for a, b in zip(z, k2)))
+            k4 = self.rhs(tuple(a + h * b for a, b in zip(z, k3)))
+            z = tuple(a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(z, k1, k2, k3, k4))
+        return z
+
+    def rate(self, f, z0):
+        """d/dt f(z(t)) at t = 0: central differences at h and h/2, Richardson-extrapolated,
+        with h such that Phi moves by at most 0.2% of its distance to the barrier's ends."""
+        e, phi_dot = 1e-7, math.nan
+        while not math.isfinite(phi_dot):
+            phi_dot = (self.phi(self.integrate(z0, e, 1)) - self.phi(self.integrate(z0, -e, 1))) / (2 * e)
+            e *= 0.1
+        phi = self.phi(z0)
+        x = z0[:5]
+        margin = min(phi - PHI_0, phi_ch(x[3] - x[2], qbar_of(x[1], x[0]), x[0]) - phi)
+        h = min(1e-4, 2e-3 * margin / (abs(phi_dot) + 1e-30))
+        d1 = (f(self.integrate(z0, h)) - f(self.integrate(z0, -h))) / (2 * h)
+        d2 = (f(self.integrate(z0, h / 2)) - f(self.integrate(z0, -h / 2))) / h
+        return (4 * d2 - d1) / 3
+
+    def b(self, z):
+        x = z[:5]
+        alpha, q = x[3] - x[2], qbar_of(x[1], x[0])
+        return barrier(self.phi(z), phi_ch(alpha, q, x[0]))
+
+    def b_dot_predicted(self, z):
+        s, phi = self.sens(z)
+        l0 = s.l0(self.theta1_hat_dot(z, s, phi))
+        return l0 + dot(s.l1, self.theta[0]) + dot(s.l2, self.theta[1]) + s.l_kappa * self.kappa_dot, s
+
+
+def random_closed_loop(V, qbar, gamma, alpha, Q, m_true, m_hat, frac, kappa, kappa_dot, rho, V_ref, dc, de):
+    """A closed loop at a random state whose Phi sits at fraction `frac` of (Phi_0, Phi_ch)."""
+    theta = theta_of(m_true)
+    th1_hat = theta_of(m_hat)[0]
+    x = state(V, qbar, gamma, alpha, Q)
+    ch = phi_ch(alpha, qbar, V)
+    target = PHI_0 + frac * (ch - PHI_0)
+    base = phi_command(th1_hat, x, V_ref, 0.0, K_V)                 # Phi with V_ref_dot = 0
+    den = dot(th1_hat, regressors(x, 0.0)[1])
+    Vinf = V_ref + (target - base) * den / kappa                     # V_ref_dot puts Phi at target
+    assume(abs(Vinf - V_ref) < 3000.0)                                 # a climb or descent in Table I
+    loop = ClosedLoop(theta, (dc, de), kappa_dot, Vinf)
+    return loop, x + (V_ref, kappa, rho) + th1_hat
+
+
+closed_loop_states = dict(
+    **flight, m_true=multipliers, m_hat=multipliers, frac=st.floats(0.1, 0.9),
+    kappa=st.floats(0.01, 80.0), kappa_dot=st.floats(-5.0, 5.0), rho=st.floats(0.0, 5.0),
+    V_ref=st.floats(8000, 11000), dc=st.floats(-10 * DEG, 10 * DEG), de=st.floats(-10 * DEG, 10 * DEG))
+
+
+@settings(max_examples=120, deadline=None)
+@given(**closed_loop_states)
+def test_barrier_rate_split_equals_actual_rate(**kw):
+    loop, z0 = random_closed_loop(**kw)
+    predicted, s = loop.b_dot_predicted(z0)
+    assert s.inside
+    # actual rate: central difference of b along a short RK4 integration of the loop
+    actual = loop.rate(loop.b, z0)
+    scale = (abs(s.l0_base) + abs(dot(s.l1, loop.theta[0])) + abs(dot(s.l2, loop.theta[1]))
+             + abs(s.l_kappa * kw["kappa_dot"]))
+    assert predicted == pytest.approx(actual, rel=1e-4, abs=1e-5 * scale + 1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(**closed_loop_states)
+def test_each_l_against_its_own_perturbation(**kw):
+    """l_1, l_2, l_kappa one at a time: b_dot changes by l_i . dtheta_i when the true
+    theta_i changes by dtheta_i (and by l_kappa dk when kappa_dot changes by dk)."""
+    loop, z0 = random_closed_loop(**kw)
+    s = loop.sens(z0)[0]
+    rng = random.Random(hash(tuple(z0)) & 0xFFFF)
+
+    def rate(theta, kappa_dot):
+        loop.theta, loop.kappa_dot = theta, kappa_dot
+        return loop.rate(loop.b, z0)
+
+    theta = loop.theta
+    base = rate(theta, kw["kappa_dot"])
+    for i in (0, 1):
+        d = tuple(0.05 * t * rng.uniform(-1, 1) for t in theta[i])
+        pert = tuple(a + b for a, b in zip(theta[i], d))
+        th = (pert, theta[1], theta[2]) if i == 0 else (theta[0], pert, theta[2])
+        want = dot(s.l1 if i == 0 else s.l2, d)
+        got = rate(th, kw["kappa_dot"]) - base
+        assert got == pytest.approx(want, rel=2e-3, abs=1e-4 * (abs(base) + abs(want)) + 1e-8), i
+    got = rate(theta, kw["kappa_dot"] + 1.0) - base
+    assert got == pytest.approx(s.l_kappa, rel=2e-3, abs=1e-4 * abs(base) + 1e-8)
+
+
+@settings(max_examples=60, deadline=None)
+@given(**closed_loop_states)
+def test_update_laws_give_the_lyapunov_rate_of_the_cost(**kw):
+    """With (10), J_dot = -eps1 [kappa - kappa* + rho l_kappa]^2 - eps2 rho^2
+    + rho (l_1^T theta1_tilde + l_2^T theta2_tilde): J's actual rate along the loop,
+    with kappa_dot and rho_dot the laws' values, against that expression. This is
+    what fixes the factor rho on l_0 in the rho law."""
+    p = GuidanceParams()
+    kw["rho"] = max(kw["rho"], 0.05)
+    loop, z0 = random_closed_loop(**kw)
+    x, V_ref, kappa, rho, th1_hat = z0[:5], z0[5], z0[6], z0[7], z0[8:]
+    th2_hat = theta_of({g: 1.03 for g in GROUPS})[1]
+    s, phi = loop.sens(z0)
+    l0 = s.l0(loop.theta1_hat_dot(z0, s, phi))
+    loop.kappa_dot = kappa_rate(kappa, rho, s.l_kappa, p.eps1, p.kappa_star)
+    loop.rho_dot = rho_rate(rho, s.b, l0, s.l1, s.l2, th1_hat, th2_hat, p.eps2)
+    actual = loop.rate(lambda z: cost(z[6], z[7], loop.b(z), p.kappa_star), z0)
+    bracket = kappa - p.kappa_star + rho * s.l_kappa
+    tilde = (dot(s.l1, [a - b for a, b in zip(loop.theta[0], th1_hat)])
+             + dot(s.l2, [a - b for a, b in zip(loop.theta[1], th2_hat)]))
+    want = -p.eps1 * bracket ** 2 - p.eps2 * rho ** 2 + rho * tilde
+    scale = (p.eps1 * bracket ** 2 + abs((kappa - p.kappa_star) * loop.kappa_dot)
+             + abs(rho * tilde) + abs((rho ** 2 + s.b) * loop.rho_dot) + 1e-6)
+    assert actual == pytest.approx(want, rel=1e-4, abs=1e-5 * scale)
+
+
+def test_rho_law_equilibrium_and_final_decay():
+    # rho = 0 is an equilibrium whatever the l's
+    assert rho_rate(0.0, 3.0, 5.0, (1.0,) * 12, (2.0,) * 13, (1.0,) * 12, (1.0,) * 13, 0.05) == 0.0
+    # at equilibrium (b_dot = 0) the law is rho_dot = -eps2 rho^2 / (rho^2 + b)
+    z1, z2 = (0.0,) * 12, (0.0,) * 13
+    assert rho_rate(0.7, 3.0, 0.0, z1, z2, z1, z2, 0.05) == pytest.approx(-0.05 * 0.49 / 3.49)
+    # a rising barrier (positive estimated b_dot) makes rho fall, a falling one makes it rise
+    assert rho_rate(1.0, 3.0, 2.0, z1, z2, z1, z2, 0.05) < 0 < rho_rate(1.0, 3.0, -2.0, z1, z2, z1, z2, 0.05)
+
+
+def test_kappa_law_and_tuning_inputs():
+    assert kappa_rate(10.0, 2.0, 3.0, 0.1, 75.0) == pytest.approx(-0.1 * (10 - 75 + 6))
+    v1, v2 = tuning_inputs((1.0, 2.0), (3.0,), 0.5, (0.1, 0.2), (0.3,))
+    assert v1 == pytest.approx((0.05, 0.2)) and v2 == pytest.approx((0.45,))
+
+
+# --- the stiff kappa step ----------------------------------------------------------------
+def _sens_for_kappa(phi, ch, d):
+    b_p, b_c, b_pp = barrier_gradient(phi, ch)
+    return Sensitivity(phi, ch, barrier(phi, ch), b_p, b_c, b_pp, 0.0, (), (), (),
+                       b_p * d, d, (), ())
+
+
+@settings(max_examples=300, deadline=None)
+@given(phi=st.floats(0.06, 0.9), gap=st.floats(0.01, 0.6), d=st.floats(-2000, 2000).filter(lambda v: abs(v) > 1e-3),
+       kappa=st.floats(0.0, 80.0), rho=st.floats(1e-3, 10.0), h=st.floats(1e-4, 0.05))
+def test_kappa_backward_euler_solves_its_equation_inside_the_barrier(phi, gap, d, kappa, rho, h):
+    ch = phi + gap
+    s = _sens_for_kappa(phi, ch, d)
+    k = kappa_backward_euler(kappa, h, rho, s, 0.1, 75.0)
+    phi_new = phi + d * (k - kappa)
+    assert PHI_0 < phi_new < ch
+    l_kappa_new = barrier_gradient(phi_new, ch)[0] * d     # l_kappa = -b_Phi c, c = -d
+    residual = k - kappa - h * kappa_rate(k, rho, l_kappa_new, 0.1, 75.0)
+    slope = 1.0 + h * 0.1 * (1.0 + rho * d * d * barrier_gradient(phi_new, ch)[2])   # dF/dk
+    assert abs(residual) <= 1e-11 * (1.0 + abs(k)) * slope
+
+
+def test_kappa_backward_euler_matches_the_explicit_solution_when_not_stiff():
+    phi, ch, d, rho, kappa = 0.3, 0.6, 1e-3, 0.5, 10.0
+    s = _sens_for_kappa(phi, ch, d)
+    h = 1e-3
+    k_implicit = kappa_backward_euler(kappa, h, rho, s, 0.1, 75.0)
+    k_explicit = kappa + h * kappa_rate(kappa, rho, s.l_kappa, 0.1, 75.0)
+    assert k_implicit == pytest.approx(k_explicit, rel=1e-7)
+    # d = 0 (V_ref at V_inf): the linear law kappa_dot = -eps1 (kappa - kappa*)
+    s0 = _sens_for_kappa(phi, ch, 0.0)
+    assert kappa_backward_euler(kappa, 0.5, rho, s0, 0.1, 75.0) == pytest.approx((kappa + 0.05 * 75) / 1.05)
+
+
+# --- feasibility -------------------------------------------------------------------------
+def test_seed_setpoints_are_feasible_nominal_and_over_a_ten_percent_box():
+    th1 = theta_of({})[0]
+    lo = tuple(t - 0.1 * abs(t) for t in th1)
+    hi = tuple(t + 0.1 * abs(t) for t in th1)
+    checks = check_setpoints(GuidanceParams(), th1, (lo, hi))
+    assert [c.name for c in checks] == ["initial", "final"]
+    for c in checks:
+        assert c.feasible
+        assert c.phi_ss_min < c.phi_ss_nominal < c.phi_ss_max
+        assert c.phi_ss_nominal == pytest.approx(0.0969, abs=2e-4)   # the plant's trim Phi
+
+
+def test_phi_ss_range_is_the_exact_range_over_the_box():
+    th1 = theta_of({})[0]
+    lo = tuple(t - 0.1 * abs(t) for t in th1)
+    hi = tuple(t + 0.1 * abs(t) for t in th1)
+    a, q = 2 * DEG, 1800.0
+    r_lo, r_hi = steady_state_phi_range(lo, hi, a, q)
+    rng = random.Random(0)
+    samples = [steady_state_phi(tuple(rng.choice((l, u)) for l, u in zip(lo, hi)), a, q)
+               for _ in range(4000)]
+    samples += [steady_state_phi(tuple(rng.uniform(l, u) for l, u in zip(lo, hi)), a, q)
+                for _ in range(1000)]
+    assert r_lo <= min(samples) + 1e-12 and max(samples) <= r_hi + 1e-12
+    # attained: the extreme vertex found by sign
+    x = (9000.0, altitude(q, 9000.0), 0.0, a, 0.0)
+    psi1, b1 = regressors(x, 0.0)[:2]
+    worst = tuple(u if (b == 0 and -p > 0) else (l if b == 0 else (l if b > 0 else u))
+                  for l, u, p, b in zip(lo, hi, psi1, b1))
+    assert steady_state_phi(worst, a, q) == pytest.approx(r_hi, rel=1e-12)
+    # the steady state is exact: V_dot = 0 in the design model at that Phi
+    th = theta_of({})
+    x = (9000.0, altitude(q, 9000.0), 0.0, a, 0.0)
+    assert rigid_rates(th, x, (steady_state_phi(th[0], a, q), 0.0, 0.0))[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_infeasible_setpoint_is_refused_with_the_numbers():
+    th1 = theta_of({})[0]
+    p = GuidanceParams(V0_star=7500.0, Vinf_star=10500.0, alpha_star=5.0 * DEG)
+    with pytest.raises(InfeasibleSetpoint) as e:
+        check_setpoints(p, th1)
+    msg = str(e.value)
+    assert "initial set-point V = 7500.0 ft/s" in msg and "final" not in msg
+    ss, ch = steady_state_phi(th1, 5 * DEG, 1800.0), phi_ch(5 * DEG, 1800.0, 7500.0)
+    assert ss > ch and f"{ss:.4f}" in msg and f"{ch:.4f}" in msg
+    assert "\n" not in msg
