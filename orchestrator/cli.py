@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .errors import OrchestratorError
 
-EXTENSIONS = ("orchestrator.climb",)
+EXTENSIONS = ("orchestrator.climb", "orchestrator.sweep", "orchestrator.accuracy")
 
 
 def key_value(text: str) -> tuple[str, str]:

@@ -1,0 +1,533 @@
+"""`python -m orchestrator sweep`: robustness campaigns over the uncertainty set Theta.
+
+    python -m orchestrator sweep --samples 100 --workers 2 --out campaign/
+    python -m orchestrator sweep --samples 1000 --scheduler tcp://host:8786 --out campaign/
+
+Runs N climbs (co-simulations of plant + controller + guidance, as
+`python -m orchestrator climb` runs them), each with the plant's true
+coefficients scaled by multipliers drawn within Theta, on dask.distributed: a
+LocalCluster of --workers processes (one thread each: pythonfmu FMUs hold the
+interpreter lock, so threads would not run in parallel), or the existing Dask
+cluster whose scheduler --scheduler names (its workers must see this folder's
+FMUs and the campaign folder's paths, and have this package installed).
+
+Sampling distribution (`draw_multipliers`): for sample k, one independent
+multiplier per coefficient group of hypersonic.params.GROUPS named in
+SAMPLED_GROUPS, uniform in [1 - level, 1 + level], from numpy's default
+generator seeded with (seed, k): sample k is the same vehicle whatever N, the
+order of completion or the number of workers. SAMPLED_GROUPS are the groups
+that make up the controller's unknown parameters theta_i (mass, inertia,
+thrust, lift, drag, moment); the bending couplings (flex, not in theta: the
+unmodelled dynamics) stay nominal and the deflection drag (surface_drag) stays
+at its default, off, unless --groups names them. With the default level 0.1
+every true theta_j is a ratio of at most two multipliers, within nominal
+[0.9/1.1, 1.1/0.9] = [0.818, 1.222], inside the controller's sets Theta_i
+(nominal (1 +- 0.25), inner box (1 +- 0.228)); each row says whether its
+vehicle's theta is inside the inner boxes (`inside_theta`), where the seed's
+claim applies.
+
+Each finished sample's summary is appended at once to the table in DIR
+(orchestrator/campaign_table.py: Parquet parts, CSV without pyarrow), by this
+(client) process only. Columns: sample, status (ok / failed), error (text, ""
+if none), the multipliers k_<group>, inside_theta, min_phi_margin (smallest
+Phi_ch - Phi over the communication points), max_phi_ratio (largest
+Phi / Phi_ch), choked, choke_time, settling_time (first time after which
+|V - V_final| stays within SETTLING_BAND of the commanded change), final V, h,
+V_tilde, h_tilde, V - V_final, end_time, steps, sim_wall_time_s (simulate()),
+wall_time_s (the whole sample on its worker), worker, finished_at.
+A rerun with the same --out skips the samples already in the table (with
+--retry-failed, it reruns those that failed); its settings must match the
+folder's campaign.json (only --samples may change). A sample whose climb
+raises, or whose worker dies (dask's KilledWorker: the scheduler is told to
+allow no retry on another worker), is recorded with its error and the
+campaign goes on. DIR/envelope.png: the envelope of V(t) and Phi/Phi_ch(t)
+across the samples.
+
+Python API: run_campaign(out, samples, workers=2, ...) -> DataFrame of the table.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from hypersonic.params import GROUPS
+
+from .campaign_table import CampaignTable
+from .errors import OrchestratorError
+
+SAMPLED_GROUPS = ("mass", "inertia", "thrust", "lift", "drag", "moment")
+DEFAULT_LEVEL = 0.1          # chosen: the spread the controller's sets Theta_i contain
+SETTLING_BAND = 0.01         # chosen: 1% of |V_final - V0| (15 ft/s on the seed's climb)
+TRACE_EVERY = 0.5            # s, chosen: trace points for the envelope (800 per 400 s climb)
+DEG = math.pi / 180.0
+
+
+# --- sampling ---------------------------------------------------------------------
+def draw_multipliers(sample: int, seed: int = 0, level: float = DEFAULT_LEVEL,
+                     groups=SAMPLED_GROUPS) -> dict[str, float]:
+    """{group: multiplier} of sample k: independent uniform in [1 - level, 1 + level].
+
+    Drawn from numpy.random.default_rng((seed, sample)) in the order of
+    `groups` as given: the same (seed, sample, level, groups) always give the
+    same vehicle."""
+    import numpy as np
+
+    if not 0.0 <= level < 1.0:
+        raise ValueError(f"level {level} must be in [0, 1)")
+    unknown = set(groups) - set(GROUPS)
+    if unknown:
+        raise ValueError(f"unknown coefficient group(s) {sorted(unknown)}; known: {sorted(GROUPS)}")
+    if sample < 0:
+        raise ValueError(f"sample index {sample} must be >= 0")
+    rng = np.random.default_rng((int(seed), int(sample)))
+    values = rng.uniform(1.0 - level, 1.0 + level, size=len(groups))
+    return {g: float(v) for g, v in zip(groups, values)}
+
+
+def theta_inside(multipliers: dict[str, float], widths=None, eps=None) -> bool:
+    """The true theta of these multipliers inside the inner boxes of Theta_i
+    (where the projection is inactive, the seed's assumption)."""
+    from hypersonic import controller as law
+    from hypersonic.design_model import theta_true
+    from hypersonic.params import perturbed
+
+    widths = widths or (law.DEFAULT_WIDTH,) * 3
+    eps = law.DEFAULT_EPS if eps is None else eps
+    for true, nominal, width in zip(theta_true(perturbed(multipliers)), law.NOMINAL, widths):
+        inner = width / math.sqrt(1.0 + eps)
+        for t, n in zip(true, nominal):
+            if abs(t - n) > inner * abs(n):
+                return False
+    return True
+
+
+# --- one sample (runs on a worker) ---------------------------------------------------
+@dataclass(frozen=True)
+class Campaign:
+    """Settings shared by every sample of a campaign (stored in DIR/campaign.json)."""
+    seed: int = 0
+    level: float = DEFAULT_LEVEL
+    groups: tuple[str, ...] = SAMPLED_GROUPS
+    guided: bool = True
+    kappa: float = 75.0
+    v_initial: float = 9000.0
+    v_final: float = 10500.0
+    qbar: float = 1800.0
+    alpha_deg: float = 2.0
+    stop: float = 400.0
+    step: float | None = None
+    keep_going: bool = False
+    extra: dict = field(default_factory=dict)
+
+    def key(self) -> dict:
+        d = asdict(self)
+        d["groups"] = list(self.groups)
+        return d
+
+
+@dataclass(frozen=True)
+class SampleTask:
+    sample: int
+    multipliers: dict
+    campaign: Campaign
+    fmus: dict
+
+
+def run_sample(task: SampleTask) -> tuple[dict, object]:
+    """Run one climb; return (row, trace). Never raises for a failing climb:
+    the error text goes into the row."""
+    wall = time.perf_counter()
+    c = task.campaign
+    row = {"sample": task.sample, "status": "ok", "error": ""}
+    row.update({f"k_{g}": task.multipliers.get(g, float("nan")) for g in c.groups})
+    row["inside_theta"] = theta_inside(task.multipliers)
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    frame, error = None, None
+    try:
+        with tempfile.TemporaryDirectory(prefix=f"sweep-{task.sample}-") as out:
+            frame, error = run_climb(task, Path(out))
+    except Exception as e:  # the campaign records the failure and goes on
+        error = f"{type(e).__name__}: {e}"
+    if error:
+        row["status"], row["error"] = "failed", error
+    row.update(summarize(frame, c))
+    row["wall_time_s"] = time.perf_counter() - wall
+    row["finished_at"] = time.time()
+    return row, trace_of(frame)
+
+
+def run_climb(task: SampleTask, out: Path):
+    """The co-simulation of one sample: (results frame or None, error text or None)."""
+    from . import climb
+    from .simulation import simulate
+    from .system_file import write_system
+
+    c = task.campaign
+    alpha = c.alpha_deg * DEG
+    step = c.step or climb.STEP
+    climb.check_setpoints(c.v_initial, c.v_final, c.qbar, alpha)
+    values = climb.parameters(c.kappa, c.v_initial, c.v_final, c.qbar, alpha, True,
+                              task.multipliers)
+    if c.guided:
+        guided = getattr(climb, "guided_parameters", None)
+        if guided is None:
+            raise ClimbModeError("the guided climb is not available in orchestrator.climb yet; "
+                                 "run the campaign with --no-guidance")
+        values = guided(values)
+    values.update(c.extra)
+    fmus = {n: Path(p) for n, p in task.fmus.items()}
+    ssp = write_system(out, fmus, values, (0.0, c.stop, step))
+    try:
+        frame = simulate(ssp, stop=c.stop, step=step, stop_when="plant.choked",
+                         keep_going=c.keep_going, quiet=True)
+    except OrchestratorError as e:
+        if e.results is None or e.results.empty:
+            return None, str(e)
+        return e.results, str(e)
+    return frame, None
+
+
+class ClimbModeError(OrchestratorError):
+    """The requested climb mode is not available."""
+
+
+def summarize(frame, c: Campaign) -> dict:
+    """The row's numbers from a climb's results (NaN where there are none)."""
+    import numpy as np
+
+    nan = float("nan")
+    out = {"min_phi_margin": nan, "max_phi_ratio": nan, "choked": False, "choke_time": nan,
+           "settling_time": nan, "final_V": nan, "final_h": nan, "final_V_tilde": nan,
+           "final_h_tilde": nan, "final_V_error": nan, "end_time": nan, "steps": 0,
+           "sim_wall_time_s": nan}
+    if frame is None or frame.empty:
+        return out
+    t = frame["time"].to_numpy()
+    phi = frame["plant.Phi"].to_numpy()
+    ch = frame["plant.Phi_ch"].to_numpy()
+    V = frame["plant.V"].to_numpy()
+    out["min_phi_margin"] = float(np.min(ch - phi))
+    out["max_phi_ratio"] = float(np.max(phi / ch))
+    for event in frame.attrs.get("events", []):
+        if event["variable"] == "plant.choked":
+            out["choked"], out["choke_time"] = True, float(event["time"])
+            break
+    out["settling_time"] = settling_time(t, V, c.v_initial, c.v_final)
+    last = frame.iloc[-1]
+    out.update(final_V=float(last["plant.V"]), final_h=float(last["plant.h"]),
+               final_V_tilde=float(last["controller.V_tilde"]),
+               final_h_tilde=float(last["controller.h_tilde"]),
+               final_V_error=float(last["plant.V"] - c.v_final), end_time=float(t[-1]))
+    run = frame.attrs.get("run", {})
+    out["steps"] = int(run.get("steps") or len(frame) - 1)
+    out["sim_wall_time_s"] = float(run.get("wall_time_s", nan))
+    return out
+
+
+def settling_time(t, V, v_initial: float, v_final: float, band: float = SETTLING_BAND) -> float:
+    """First time after which |V - v_final| <= band |v_final - v_initial| for good;
+    NaN when the last point is outside the band."""
+    import numpy as np
+
+    tol = band * abs(v_final - v_initial)
+    outside = np.flatnonzero(np.abs(np.asarray(V) - v_final) > tol)
+    if len(outside) == 0:
+        return float(t[0])
+    if outside[-1] == len(t) - 1:
+        return float("nan")
+    return float(t[outside[-1] + 1])
+
+
+def trace_of(frame, every: float = TRACE_EVERY):
+    """V and Phi/Phi_ch at multiples of `every` (and the last point), or None."""
+    import numpy as np
+    import pandas as pd
+
+    if frame is None or frame.empty:
+        return None
+    t = frame["time"].to_numpy()
+    grid = np.round(t / every)
+    keep = np.flatnonzero(np.abs(t - grid * every) < 1e-9)
+    keep = np.union1d(keep, [len(t) - 1])
+    sub = frame.iloc[keep]
+    return pd.DataFrame({"time": sub["time"].to_numpy(), "V": sub["plant.V"].to_numpy(),
+                         "phi_ratio": (sub["plant.Phi"] / sub["plant.Phi_ch"]).to_numpy()})
+
+
+def failure_row(task: SampleTask, error: str) -> dict:
+    """The row of a sample whose worker never returned (e.g. it died)."""
+    row = {"sample": task.sample, "status": "failed", "error": error}
+    row.update({f"k_{g}": task.multipliers.get(g, float("nan")) for g in task.campaign.groups})
+    row["inside_theta"] = theta_inside(task.multipliers)
+    row["worker"] = ""
+    row.update(summarize(None, task.campaign))
+    row["wall_time_s"] = float("nan")
+    row["finished_at"] = time.time()
+    return row
+
+
+# --- the campaign (client side) --------------------------------------------------------
+class CampaignMismatch(OrchestratorError):
+    """The folder holds a campaign with other settings."""
+
+
+def check_campaign_file(out: Path, campaign: Campaign) -> None:
+    path = out / "campaign.json"
+    key = campaign.key()
+    if path.is_file():
+        stored = json.loads(path.read_text())
+        if stored != json.loads(json.dumps(key)):
+            diff = {k: (stored.get(k), v) for k, v in json.loads(json.dumps(key)).items()
+                    if stored.get(k) != v}
+            raise CampaignMismatch(f"{out} holds a campaign with other settings "
+                                   f"(stored, given): {diff}; use another --out")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(".campaign.json.tmp")
+    tmp.write_text(json.dumps(key, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def cluster_config():
+    """Scheduler settings of our LocalCluster: no retry of a task whose worker
+    died (it is recorded as failed instead), and one task per worker thread at
+    a time (so that a dying worker takes only its running sample with it)."""
+    return {"distributed.scheduler.allowed-failures": 0,
+            "distributed.scheduler.worker-saturation": 1.0}
+
+
+def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = None,
+                 campaign: Campaign | None = None, *, retry_failed: bool = False,
+                 fmus: dict | None = None, build_dir: Path | None = None,
+                 quiet: bool = True, figure: bool = True, on_row=None):
+    """Run the samples 0..samples-1 not yet in out's table; return the table.
+
+    on_row(row): called in this process after each row is written."""
+    import dask
+    from distributed import Client, LocalCluster, as_completed
+
+    from . import climb
+
+    campaign = campaign or Campaign()
+    out = Path(out)
+    if samples < 0:
+        raise ValueError("samples must be >= 0")
+    draw_multipliers(0, campaign.seed, campaign.level, campaign.groups)  # checks
+    check_campaign_file(out, campaign)
+    table = CampaignTable(out)
+    table.compact()
+    done = table.finished(include_failed=not retry_failed)
+    todo = [k for k in range(samples) if k not in done]
+    fmus = {n: str(p) for n, p in (fmus or climb.ensure_fmus(build_dir or climb.ROOT / "build")).items()}
+    progress = CampaignProgress(samples, samples - len(todo), quiet)
+    cluster = client = None
+    try:
+        if todo:
+            with dask.config.set(cluster_config()):
+                if scheduler:
+                    client = Client(scheduler)
+                else:
+                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                           processes=True, dashboard_address=None)
+                    client = Client(cluster)
+                tasks, futures = {}, []
+                for k in todo:
+                    task = SampleTask(k, draw_multipliers(k, campaign.seed, campaign.level,
+                                                          campaign.groups), campaign, fmus)
+                    future = client.submit(run_sample, task, key=f"sample-{k}-{time.time_ns()}",
+                                           pure=False, retries=0)
+                    tasks[future.key] = task
+                    futures.append(future)
+                for future in as_completed(futures):
+                    task = tasks[future.key]
+                    if future.status == "finished":
+                        row, trace = future.result()
+                    else:
+                        row, trace = failure_row(task, describe_failure(future)), None
+                    table.append(row, trace)
+                    progress.update(row)
+                    if on_row is not None:
+                        on_row(row)
+                    future.release()
+    finally:
+        progress.close()
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+        table.compact()
+    frame = table.read()
+    if figure and not frame.empty:
+        envelope_figure(table, out / "envelope.png", campaign)
+    return frame
+
+
+def describe_failure(future) -> str:
+    try:
+        error = future.exception()
+    except Exception as e:  # cancelled, or lost with the scheduler
+        return f"{type(e).__name__}: {e}"
+    name = type(error).__name__
+    if name == "KilledWorker":
+        return f"KilledWorker: the worker running this sample died ({error})"
+    return f"{name}: {error}"
+
+
+class CampaignProgress:
+    """One-line progress bar on stderr (a TTY only): done/N, failures, rate, ETA."""
+
+    def __init__(self, total: int, done: int, quiet: bool, stream=None, width: int = 30):
+        self.stream = stream or sys.stderr
+        self.total, self.done, self.failed = total, done, 0
+        self.started = time.perf_counter()
+        self.new = 0
+        self.width = width
+        self.show = not quiet and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.drawn = False
+        self.draw()
+
+    def update(self, row: dict) -> None:
+        self.done += 1
+        self.new += 1
+        self.failed += row["status"] != "ok"
+        self.draw()
+
+    def line(self) -> str:
+        fraction = self.done / self.total if self.total else 1.0
+        filled = int(self.width * fraction)
+        elapsed = time.perf_counter() - self.started
+        rate = self.new / elapsed if elapsed > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else float("nan")
+        return (f"[{'#' * filled}{'-' * (self.width - filled)}] {self.done}/{self.total} "
+                f"samples, {self.failed} failed, {rate * 60:.1f}/min, "
+                f"{elapsed:.0f} s, ~{left:.0f} s left")
+
+    def draw(self) -> None:
+        if self.show:
+            self.stream.write("\r" + self.line() + "  ")
+            self.stream.flush()
+            self.drawn = True
+
+    def close(self) -> None:
+        if self.drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+# --- figure ----------------------------------------------------------------------------
+def envelope_figure(table: CampaignTable, path: Path, campaign: Campaign) -> Path | None:
+    """V(t) and Phi/Phi_ch(t): min-max band, 5-95% band and median across samples."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    traces = table.read_traces()
+    if traces.empty:
+        return None
+    rows = table.read()
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
+    for ax, column, label in ((axes[0], "V", "V [ft/s]"), (axes[1], "phi_ratio", r"$\Phi/\Phi_{ch}$")):
+        wide = traces.pivot_table(index="time", columns="sample", values=column)
+        t = wide.index.to_numpy()
+        v = wide.to_numpy()
+        with np.errstate(all="ignore"):
+            lo, hi = np.nanmin(v, axis=1), np.nanmax(v, axis=1)
+            p5, p50, p95 = np.nanpercentile(v, [5, 50, 95], axis=1)
+        ax.fill_between(t, lo, hi, color="tab:blue", alpha=0.2, label="min-max")
+        ax.fill_between(t, p5, p95, color="tab:blue", alpha=0.35, label="5-95%")
+        ax.plot(t, p50, color="tab:blue", lw=1.2, label="median")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        if column == "phi_ratio":
+            ax.axhline(1.0, color="tab:red", lw=1.0, ls="--", label="choking")
+        ax.legend(loc="best", fontsize=8)
+    axes[1].set_xlabel("time [s]")
+    failed = int((rows["status"] != "ok").sum())
+    choked = int(rows["choked"].astype(bool).sum())
+    mode = "guided" if campaign.guided else f"fixed kappa = {campaign.kappa:g}"
+    axes[0].set_title(f"{len(rows)} samples ({mode}), multipliers in 1 +- {campaign.level:g}: "
+                      f"{choked} choked, {failed} failed", fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+# --- command line -----------------------------------------------------------------------
+def register(subparsers) -> None:
+    p = subparsers.add_parser("sweep", help="robustness campaign over the uncertainty set (dask)")
+    p.add_argument("--samples", type=int, required=True, metavar="N", help="number of samples")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=2, metavar="K",
+                       help="worker processes of a local Dask cluster (2)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="use the existing Dask cluster of this scheduler instead")
+    p.add_argument("--level", type=float, default=DEFAULT_LEVEL,
+                   help=f"multipliers uniform in [1 - level, 1 + level] ({DEFAULT_LEVEL})")
+    p.add_argument("--seed", type=int, default=0, help="campaign seed (0)")
+    p.add_argument("--groups", nargs="+", default=list(SAMPLED_GROUPS), metavar="GROUP",
+                   help=f"coefficient groups to perturb ({' '.join(SAMPLED_GROUPS)})")
+    p.add_argument("--no-guidance", action="store_true",
+                   help="fixed prefilter gain --kappa instead of the adaptive guidance")
+    p.add_argument("--kappa", type=float, default=75.0, help="prefilter gain [1/s] with --no-guidance")
+    p.add_argument("--v-initial", type=float, default=9000.0)
+    p.add_argument("--v-final", type=float, default=10500.0)
+    p.add_argument("--qbar", type=float, default=1800.0)
+    p.add_argument("--alpha-deg", type=float, default=2.0)
+    p.add_argument("--stop", type=float, default=400.0, help="stop time of each climb [s] (400)")
+    p.add_argument("--step", type=float, default=None,
+                   help="communication step [s] (the climb's default)")
+    p.add_argument("--keep-going", action="store_true", help="do not stop a climb at its first choke")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="rerun the samples recorded as failed")
+    p.add_argument("--build", type=Path, default=None, help="folder of the FMUs (./build)")
+    p.add_argument("--out", type=Path, required=True, help="campaign folder")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=command_sweep)
+
+
+def command_sweep(args) -> int:
+    campaign = Campaign(seed=args.seed, level=args.level, groups=tuple(args.groups),
+                        guided=not args.no_guidance, kappa=args.kappa,
+                        v_initial=args.v_initial, v_final=args.v_final, qbar=args.qbar,
+                        alpha_deg=args.alpha_deg, stop=args.stop, step=args.step,
+                        keep_going=args.keep_going)
+    try:
+        frame = run_campaign(args.out, args.samples, args.workers, args.scheduler, campaign,
+                             retry_failed=args.retry_failed, build_dir=args.build,
+                             quiet=args.quiet)
+    except (OrchestratorError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"interrupted: the finished samples are in {args.out}/samples "
+              "(rerun the same command to continue)", file=sys.stderr)
+        return 130
+    report(frame, args.out)
+    return 0
+
+
+def report(frame, out: Path) -> None:
+    if frame.empty:
+        print(f"no samples in {out}")
+        return
+    ok = frame[frame["status"] == "ok"]
+    print(f"{len(frame)} samples in {out}/samples: {len(ok)} ok, {len(frame) - len(ok)} failed, "
+          f"{int(frame['choked'].astype(bool).sum())} choked")
+    if len(ok):
+        print(f"min Phi margin {ok['min_phi_margin'].min():.4f}, largest Phi/Phi_ch "
+              f"{ok['max_phi_ratio'].max():.4f}, settling time median "
+              f"{ok['settling_time'].median():.1f} s, wall time per sample median "
+              f"{ok['wall_time_s'].median():.2f} s")
+    if (out / "envelope.png").is_file():
+        print(f"figure: {out}/envelope.png")

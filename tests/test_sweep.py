@@ -1,0 +1,189 @@
+"""Robustness campaigns: sampling, the results table, resume, failures, dead workers."""
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from orchestrator import sweep
+from orchestrator.campaign_table import CampaignTable, read_table
+from orchestrator.sweep import Campaign, draw_multipliers, run_campaign, settling_time, theta_inside
+
+# Short climbs that do not choke (kappa = 0.005 1/s; the seed's 75 chokes at once).
+SHORT = dict(guided=False, kappa=0.005, stop=1.0)
+
+
+# --- sampling ------------------------------------------------------------------------
+def test_sample_k_is_the_same_vehicle_whatever_the_campaign_size():
+    first = [draw_multipliers(k, seed=7) for k in range(50)]
+    again = [draw_multipliers(k, seed=7) for k in reversed(range(200))][::-1][:50]
+    assert first == again
+    assert draw_multipliers(3, seed=7) != draw_multipliers(4, seed=7)
+    assert draw_multipliers(3, seed=7) != draw_multipliers(3, seed=8)
+    assert set(first[0]) == set(sweep.SAMPLED_GROUPS)
+
+
+def test_multipliers_are_uniform_within_the_level():
+    values = np.array([list(draw_multipliers(k, seed=1, level=0.1).values()) for k in range(4000)])
+    assert values.min() >= 0.9 and values.max() <= 1.1
+    # uniform on [0.9, 1.1]: mean 1, standard deviation 0.2 / sqrt(12) = 0.0577
+    assert abs(values.mean() - 1.0) < 0.002
+    assert values.std() == pytest.approx(0.2 / np.sqrt(12.0), rel=0.03)
+    # independent groups: sample correlations near zero
+    corr = np.corrcoef(values.T)
+    assert np.max(np.abs(corr - np.eye(len(corr)))) < 0.06
+    assert draw_multipliers(5, level=0.0) == {g: 1.0 for g in sweep.SAMPLED_GROUPS}
+    with pytest.raises(ValueError, match="unknown coefficient group"):
+        draw_multipliers(0, groups=("nosuch",))
+
+
+def test_level_0_1_stays_inside_theta_and_larger_spreads_leave_it():
+    corners = [{g: (0.9 if (i >> j) & 1 else 1.1) for j, g in enumerate(sweep.SAMPLED_GROUPS)}
+               for i in range(2 ** len(sweep.SAMPLED_GROUPS))]
+    assert all(theta_inside(m) for m in corners)
+    assert not theta_inside({"thrust": 1.3})
+    assert not theta_inside({"mass": 0.8, "thrust": 1.1})
+
+
+def test_settling_time():
+    t = np.arange(0.0, 10.0, 1.0)
+    # band: 1% of 1500 ft/s = 15 ft/s; 10400 is the last point outside it
+    V = np.array([9000, 9500, 10000, 10400, 10490, 10510, 10505, 10500, 10500, 10500.0])
+    assert settling_time(t, V, 9000.0, 10500.0) == 4.0
+    V2 = V.copy()
+    V2[5] = 10530.0
+    assert settling_time(t, V2, 9000.0, 10500.0) == 6.0
+    V3 = V.copy()
+    V3[-1] = 10400.0
+    assert np.isnan(settling_time(t, V3, 9000.0, 10500.0))
+
+
+# --- the table ------------------------------------------------------------------------
+@pytest.mark.parametrize("fmt", ["parquet", "csv"])
+def test_table_appends_rows_as_whole_parts_and_keeps_the_latest(fmt, tmp_path):
+    table = CampaignTable(tmp_path, fmt)
+    row = dict(sample=0, status="failed", error="boom", min_phi_margin=float("nan"),
+               finished_at=1.0)
+    table.append(row, pd.DataFrame({"time": [0.0, 0.5], "V": [9000.0, 9001.0],
+                                    "phi_ratio": [0.1, 0.2]}))
+    table.append(dict(row, sample=1, status="ok", error="", min_phi_margin=0.3, finished_at=2.0))
+    table.append(dict(row, status="ok", error="", min_phi_margin=0.4, finished_at=3.0),
+                 pd.DataFrame({"time": [0.0], "V": [9000.0], "phi_ratio": [0.15]}))
+    # a half-written part (a crash during the write) is not part of the table
+    (tmp_path / "samples" / f".tmp-part-x.{fmt}").write_text("garbage")
+    frame = table.read()
+    assert list(frame["sample"]) == [0, 1]
+    assert list(frame["status"]) == ["ok", "ok"] and frame["min_phi_margin"].iloc[0] == 0.4
+    assert table.finished() == {0, 1}
+    traces = table.read_traces()
+    assert list(traces["phi_ratio"]) == [0.15]          # the retried sample's trace only
+    table.compact()
+    assert len(table.samples.parts()) == 1
+    assert read_table(tmp_path).equals(frame)
+    assert list(table.read_traces()["phi_ratio"]) == [0.15]
+
+
+# --- campaigns -----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def fmus(project_fmus):
+    return {k: str(v) for k, v in project_fmus.items()}
+
+
+def test_campaign_resumes_without_redoing_finished_samples(fmus, tmp_path):
+    seen = []
+
+    def interrupt_after_two(row):
+        seen.append(row["sample"])
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    campaign = Campaign(**SHORT)
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(tmp_path, 5, workers=2, campaign=campaign, fmus=fmus,
+                     on_row=interrupt_after_two)
+    first = read_table(tmp_path)
+    assert sorted(first["sample"]) == sorted(seen)       # every finished sample kept
+    rerun = []
+    frame = run_campaign(tmp_path, 5, workers=2, campaign=campaign, fmus=fmus,
+                         on_row=lambda row: rerun.append(row["sample"]))
+    assert sorted(rerun) == sorted(set(range(5)) - set(seen))
+    assert sorted(frame["sample"]) == list(range(5))
+    assert (frame["status"] == "ok").all()
+    kept = frame.set_index("sample").loc[first["sample"], "finished_at"].to_numpy()
+    assert np.array_equal(kept, first["finished_at"].to_numpy())   # not redone
+    # the row's numbers are the climb's: its multipliers, and a V that moved
+    for _, row in frame.iterrows():
+        m = draw_multipliers(int(row["sample"]), campaign.seed, campaign.level)
+        assert all(row[f"k_{g}"] == v for g, v in m.items())
+    assert (frame["final_V"] > 9000.0).all() and (frame["end_time"] == 1.0).all()
+    assert (frame["min_phi_margin"] > 0.0).all() and not frame["choked"].any()
+    assert (tmp_path / "envelope.png").stat().st_size > 10_000
+    # other settings in the same folder are refused
+    with pytest.raises(sweep.CampaignMismatch):
+        run_campaign(tmp_path, 5, campaign=Campaign(**dict(SHORT, seed=1)), fmus=fmus)
+
+
+def test_failing_samples_are_recorded_and_the_campaign_goes_on(fmus, tmp_path):
+    """level 0.6 draws multipliers outside the plant FMU's declared range
+    [0.5, 1.5]: those samples fail in the FMU, with its message."""
+    campaign = Campaign(**dict(SHORT, level=0.6, seed=3))
+    n = 6
+    expected = {k for k in range(n)
+                if any(not 0.5 <= v <= 1.5 for v in draw_multipliers(k, 3, 0.6).values())}
+    assert 0 < len(expected) < n
+    frame = run_campaign(tmp_path, n, workers=2, campaign=campaign, fmus=fmus, figure=False)
+    failed = frame[frame["status"] == "failed"]
+    assert set(failed["sample"]) == expected
+    assert failed["error"].str.contains("outside").all()
+    assert (frame[frame["status"] == "ok"]["error"] == "").all()
+
+
+def test_a_killed_worker_loses_no_finished_sample(fmus, tmp_path):
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set(sweep.cluster_config()):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+    client = Client(cluster)
+    pids = client.run(os.getpid)
+    killed = {}
+
+    def kill_a_busy_worker(row):
+        if killed:
+            return
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline:
+            busy = {w: keys for w, keys in client.processing().items() if keys}
+            if busy:
+                worker, keys = next(iter(busy.items()))
+                killed["key"] = next(iter(keys))
+                os.kill(pids[worker], signal.SIGKILL)
+                return
+            time.sleep(0.01)
+
+    try:
+        campaign = Campaign(**dict(SHORT, stop=4.0))
+        frame = run_campaign(tmp_path, 4, scheduler=cluster.scheduler_address,
+                             campaign=campaign, fmus=fmus, on_row=kill_a_busy_worker,
+                             figure=False)
+    finally:
+        client.close()
+        cluster.close()
+    assert killed, "no worker was busy"
+    assert sorted(frame["sample"]) == [0, 1, 2, 3]
+    dead = frame[frame["status"] == "failed"]
+    assert len(dead) >= 1
+    assert dead["error"].str.contains("KilledWorker").all()
+    victim = int(killed["key"].split("-")[1])
+    assert victim in set(dead["sample"])
+    ok = frame[frame["status"] == "ok"]
+    assert len(ok) >= 2 and (ok["end_time"] == 4.0).all()
+    # the rerun with --retry-failed completes the killed sample(s)
+    again = run_campaign(tmp_path, 4, workers=1, campaign=campaign, fmus=fmus,
+                         retry_failed=True, figure=False)
+    assert (again["status"] == "ok").all()
