@@ -3,12 +3,25 @@
 Shared by the plant FMU (fmus/plant/plant.py) and the monolithic reference runs.
 Outputs are computed from the state at the end of a step and the inputs held
 over it, so none of them depends directly on the inputs of the same instant.
+
+Hot path (docs/performance.md): `step` integrates eq. (1) with classical RK4
+substeps, as integrate.advance(Vehicle.derivatives) would, but through
+`held_input_rk4`, which evaluates the same equations with the held inputs'
+terms (deflection lift, drag and moment, the thrust polynomial's Phi terms,
+the modal forcing) summed once per communication step instead of at every
+derivative evaluation, and without tuples between the RK4 stages. Same
+equations, same substeps: the results differ from the generic path by
+rounding only (tests/test_monolithic.py holds both to 1e-12 relative); the
+generic path stays available (VehicleSystem.generic_step).
 """
 from __future__ import annotations
 
-from .atmosphere import mach
+import math
+
+from .atmosphere import H0, HS, RHO0, mach
+from .atmosphere import qbar as dynamic_pressure
 from .envelope import inside
-from .integrate import advance
+from .integrate import advance, substeps
 from .model import Vehicle
 from .params import perturbed
 from .spline import phi_ch
@@ -36,6 +49,11 @@ class VehicleSystem:
         return cls(vehicle, t.x, h_max), t
 
     def step(self, u, dt: float) -> None:
+        """Integrate over dt with the inputs u held (RK4 substeps <= h_max)."""
+        self.x = held_input_rk4(self.vehicle, self.x, u, dt, self.h_max)
+
+    def generic_step(self, u, dt: float) -> None:
+        """step() through integrate.advance and Vehicle.derivatives (the reference)."""
         f = self.vehicle.derivatives
         self.x = advance(lambda x: f(x, u), self.x, dt, self.h_max)
 
@@ -43,7 +61,7 @@ class VehicleSystem:
         """Outputs at the current state with inputs u held (see module doc)."""
         x = self.x
         V, h, gamma, theta = x[0], x[1], x[2], x[3]
-        qbar, alpha = self.vehicle.forces(x, u)[:2]
+        qbar, alpha = dynamic_pressure(h, V), theta - gamma  # as Vehicle.forces computes them
         m = mach(V, h)
         limit = phi_ch(alpha, qbar, V)
         values = {"V": V, "h": h, "gamma": gamma, "theta": theta, "alpha": alpha,
@@ -54,3 +72,103 @@ class VehicleSystem:
         values["choked"] = u[0] >= limit
         values["in_envelope"] = inside(values)
         return values
+
+
+def held_input_rk4(v: Vehicle, x, u, dt: float, h_max: float) -> tuple[float, ...]:
+    """x after dt of eq. (1) with u held: RK4, substeps(dt, h_max) equal substeps.
+
+    The equations of Vehicle.forces/derivatives (model.py), regrouped: with
+    u = (Phi, dc, de) fixed, CT_Phi(a) Phi + CT(a) is one cubic in a, and the
+    deflection terms of C_L, C_M, C_D and N_i are constants."""
+    phi, dc, de = u[0], u[1], u[2]
+    t3 = v.CT_Phi_a3 * phi + v.CT_a3
+    t2 = v.CT_Phi_a2 * phi + v.CT_a2
+    t1 = v.CT_Phi_a * phi + v.CT_a
+    t0 = v.CT_Phi_0 * phi + v.CT_0
+    cl_a, cl_u = v.CL_a, v.CL_0 + v.CL_dc * dc + v.CL_de * de
+    cm_a2, cm_a, cm_u = v.CM_a2, v.CM_a, v.CM_0 + v.CM_dc * dc + v.CM_de * de
+    cd_a2, cd_a = v.CD_a2, v.CD_a
+    cd_u = v.CD_0 + (v.CD_dc2 * dc + v.CD_dc) * dc + (v.CD_de2 * de + v.CD_de) * de
+    S, cbar, zT, m, g, iyy = v.S, v.cbar, v.zT, v.m, v.g, v.Iyy
+    half_rho, h0, hs = 0.5 * RHO0, H0, HS
+    exp, sin, cos = math.exp, math.sin, math.cos
+    n = substeps(dt, h_max)
+    h = dt / n
+    hh, h6 = 0.5 * h, h / 6.0
+    V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3 = x
+    if not v.flexible:
+        def f(V, alt, gm, th, Q):
+            a = th - gm
+            qs = half_rho * exp(-(alt - h0) / hs) * V * V * S
+            thrust = qs * (((t3 * a + t2) * a + t1) * a + t0)
+            sg = sin(gm)
+            return ((thrust * cos(a) - qs * ((cd_a2 * a + cd_a) * a + cd_u)) / m - g * sg,
+                    V * sg,
+                    (qs * (cl_a * a + cl_u) + thrust * sin(a)) / (m * V) - g * cos(gm) / V,
+                    Q,
+                    (zT * thrust + qs * cbar * ((cm_a2 * a + cm_a) * a + cm_u)) / iyy)
+
+        for _ in range(n):
+            k1 = f(V, alt, gm, th, Q)
+            k2 = f(V + hh * k1[0], alt + hh * k1[1], gm + hh * k1[2], th + hh * k1[3],
+                   Q + hh * k1[4])
+            k3 = f(V + hh * k2[0], alt + hh * k2[1], gm + hh * k2[2], th + hh * k2[3],
+                   Q + hh * k2[4])
+            k4 = f(V + h * k3[0], alt + h * k3[1], gm + h * k3[2], th + h * k3[3],
+                   Q + h * k3[4])
+            V += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+            alt += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+            gm += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+            th += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+            Q += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+        return (V, alt, gm, th, Q, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    cl1, cl2, cl3 = v.CL_eta1, v.CL_eta2, v.CL_eta3
+    cm1, cm2, cm3 = v.CM_eta1, v.CM_eta2, v.CM_eta3
+    n1_a2, n1_a, n1_u, n1_e = v.N1_a2, v.N1_a, v.N1_0 + v.N1_dc * dc + v.N1_de * de, v.N1_eta
+    n2_a2, n2_a, n2_u, n2_e = v.N2_a2, v.N2_a, v.N2_0 + v.N2_dc * dc + v.N2_de * de, v.N2_eta
+    n3_a2, n3_a, n3_u, n3_e = v.N3_a2, v.N3_a, v.N3_0 + v.N3_dc * dc + v.N3_de * de, v.N3_eta
+    w1, w2, w3 = v.omega1, v.omega2, v.omega3
+    c1, c2, c3 = 2.0 * v.zeta1 * w1, 2.0 * v.zeta2 * w2, 2.0 * v.zeta3 * w3
+    s1, s2, s3 = w1 * w1, w2 * w2, w3 * w3
+
+    def f(V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3):
+        a = th - gm
+        aa = a * a
+        qs = half_rho * exp(-(alt - h0) / hs) * V * V * S
+        thrust = qs * (((t3 * a + t2) * a + t1) * a + t0)
+        sg = sin(gm)
+        lift = qs * (cl_a * a + cl_u + cl1 * e1 + cl2 * e2 + cl3 * e3)
+        cm = (cm_a2 * a + cm_a) * a + cm_u + cm1 * e1 + cm2 * e2 + cm3 * e3
+        return ((thrust * cos(a) - qs * ((cd_a2 * a + cd_a) * a + cd_u)) / m - g * sg,
+                V * sg,
+                (lift + thrust * sin(a)) / (m * V) - g * cos(gm) / V,
+                Q,
+                (zT * thrust + qs * cbar * cm) / iyy,
+                d1, -c1 * d1 - s1 * e1 + qs * (n1_a2 * aa + n1_a * a + n1_u + n1_e * e1),
+                d2, -c2 * d2 - s2 * e2 + qs * (n2_a2 * aa + n2_a * a + n2_u + n2_e * e2),
+                d3, -c3 * d3 - s3 * e3 + qs * (n3_a2 * aa + n3_a * a + n3_u + n3_e * e3))
+
+    for _ in range(n):
+        k1 = f(V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3)
+        k2 = f(V + hh * k1[0], alt + hh * k1[1], gm + hh * k1[2], th + hh * k1[3],
+               Q + hh * k1[4], e1 + hh * k1[5], d1 + hh * k1[6], e2 + hh * k1[7],
+               d2 + hh * k1[8], e3 + hh * k1[9], d3 + hh * k1[10])
+        k3 = f(V + hh * k2[0], alt + hh * k2[1], gm + hh * k2[2], th + hh * k2[3],
+               Q + hh * k2[4], e1 + hh * k2[5], d1 + hh * k2[6], e2 + hh * k2[7],
+               d2 + hh * k2[8], e3 + hh * k2[9], d3 + hh * k2[10])
+        k4 = f(V + h * k3[0], alt + h * k3[1], gm + h * k3[2], th + h * k3[3],
+               Q + h * k3[4], e1 + h * k3[5], d1 + h * k3[6], e2 + h * k3[7],
+               d2 + h * k3[8], e3 + h * k3[9], d3 + h * k3[10])
+        V += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        alt += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        gm += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        th += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+        Q += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+        e1 += h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+        d1 += h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6])
+        e2 += h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7])
+        d2 += h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8])
+        e3 += h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9])
+        d3 += h6 * (k1[10] + 2.0 * (k2[10] + k3[10]) + k4[10])
+    return (V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3)

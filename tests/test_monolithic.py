@@ -103,3 +103,33 @@ def test_continuous_loop_is_the_limit_of_the_sampled_loop():
 def test_unknown_guidance_mode_is_refused():
     with pytest.raises(NotImplementedError, match="fixed-kappa"):
         closed_loop.Parts({**values(), "guidance.fixed_kappa": False})
+
+
+# --- the plant's fast RK4 (hypersonic/plant.py) is the generic one to rounding ----------
+@pytest.mark.parametrize("flexible", [True, False])
+def test_held_input_rk4_equals_the_generic_rk4_of_the_model(flexible):
+    """Random states, inputs, steps and perturbed vehicles: VehicleSystem.step
+    (regrouped equations) against integrate.advance(Vehicle.derivatives)."""
+    from hypersonic.plant import VehicleSystem
+
+    rng = np.random.default_rng(11)
+    for trial in range(40):
+        multipliers = {g: float(rng.uniform(0.8, 1.2)) for g in ("thrust", "lift", "drag",
+                                                                  "moment", "mass", "flex")}
+        multipliers["surface_drag"] = float(rng.uniform(0.0, 1.0))
+        system, trim = VehicleSystem.trimmed(float(rng.uniform(7600, 10900)), 1800.0,
+                                             float(rng.uniform(-2, 4)) * DEG, multipliers,
+                                             flexible)
+        x0 = tuple(v + d for v, d in zip(trim.x, rng.normal(0, 1e-3, 11) * np.array(
+            [1e3, 1e3, 1, 1, 1, 1, 10, 1, 10, 1, 10]) * (1.0 if flexible else np.array(
+                [1] * 5 + [0] * 6))))
+        u = (float(rng.uniform(0.05, 1.2)), float(rng.uniform(-0.3, 0.3)),
+             float(rng.uniform(-0.3, 0.3)))
+        dt = float(rng.choice([0.001, 0.005, 0.02, 0.05]))
+        system.x = x0
+        system.step(u, dt)
+        fast = system.x
+        system.x = x0
+        system.generic_step(u, dt)
+        for a, b, x in zip(fast, system.x, x0):
+            assert a == pytest.approx(b, rel=1e-12, abs=1e-12 * (abs(x) + 1e-3)), trial
