@@ -2,8 +2,8 @@
 one FMI call per type per FMU per step, events, and the causality rules."""
 from __future__ import annotations
 
+import gc
 import tracemalloc
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +12,7 @@ import orchestrator
 from orch_helpers import (CHAIN_LINK, boost_at, chain_components, chain_connections, edit_ssd,
                           gauss_seidel_loop, jacobi_loop, make_ssp)
 from orchestrator.errors import CausalityError, WiringError
-from orchestrator.master import Master
+from orchestrator.master import Master, make_schedule
 from orchestrator.ssp import Connection, read_ssp
 from orchestrator.system import resolve
 
@@ -86,7 +86,7 @@ def counting(function, counter, key):
 
 def test_one_call_per_type_per_fmu_per_step_and_no_allocation(loop_ssp, tmp_path):
     plan = resolve(read_ssp(loop_ssp), tmp_path)
-    master = Master(plan, 0.01, tmp_path, stop=10.0)
+    master = Master(plan, 0.01, tmp_path, stop=20.0)  # results preallocated: no growth
     try:
         master.load()
         calls = {}
@@ -105,21 +105,29 @@ def test_one_call_per_type_per_fmu_per_step_and_no_allocation(loop_ssp, tmp_path
         assert per_step == {("ramp", "get"): 3, ("integ", "get"): 2, ("integ", "set"): 1,
                             ("damper", "get"): 2, ("damper", "set"): 2,
                             ("flagger", "get"): 1, ("flagger", "set"): 1}
-        for slave in master.slaves.values():  # drop the counting wrappers
-            slave.bind(master.arrays)
+        # the master's own allocations: with the FMI functions replaced by stubs
+        # (pythonfmu's C code allocates Python objects under the caller's frame)
+        def stub(*args):
+            return 0
+
+        for slave in master.slaves.values():
+            slave.do_step = stub
+            slave.pulls = tuple((stub,) + p[1:] for p in slave.pulls)
+            slave.pushes = tuple(p[:5] + (stub,) + p[6:] for p in slave.pushes)
+        master.schedule = make_schedule(master.sequence, master.h)
         for _ in range(100):
             master.step()
+        gc.collect()
         tracemalloc.start()
         before = tracemalloc.take_snapshot()
-        for _ in range(500):
+        for _ in range(1000):
             master.step()
         after = tracemalloc.take_snapshot()
         tracemalloc.stop()
-        package = str(Path(orchestrator.__file__).parent)
         grown = sum(s.size_diff for s in after.compare_to(before, "filename")
-                    if str(s.traceback).startswith(package))
-        top = [str(s) for s in after.compare_to(before, "filename")[:5]]
-        assert grown < 4096, f"the master allocated {grown} bytes in 500 steps: {top}"
+                    if "tracemalloc" not in str(s.traceback))
+        top = [str(s) for s in after.compare_to(before, "lineno")[:3]]
+        assert grown < 1024, f"the master kept {grown} bytes more after 1000 steps: {top}"
     finally:
         master.close()
 
