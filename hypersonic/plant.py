@@ -109,18 +109,18 @@ def held_input_rk4(v: Vehicle, x, u, dt: float, h_max: float) -> tuple[float, ..
                     (zT * thrust + qs * cbar * ((cm_a2 * a + cm_a) * a + cm_u)) / iyy)
 
         for _ in range(n):
-            k1 = f(V, alt, gm, th, Q)
-            k2 = f(V + hh * k1[0], alt + hh * k1[1], gm + hh * k1[2], th + hh * k1[3],
-                   Q + hh * k1[4])
-            k3 = f(V + hh * k2[0], alt + hh * k2[1], gm + hh * k2[2], th + hh * k2[3],
-                   Q + hh * k2[4])
-            k4 = f(V + h * k3[0], alt + h * k3[1], gm + h * k3[2], th + h * k3[3],
-                   Q + h * k3[4])
-            V += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            alt += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            gm += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            th += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-            Q += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+            a0, a1, a2, a3, a4 = f(V, alt, gm, th, Q)
+            b0, b1, b2, b3, b4 = f(V + hh * a0, alt + hh * a1, gm + hh * a2, th + hh * a3,
+                                   Q + hh * a4)
+            c0, c1, c2, c3, c4 = f(V + hh * b0, alt + hh * b1, gm + hh * b2, th + hh * b3,
+                                   Q + hh * b4)
+            k0, k1, k2, k3, k4 = f(V + h * c0, alt + h * c1, gm + h * c2, th + h * c3,
+                                   Q + h * c4)
+            V += h6 * (a0 + 2.0 * (b0 + c0) + k0)
+            alt += h6 * (a1 + 2.0 * (b1 + c1) + k1)
+            gm += h6 * (a2 + 2.0 * (b2 + c2) + k2)
+            th += h6 * (a3 + 2.0 * (b3 + c3) + k3)
+            Q += h6 * (a4 + 2.0 * (b4 + c4) + k4)
         return (V, alt, gm, th, Q, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     cl1, cl2, cl3 = v.CL_eta1, v.CL_eta2, v.CL_eta3
@@ -150,25 +150,25 @@ def held_input_rk4(v: Vehicle, x, u, dt: float, h_max: float) -> tuple[float, ..
                 d3, -c3 * d3 - s3 * e3 + qs * (n3_a2 * aa + n3_a * a + n3_u + n3_e * e3))
 
     for _ in range(n):
-        k1 = f(V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3)
-        k2 = f(V + hh * k1[0], alt + hh * k1[1], gm + hh * k1[2], th + hh * k1[3],
-               Q + hh * k1[4], e1 + hh * k1[5], d1 + hh * k1[6], e2 + hh * k1[7],
-               d2 + hh * k1[8], e3 + hh * k1[9], d3 + hh * k1[10])
-        k3 = f(V + hh * k2[0], alt + hh * k2[1], gm + hh * k2[2], th + hh * k2[3],
-               Q + hh * k2[4], e1 + hh * k2[5], d1 + hh * k2[6], e2 + hh * k2[7],
-               d2 + hh * k2[8], e3 + hh * k2[9], d3 + hh * k2[10])
-        k4 = f(V + h * k3[0], alt + h * k3[1], gm + h * k3[2], th + h * k3[3],
-               Q + h * k3[4], e1 + h * k3[5], d1 + h * k3[6], e2 + h * k3[7],
-               d2 + h * k3[8], e3 + h * k3[9], d3 + h * k3[10])
-        V += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-        alt += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-        gm += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-        th += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-        Q += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-        e1 += h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-        d1 += h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6])
-        e2 += h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7])
-        d2 += h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8])
-        e3 += h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9])
-        d3 += h6 * (k1[10] + 2.0 * (k2[10] + k3[10]) + k4[10])
+        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10 = f(V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3)
+        b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10 = f(
+            V + hh * a0, alt + hh * a1, gm + hh * a2, th + hh * a3, Q + hh * a4, e1 + hh * a5,
+            d1 + hh * a6, e2 + hh * a7, d2 + hh * a8, e3 + hh * a9, d3 + hh * a10)
+        c0, c1_, c2_, c3_, c4, c5, c6, c7, c8, c9, c10 = f(
+            V + hh * b0, alt + hh * b1, gm + hh * b2, th + hh * b3, Q + hh * b4, e1 + hh * b5,
+            d1 + hh * b6, e2 + hh * b7, d2 + hh * b8, e3 + hh * b9, d3 + hh * b10)
+        k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10 = f(
+            V + h * c0, alt + h * c1_, gm + h * c2_, th + h * c3_, Q + h * c4, e1 + h * c5,
+            d1 + h * c6, e2 + h * c7, d2 + h * c8, e3 + h * c9, d3 + h * c10)
+        V += h6 * (a0 + 2.0 * (b0 + c0) + k0)
+        alt += h6 * (a1 + 2.0 * (b1 + c1_) + k1)
+        gm += h6 * (a2 + 2.0 * (b2 + c2_) + k2)
+        th += h6 * (a3 + 2.0 * (b3 + c3_) + k3)
+        Q += h6 * (a4 + 2.0 * (b4 + c4) + k4)
+        e1 += h6 * (a5 + 2.0 * (b5 + c5) + k5)
+        d1 += h6 * (a6 + 2.0 * (b6 + c6) + k6)
+        e2 += h6 * (a7 + 2.0 * (b7 + c7) + k7)
+        d2 += h6 * (a8 + 2.0 * (b8 + c8) + k8)
+        e3 += h6 * (a9 + 2.0 * (b9 + c9) + k9)
+        d3 += h6 * (a10 + 2.0 * (b10 + c10) + k10)
     return (V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3)
