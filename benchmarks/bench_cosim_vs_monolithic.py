@@ -1,0 +1,77 @@
+"""Co-simulation over the monolithic reference (a), same system, same step.
+
+    python benchmarks/bench_cosim_vs_monolithic.py [--stop 100] [--step STEP] [--repeat 3]
+
+Side by side in one process, best of `repeat` alternating runs: the climb as a
+co-simulation (orchestrator.simulate on the climb's system.ssp: FMU loading,
+initialisation, stepping, results frame) and as hypersonic.closed_loop's
+SampledLoop (the same core objects stepped in the same order with the same
+holds, no FMI). Their results are equal to rounding (tests/test_monolithic.py),
+so the ratio is the cost of the FMI layer and the master. Prints
+
+    co-simulation / monolithic (a) wall time        (target <= 1.5)
+
+and the per-step difference. The system is the fixed-kappa climb (the
+configuration the monolithic reference covers).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from hypersonic.closed_loop import SampledLoop  # noqa: E402
+from orchestrator import climb  # noqa: E402
+from orchestrator.simulation import simulate  # noqa: E402
+from orchestrator.system_file import write_system  # noqa: E402
+
+DEG = math.pi / 180.0
+KAPPA = 0.005  # 1/s: the fixed gain that does not choke (orchestrator/accuracy.py)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--stop", type=float, default=100.0)
+    parser.add_argument("--step", type=float, default=climb.STEP)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args(argv)
+    load = os.getloadavg()[0]
+    print(f"(machine: {os.cpu_count()} cores, 1-minute load average {load:.2f} before the "
+          "benchmark: other processes share the cores)")
+    values = climb.parameters(KAPPA, 9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
+    fmus = climb.ensure_fmus(ROOT / "build")
+    steps = round(args.stop / args.step)
+    cosim, mono = [], []
+    with tempfile.TemporaryDirectory(prefix="bench-cosim-") as work:
+        ssp = write_system(Path(work), fmus, values, (0.0, args.stop, args.step))
+        simulate(ssp, stop=1.0, step=args.step)          # warm-up: imports, caches
+        SampledLoop(values).run(1.0, args.step)
+        for _ in range(args.repeat):
+            t = time.perf_counter()
+            simulate(ssp, stop=args.stop, step=args.step)
+            cosim.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            SampledLoop(values).run(args.stop, args.step)
+            mono.append(time.perf_counter() - t)
+    c, m = min(cosim), min(mono)
+    print(f"fixed-kappa climb, {args.stop:g} s at step {args.step:g} s ({steps} steps), "
+          f"best of {args.repeat}:")
+    print(f"  co-simulation (3 FMUs, orchestrator): {c:.3f} s  ({c / steps * 1e6:.1f} us/step)")
+    print(f"  monolithic (a) (same core, no FMI):   {m:.3f} s  ({m / steps * 1e6:.1f} us/step)")
+    ratio = c / m
+    print(f"co-simulation / monolithic (a): {ratio:.2f}  (target <= 1.5: "
+          f"{'met' if ratio <= 1.5 else 'MISSED'}); FMI layer + master "
+          f"{(c - m) / steps * 1e6:.1f} us/step")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

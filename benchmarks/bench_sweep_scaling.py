@@ -1,0 +1,76 @@
+"""Sweep throughput on 2 workers over 1: the campaign's scaling efficiency.
+
+    python benchmarks/bench_sweep_scaling.py [--samples 8] [--stop 60]
+
+Runs the same campaign (samples 0..N-1, fixed-kappa climbs of --stop seconds
+unless the guided climb exists and --guided is given) twice in fresh folders:
+on a LocalCluster of 1 worker, then of 2. Throughput = samples / span, the span
+running from the first sample's start to the last one's end (taken from the
+rows: finished_at - wall_time_s, on this machine's clock), so that the
+cluster's start-up (a few seconds, paid once per campaign) is excluded; the
+whole campaign's wall time is printed too. Prints
+
+    scaling efficiency = throughput(2) / (2 throughput(1))      (target >= 80%)
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from orchestrator import climb  # noqa: E402
+from orchestrator.sweep import Campaign, run_campaign  # noqa: E402
+
+KAPPA = 0.005  # 1/s: the fixed gain that does not choke (orchestrator/accuracy.py)
+
+
+def campaign_throughput(samples: int, workers: int, campaign: Campaign, fmus) -> dict:
+    with tempfile.TemporaryDirectory(prefix=f"bench-sweep-{workers}-") as out:
+        start = time.perf_counter()
+        frame = run_campaign(out, samples, workers=workers, campaign=campaign, fmus=fmus,
+                             figure=False)
+        wall = time.perf_counter() - start
+    if (frame["status"] != "ok").any():
+        raise RuntimeError(f"failed samples: {frame[frame['status'] != 'ok']['error'].tolist()}")
+    begin = (frame["finished_at"] - frame["wall_time_s"]).min()
+    span = frame["finished_at"].max() - begin
+    return {"wall": wall, "span": span, "throughput": samples / span,
+            "per_sample": frame["wall_time_s"].median()}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=8)
+    parser.add_argument("--stop", type=float, default=60.0)
+    parser.add_argument("--guided", action="store_true")
+    args = parser.parse_args(argv)
+    load = os.getloadavg()[0]
+    print(f"(machine: {os.cpu_count()} cores, 1-minute load average {load:.2f} before the "
+          "benchmark: other processes share the cores)")
+    campaign = Campaign(guided=args.guided, kappa=KAPPA, stop=args.stop)
+    fmus = {k: str(v) for k, v in climb.ensure_fmus(ROOT / "build").items()}
+    one = campaign_throughput(args.samples, 1, campaign, fmus)
+    two = campaign_throughput(args.samples, 2, campaign, fmus)
+    mode = "guided" if args.guided else f"fixed kappa = {KAPPA}"
+    print(f"campaign of {args.samples} climbs ({mode}, {args.stop:g} s each):")
+    for name, r in (("1 worker", one), ("2 workers", two)):
+        print(f"  {name:9s}: {r['throughput'] * 60:6.1f} samples/min over {r['span']:.1f} s "
+              f"(median {r['per_sample']:.2f} s per sample; whole campaign {r['wall']:.1f} s "
+              f"with the cluster's start-up)")
+    efficiency = two["throughput"] / (2.0 * one["throughput"])
+    print(f"scaling efficiency, 2 workers over 1: {efficiency * 100:.0f}%  (target >= 80%: "
+          f"{'met' if efficiency >= 0.8 else 'MISSED'})")
+    whole = one["wall"] / (2.0 * two["wall"])
+    print(f"  (with start-up, whole campaigns: {whole * 100:.0f}%)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,95 @@
+"""Our orchestrator over the `ecos` program (ecospy's C++ engine), same system.ssp, same step.
+
+    python benchmarks/bench_vs_ecos.py [--stop 100] [--step STEP] [--repeat 3]
+
+Writes the fixed-kappa climb's system.ssp once, then runs it, alternately and
+`repeat` times each, as two programs started the same way:
+
+    python -m orchestrator run system.ssp --stop T --step h [--jacobi] --out DIR --quiet
+    ecos simulate --path system.ssp --stepSize h --stopTime T --parameterSet climb
+
+(both load the three pythonfmu FMUs, step them and write a CSV of every
+variable; ecos is a Jacobi master, so our Jacobi run is the like-for-like
+one, and our default Gauss-Seidel is printed too). Prints the best wall times
+and  orchestrator / ecos  (target <= 1.0). Needs ecos (ecospy + libtbb12).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from hypersonic.fmu.host import ecos_executable, external_host_env  # noqa: E402
+from orchestrator import climb  # noqa: E402
+from orchestrator.system_file import write_system  # noqa: E402
+
+DEG = math.pi / 180.0
+KAPPA = 0.005  # 1/s: the fixed gain that does not choke (orchestrator/accuracy.py)
+
+
+def timed(command, cwd, env=None) -> float:
+    start = time.perf_counter()
+    result = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    if result.returncode != 0:
+        raise RuntimeError(f"{command[0]} failed ({result.returncode}): "
+                           f"{result.stdout[-2000:]}{result.stderr[-2000:]}")
+    return wall
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--stop", type=float, default=100.0)
+    parser.add_argument("--step", type=float, default=climb.STEP)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args(argv)
+    load = os.getloadavg()[0]
+    print(f"(machine: {os.cpu_count()} cores, 1-minute load average {load:.2f} before the "
+          "benchmark: other processes share the cores)")
+    ecos = ecos_executable()
+    if ecos is None:
+        print("ecos not available (needs the ecospy package and Debian's libtbb12)")
+        return 1
+    values = climb.parameters(KAPPA, 9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
+    fmus = climb.ensure_fmus(ROOT / "build")
+    with tempfile.TemporaryDirectory(prefix="bench-ecos-") as work:
+        work = Path(work)
+        ssp = write_system(work, fmus, values, (0.0, args.stop, args.step))
+        ours = [sys.executable, "-m", "orchestrator", "run", str(ssp), "--stop", repr(args.stop),
+                "--step", repr(args.step), "--quiet", "--out", str(work / "ours")]
+        theirs = [str(ecos), "simulate", "--path", str(ssp), "--stepSize", repr(args.step),
+                  # ecos stops before passing stopTime: half a step of slack (host.run_ecos)
+                  "--stopTime", repr(args.stop + 0.5 * args.step), "--parameterSet", "climb",
+                  "--logLevel", "warn"]
+        env = {**os.environ, **external_host_env()}
+        times = {"ecos": [], "orchestrator (Jacobi)": [], "orchestrator (Gauss-Seidel)": []}
+        for _ in range(args.repeat):
+            times["ecos"].append(timed(theirs, work, env))
+            times["orchestrator (Jacobi)"].append(timed(ours + ["--jacobi"], work))
+            times["orchestrator (Gauss-Seidel)"].append(timed(ours, work))
+        rows = sum(1 for _ in open(work / "system.csv")) - 1
+    steps = round(args.stop / args.step)
+    print(f"fixed-kappa climb system.ssp, {args.stop:g} s at step {args.step:g} s "
+          f"({steps} steps; ecos wrote {rows} rows), whole programs, best of {args.repeat}:")
+    best = {k: min(v) for k, v in times.items()}
+    for name, wall in best.items():
+        print(f"  {name:28s} {wall:7.3f} s  ({wall / steps * 1e6:6.1f} us/step incl. start-up)")
+    ratio = best["orchestrator (Jacobi)"] / best["ecos"]
+    print(f"orchestrator / ecos (Jacobi, like for like): {ratio:.2f}  (target <= 1.0: "
+          f"{'met' if ratio <= 1.0 else 'MISSED'})")
+    print(f"orchestrator (Gauss-Seidel, our default) / ecos: "
+          f"{best['orchestrator (Gauss-Seidel)'] / best['ecos']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
