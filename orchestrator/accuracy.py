@@ -136,12 +136,18 @@ def study(stop: float = 100.0, steps=STEPS, substeps=SUBSTEPS, kappa: float = SL
     chosen = choose_step(rows)
     sub_rows = []
     if chosen is not None:
-        for h in substeps:
+        first = None
+        for h in sorted(substeps):
             t0 = time.perf_counter()
-            e = errors(run(chosen, {"plant.substep": h}), reference)
+            frame = run(chosen, {"plant.substep": h})
+            wall_h = time.perf_counter() - t0
+            e = errors(frame, reference)
+            first = frame if first is None else first
+            d = errors(frame, first)  # against the smallest substep: the RK4's own share
             sub_rows.append({"step": chosen, "substep": h,
                              **{f"err_{k}": v for k, v in e.items()},
-                             "wall_time_s": time.perf_counter() - t0})
+                             **{f"diff_{k}": v for k, v in d.items()},
+                             "wall_time_s": wall_h})
             log(f"step {chosen:g} s, plant substep {h:g} s: "
                 + ", ".join(f"{k} {v:.3g}" for k, v in e.items()))
     info["chosen_step"] = chosen
@@ -168,11 +174,14 @@ def markdown(rows, sub_rows, info) -> str:
                      f"{fmt(r['err_h'])} | {fmt(r.get('order_h'), '.2f')} | {fmt(r['err_Phi'])} | "
                      f"{fmt(r.get('order_Phi'), '.2f')} | {r['wall_time_s']:.1f} |")
     if sub_rows:
-        lines += ["", "| step [s] | plant substep [s] | V error [ft/s] | h error [ft] | Phi error "
-                  "| wall [s] |", "|---|---|---|---|---|---|"]
+        h0 = sub_rows[0]["substep"]
+        lines += ["", f"| step [s] | plant substep [s] | V error [ft/s] | h error [ft] | Phi error "
+                  f"| V vs {h0:g} s [ft/s] | h vs {h0:g} s [ft] | Phi vs {h0:g} s | wall [s] |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for r in sub_rows:
             lines.append(f"| {r['step']:g} | {r['substep']:g} | {fmt(r['err_V'])} | "
-                         f"{fmt(r['err_h'])} | {fmt(r['err_Phi'])} | {r['wall_time_s']:.1f} |")
+                         f"{fmt(r['err_h'])} | {fmt(r['err_Phi'])} | {fmt(r['diff_V'])} | "
+                         f"{fmt(r['diff_h'])} | {fmt(r['diff_Phi'])} | {r['wall_time_s']:.1f} |")
     s = info["self_error"]
     lines += ["", f"Reference (b): DOP853, rtol {info['rtol']:g}, {info['rhs_evaluations']} "
               f"right-hand-side evaluations, {info['wall_time_s']:.1f} s; its distance to "

@@ -24,6 +24,7 @@ def test_study_measures_first_order_convergence(project_fmus):
     assert len(sub_rows) == 2
     a, b = sub_rows
     assert abs(a["err_V"] - b["err_V"]) < 0.01 * a["err_V"]
+    assert a["diff_V"] == 0.0 and 0.0 < b["diff_V"] < 0.01 * a["err_V"]
 
 
 def test_the_chosen_step_is_the_largest_within_tolerance_and_nyquist():
