@@ -121,8 +121,6 @@ class Controller(PortSlave):
     description = "Robust adaptive inner-loop controller (Serrani et al., eqs. 3-4)"
     PORTS = tuple(_inputs() + _outputs() + _parameters())
     state_names = ("estimates", "evaluation")
-    _ready = False   # setup() done
-    _fresh = True    # outputs consistent with the inputs last set
 
     def setup(self):
         d = self.__dict__
@@ -136,23 +134,10 @@ class Controller(PortSlave):
         self._signals = SIGNALS
         self._v_names = tuple(f"v1_{n}" for n in THETA1), tuple(f"v2_{n}" for n in THETA2)
         self._theta_names = tuple(theta_names(i) for i in range(3))
-        self._ready = True
 
-    # Direct feedthrough: outputs read after new inputs are set (without a doStep)
-    # are recomputed from those inputs, as the declared dependencies promise.
-    def set_real(self, vrs, values):
-        PortSlave.set_real(self, vrs, values)
-        self._fresh = False
-
-    def get_real(self, vrs):
-        if self._ready and not self._fresh:
-            self.compute_outputs()
-        return PortSlave.get_real(self, vrs)
-
-    def get_boolean(self, vrs):
-        if self._ready and not self._fresh:
-            self.compute_outputs()
-        return PortSlave.get_boolean(self, vrs)
+    # Direct feedthrough: PortSlave recomputes the outputs from newly set inputs
+    # before they are read and before a doStep, so step() starts from an
+    # evaluation consistent with the inputs of this step.
 
     def compute_outputs(self):
         d = self.__dict__
@@ -169,7 +154,6 @@ class Controller(PortSlave):
         for names, values in zip(self._theta_names, self.estimates):
             for n, v in zip(names, values):
                 d[n] = v
-        self._fresh = True
 
     def step(self, t, dt):
         d = self.__dict__

@@ -13,6 +13,14 @@ Call sequence (pythonfmu 0.7.0 calls these Python methods):
   exit_initialization_mode -> check parameters -> setup() -> compute_outputs()
   do_step(t, dt)    -> check inputs finite -> step(t, dt)
 
+Outputs and inputs: in initialization mode a get after a set (of a parameter
+or an input) runs setup() and compute_outputs() first, so a host that
+propagates initial values inside initialization mode (as Ecos does) reads
+consistent outputs. After initialization, an FMU with direct feedthrough
+recomputes its outputs when they are read after an input was set, and before
+a doStep that follows a set, so results never depend on whether the host read
+the outputs in between. FMUs without feedthrough pay nothing for this.
+
 Errors: any exception raised in a callback makes pythonfmu log
 "Fatal py exception encountered: [doStep] PyObject_CallMethod\\nFmuError('input u =
 nan is not finite')" and return fmi2Fatal (fmpy: FMICallException, status 4);
@@ -39,7 +47,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
-from .ports import Port, check_ports, inputs, parameters
+from .ports import Port, check_ports, inputs, outputs, parameters
 
 VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
@@ -90,6 +98,8 @@ def survive_exceptions(method):
 def make_getter(type_name: str, convert):
     def get(self, vrs):
         try:
+            if self._dirty:
+                self._refresh()
             names, d = self._getters[type_name], self.__dict__
             try:
                 return [convert(d[names[vr]]) for vr in vrs]
@@ -110,6 +120,7 @@ def make_setter(type_name: str):
             try:
                 for vr, value in zip(vrs, values):
                     d[names[vr]] = value
+                self._dirty = self._refresh_on_set
             except KeyError as e:
                 raise TypeError(
                     f"valueReference {e.args[0]} is not a settable {type_name} variable"
@@ -141,6 +152,11 @@ class PortSlave(Fmi2Slave):
     PORTS: tuple[Port, ...] = ()
     state_names: tuple[str, ...] = ()
     description: str | None = None  # becomes modelDescription.xml's description
+    # Output freshness (see "Outputs and inputs" in the module docstring).
+    _initializing = False
+    _dirty = False
+    _refresh_on_set = False
+    _deferred: BaseException | None = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -159,6 +175,8 @@ class PortSlave(Fmi2Slave):
         self._setters = {t: self._vr_names(t, settable=True) for t in VARIABLE_CLASSES}
         self._real_inputs = tuple(p.name for p in inputs(self.PORTS) if p.type == "Real")
         self._port_names = tuple(p.name for p in self.PORTS)
+        self._feedthrough = any(p.depends_on is None or p.depends_on
+                                for p in outputs(self.PORTS)) and bool(inputs(self.PORTS))
 
     def _vr_names(self, type_name: str, settable: bool) -> dict[int, str]:
         return {
@@ -185,14 +203,44 @@ class PortSlave(Fmi2Slave):
 
     @survive_exceptions
     def enter_initialization_mode(self):
-        pass
+        self._initializing = True
+        self._dirty = self._refresh_on_set = True
 
     @survive_exceptions
     def exit_initialization_mode(self):
+        if self._dirty or self._deferred is not None:
+            self._initialize()
+        if self._deferred is not None:
+            raise self._deferred
+        self._initializing = False
+        self._refresh_on_set = self._feedthrough
+        self._dirty = False
+
+    def _initialize(self) -> None:
+        """Parameters and inputs as set so far -> setup() and outputs.
+
+        Parameter errors raise at once; an output that cannot be computed yet
+        (inputs still at their start values while a host propagates initial
+        values) is deferred: it raises at exitInitializationMode if it persists.
+        """
         self.check_parameters()
-        self.check_inputs()
         self.setup()
-        self.compute_outputs()
+        self._deferred = None
+        try:
+            self.check_inputs()
+            self.compute_outputs()
+        except Exception as error:  # noqa: BLE001 - re-raised at exit if it persists
+            self._deferred = error
+        self._dirty = False
+
+    def _refresh(self) -> None:
+        """Outputs read after inputs were set: recompute them from those inputs."""
+        if self._initializing:
+            self._initialize()
+        else:
+            self.check_inputs()
+            self.compute_outputs()
+            self._dirty = False
 
     @survive_exceptions
     def terminate(self):
@@ -204,6 +252,9 @@ class PortSlave(Fmi2Slave):
             for name in self._real_inputs:
                 if not math.isfinite(d[name]):
                     self.check_inputs()
+            if self._dirty:  # feedthrough: step from outputs consistent with the inputs
+                self.compute_outputs()
+            self._dirty = False
             return self.step(current_time, step_size) is not False
         except BaseException as error:
             compensate_decref(self, error)

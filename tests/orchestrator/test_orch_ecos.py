@@ -4,13 +4,12 @@ Ecos is a Jacobi master: every FMU steps with the inputs that were transferred
 after the previous step, and the CSV row of t_k is written after the transfer.
 So our Jacobi run and Ecos compute the same numbers, with two known differences:
 
-* Ecos initialises by iterating get/set in initialization mode, before any FMU
-  has left it. Our FMUs (pythonfmu/PortSlave) compute their outputs only when
-  leaving initialization mode, so Ecos's initial row holds stale outputs of a
-  feedthrough FMU (here damper.u = 0 at t = 0) where we, initialising in
-  dependency order, have the consistent value. The system below feeds that
-  FMU's output to nobody, so from t = h on every value agrees; the t = 0 row of
-  damper.u is checked to differ as expected.
+* Ecos writes its CSV row after the transfer, reading every output again: a
+  feedthrough FMU's output (here damper.u = -c x) is recomputed by PortSlave
+  from the input just set, u(t_k) = -c x(t_k). Our Jacobi master records the
+  outputs read right after the step, before the transfer: u = -c x(t_k - h).
+  The dynamics are the same (nobody reads damper.u); the test checks each of
+  the two recorded values against its definition.
 * Ecos writes Reals with "%f" (6 decimals): values are compared to 1e-9
   relative plus half a unit in the 6th decimal; the values are chosen large
   (>= 100) so that this resolution is below 5e-9 relative.
@@ -56,15 +55,22 @@ def test_ecos_runs_our_ssp_and_matches_our_jacobi_run(chain_ssp, tmp_path):
             continue
         mine = ours[column].to_numpy(dtype=float)
         theirs = ecos[column]
-        first = 1 if column == "damper.u" else 0
-        error = np.abs(theirs[first:] - mine[first:])
-        assert np.all(error <= 1e-9 * np.abs(mine[first:]) + 5e-7), column
+        if column == "damper.u":
+            continue  # recorded at different instants, see the module docstring
+        error = np.abs(theirs - mine)
+        assert np.all(error <= 1e-9 * np.abs(mine) + 5e-7), column
         compared += 1
     assert compared >= 8
-    # the known initialisation difference (module docstring)
-    assert ours["damper.u"].iloc[0] == -200.0 and ecos["damper.u"][0] == 0.0
+    # damper.u as each records it (module docstring); both consistent at t = 0
+    x, boost = ours["damper.x"].to_numpy(), ours["damper.boost"].to_numpy().astype(bool)
+    c = ecos["damper.c"][0]
+    fresh = -c * x * np.where(boost, 2.0, 1.0)
+    np.testing.assert_allclose(ecos["damper.u"], fresh, rtol=1e-9, atol=5e-7)
+    stale = -c * x[:-1] * np.where(boost[:-1], 2.0, 1.0)
+    np.testing.assert_allclose(ours["damper.u"].to_numpy()[1:], stale, rtol=1e-12)
+    assert ours["damper.u"].iloc[0] == ecos["damper.u"][0] == -200.0
     # the values that carry the dynamics, to 1e-9 relative
-    for column in ("integ.x", "damper.u", "ramp.v"):
+    for column in ("integ.x", "ramp.v"):
         mine, theirs = ours[column].to_numpy()[1:], ecos[column][1:]
         assert np.max(np.abs(theirs - mine) / np.abs(mine)) < 1e-9, column
     # Ecos applied the SSP's parameter set

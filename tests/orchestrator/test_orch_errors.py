@@ -73,7 +73,7 @@ def test_nonfinite_value_names_the_variable(faulty_ssp):
     with pytest.raises(FMUCallError) as e:
         orchestrator.simulate(faulty_ssp, set={"ramp.slope": "nan"})
     text = one_line(e.value)
-    assert text.startswith("ramp.slope (t=0, initialization): fmi2ExitInitializationMode")
+    assert text.startswith("ramp.slope (t=0, initialization): fmi2")  # first get or exit
     assert "not finite" in text
 
 
