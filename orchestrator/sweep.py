@@ -328,6 +328,7 @@ def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = No
     fmus = {n: str(p) for n, p in (fmus or climb.ensure_fmus(build_dir or climb.ROOT / "build")).items()}
     progress = CampaignProgress(samples, samples - len(todo), quiet)
     cluster = client = None
+    interrupted = True
     try:
         if todo:
             with dask.config.set(cluster_config()):
@@ -356,8 +357,13 @@ def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = No
                     if on_row is not None:
                         on_row(row)
                     future.release()
+        interrupted = False
     finally:
         progress.close()
+        if interrupted:  # the cluster's shutdown of cancelled tasks is expected: no tracebacks
+            import logging
+
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)
         if client is not None:
             client.close()
         if cluster is not None:
