@@ -42,7 +42,8 @@ def campaign_throughput(samples: int, workers: int, campaign: Campaign, fmus) ->
     begin = (frame["finished_at"] - frame["wall_time_s"]).min()
     span = frame["finished_at"].max() - begin
     return {"wall": wall, "span": span, "throughput": samples / span,
-            "per_sample": frame["wall_time_s"].median()}
+            "per_sample": frame["wall_time_s"].median(),
+            "cpu_share": frame["cpu_time_s"].sum() / frame["wall_time_s"].sum()}
 
 
 def main(argv=None) -> int:
@@ -63,10 +64,13 @@ def main(argv=None) -> int:
     for name, r in (("1 worker", one), ("2 workers", two)):
         print(f"  {name:9s}: {r['throughput'] * 60:6.1f} samples/min over {r['span']:.1f} s "
               f"(median {r['per_sample']:.2f} s per sample; whole campaign {r['wall']:.1f} s "
-              f"with the cluster's start-up)")
+              f"with the cluster's start-up); CPU time / wall time per sample "
+              f"{r['cpu_share'] * 100:.0f}%")
     efficiency = two["throughput"] / (2.0 * one["throughput"])
     print(f"scaling efficiency, 2 workers over 1: {efficiency * 100:.0f}%  (target >= 80%: "
           f"{'met' if efficiency >= 0.8 else 'MISSED'})")
+    print("  (a CPU share well below 100% with 2 workers means they wait for a core: other "
+          "processes on the machine, not the campaign, hold back the scaling)")
     whole = one["wall"] / (2.0 * two["wall"])
     print(f"  (with start-up, whole campaigns: {whole * 100:.0f}%)")
     return 0

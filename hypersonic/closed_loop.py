@@ -8,9 +8,12 @@ process:
     (order plant, guidance, controller), with the same communication step and
     zero-order holds: the plant integrates over [t_k, t_k+1] with the inputs
     the controller output at t_k; the reference advances over the step; the
-    controller advances its estimates with the evaluation of law (3) at t_k
-    (forward Euler, clipped into Theta_i) and evaluates law (3) at t_k+1 from
-    the plant's and the reference's newest outputs. Its results equal the
+    controller, given the plant's and the reference's newest outputs (at
+    t_k+1), evaluates law (3) from them with its estimates of t_k (PortSlave
+    recomputes a feedthrough FMU's outputs from newly set inputs before its
+    doStep), advances its estimates with that evaluation's rates (forward
+    Euler, clipped into Theta_i), and evaluates law (3) again with the new
+    estimates: its output at t_k+1. Its results equal the
     co-simulation's to rounding (tests/test_monolithic.py): what differs is
     only the FMI layer and the master.
 
@@ -192,8 +195,12 @@ class SampledLoop:
             measured = plant.measure(u)
             s = advance_ref(s, kappa, dt, sub)
             sig = ref.signals(s, kappa)
+            x5 = plant.x[:5]
+            # the controller FMU: its outputs are recomputed from the inputs just set
+            # (x, signals at t_k+1) before its doStep, which adapts from that evaluation
+            ev = evaluate(x5, sig, theta)
             theta = advance_theta(theta, ev, dt, v1, v2)
-            ev = evaluate(plant.x[:5], sig, theta)
+            ev = evaluate(x5, sig, theta)
             k += 1
             # recorded at t_k: the plant's outputs (held inputs u over the step that
             # ended at t_k), the controller's new outputs; the plant's input columns

@@ -34,7 +34,8 @@ Phi_ch - Phi over the communication points), max_phi_ratio (largest
 Phi / Phi_ch), choked, choke_time, settling_time (first time after which
 |V - V_final| stays within SETTLING_BAND of the commanded change), final V, h,
 V_tilde, h_tilde, V - V_final, end_time, steps, sim_wall_time_s (simulate()),
-wall_time_s (the whole sample on its worker), worker, finished_at.
+wall_time_s and cpu_time_s (the whole sample on its worker: wall
+clock and the worker process's CPU time), worker, finished_at.
 A rerun with the same --out skips the samples already in the table (with
 --retry-failed, it reruns those that failed); its settings must match the
 folder's campaign.json (only --samples may change). A sample whose climb
@@ -143,7 +144,7 @@ class SampleTask:
 def run_sample(task: SampleTask) -> tuple[dict, object]:
     """Run one climb; return (row, trace). Never raises for a failing climb:
     the error text goes into the row."""
-    wall = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     c = task.campaign
     row = {"sample": task.sample, "status": "ok", "error": ""}
     row.update({f"k_{g}": task.multipliers.get(g, float("nan")) for g in c.groups})
@@ -159,6 +160,7 @@ def run_sample(task: SampleTask) -> tuple[dict, object]:
         row["status"], row["error"] = "failed", error
     row.update(summarize(frame, c))
     row["wall_time_s"] = time.perf_counter() - wall
+    row["cpu_time_s"] = time.process_time() - cpu
     row["finished_at"] = time.time()
     return row, trace_of(frame)
 
@@ -268,7 +270,7 @@ def failure_row(task: SampleTask, error: str) -> dict:
     row["inside_theta"] = theta_inside(task.multipliers)
     row["worker"] = ""
     row.update(summarize(None, task.campaign))
-    row["wall_time_s"] = float("nan")
+    row["wall_time_s"] = row["cpu_time_s"] = float("nan")
     row["finished_at"] = time.time()
     return row
 
