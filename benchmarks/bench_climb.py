@@ -73,7 +73,9 @@ def per_step_core(step: float, repeat: int = 2000) -> dict[str, float]:
         P.plant.measure(u)
 
     timed("plant step + measure", plant)
-    timed("controller law (3)", lambda: P.loop.evaluate(P.x0[:5], sig, P.theta0))
+    # twice per step: at the inputs just set (before the update) and after it
+    timed("controller law (3), x2", lambda: (P.loop.evaluate(P.x0[:5], sig, P.theta0),
+                                             P.loop.evaluate(P.x0[:5], sig, P.theta0)))
     timed("controller update (4)", lambda: P.loop.advance(P.theta0, ev, step, P.v1, P.v2))
     timed("reference filters", lambda: P.ref.advance(P.s0, P.kappa, step, P.ref_substep))
     try:
