@@ -27,7 +27,12 @@ from .params import perturbed
 from .spline import phi_ch
 from .trim import Trim, trim
 
-H_MAX = 0.002  # s, largest RK4 substep: chosen, omega3 * H_MAX = 0.22 (accuracy 1e-9 level)
+H_MAX = 0.005  # s, largest RK4 substep (chosen): see the note below
+# RK4 is stable up to omega h = 2.8; at h = 5 ms the fastest mode (109.1 rad/s)
+# has omega h = 0.55, where RK4's numerical damping of that mode is about 4% per
+# second against its physical decay zeta omega = 2.2 1/s (89% per second), and
+# the climb's V changes by about 1e-10 ft/s between 2 ms and 10 ms
+# (docs/accuracy.md). 2 ms costs 2.5 times more per step for nothing visible.
 
 MEASURED = ("V", "h", "gamma", "theta", "alpha", "Q", "qbar", "Mach",
             "eta1", "eta2", "eta3", "eta1_dot", "eta2_dot", "eta3_dot", "Phi_ch")

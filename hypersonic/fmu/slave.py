@@ -41,6 +41,7 @@ import copy
 import ctypes
 import functools
 import math
+import operator
 import pickle
 
 from pythonfmu import Fmi2Slave
@@ -100,11 +101,14 @@ def make_getter(type_name: str, convert):
         try:
             if self._dirty:
                 self._refresh()
-            names, d = self._getters[type_name], self.__dict__
-            try:
-                return [convert(d[names[vr]]) for vr in vrs]
-            except KeyError as e:
-                raise TypeError(f"valueReference {e.args[0]} is not a {type_name} variable") from None
+            key = (type_name, tuple(vrs))
+            fetch = self._fetchers.get(key)
+            if fetch is None:
+                fetch = self._fetcher(type_name, key[1])
+            values = fetch(self.__dict__)
+            if convert is float:  # Reals are floats already (or ints, which the C layer takes)
+                return list(values)
+            return [convert(v) for v in values]
         except BaseException as error:
             compensate_decref(self, error)
             raise
@@ -172,11 +176,25 @@ class PortSlave(Fmi2Slave):
             setattr(self, port.name, port.initial_value)
             self.register_variable(make_variable(port))
         self._getters = {t: self._vr_names(t, settable=False) for t in VARIABLE_CLASSES}
+        self._fetchers = {}  # (type, value references) -> itemgetter over __dict__
         self._setters = {t: self._vr_names(t, settable=True) for t in VARIABLE_CLASSES}
         self._real_inputs = tuple(p.name for p in inputs(self.PORTS) if p.type == "Real")
         self._port_names = tuple(p.name for p in self.PORTS)
         self._feedthrough = any(p.depends_on is None or p.depends_on
                                 for p in outputs(self.PORTS)) and bool(inputs(self.PORTS))
+
+    def _fetcher(self, type_name: str, vrs: tuple[int, ...]):
+        """A C-level getter of the attributes behind vrs (cached per request)."""
+        names = self._getters[type_name]
+        try:
+            fields = [names[vr] for vr in vrs]
+        except KeyError as e:
+            raise TypeError(f"valueReference {e.args[0]} is not a {type_name} variable") from None
+        getter = operator.itemgetter(*fields)
+        fetch = getter if len(fields) != 1 else (lambda d: (getter(d),))
+        if len(self._fetchers) < 64:  # hosts ask for the same few lists every step
+            self._fetchers[(type_name, vrs)] = fetch
+        return fetch
 
     def _vr_names(self, type_name: str, settable: bool) -> dict[int, str]:
         return {
@@ -248,10 +266,8 @@ class PortSlave(Fmi2Slave):
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
-            d = self.__dict__
-            for name in self._real_inputs:
-                if not math.isfinite(d[name]):
-                    self.check_inputs()
+            if self._real_inputs and not self._inputs_finite():
+                self.check_inputs()
             if self._dirty:  # feedthrough: step from outputs consistent with the inputs
                 self.compute_outputs()
             self._dirty = False
@@ -259,6 +275,13 @@ class PortSlave(Fmi2Slave):
         except BaseException as error:
             compensate_decref(self, error)
             raise
+
+    def _inputs_finite(self) -> bool:
+        """One C-level pass: the sum of finite floats is finite (or overflows)."""
+        try:
+            return math.isfinite(math.fsum(map(self.__dict__.__getitem__, self._real_inputs)))
+        except (OverflowError, ValueError):  # huge finite values, or inf - inf
+            return False
 
     def check_inputs(self) -> None:
         for name in self._real_inputs:
