@@ -80,8 +80,7 @@ def write_results(out: Path, frame, run_info: dict) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     written = {}
     if frame is not None:
-        written["csv"] = out / "results.csv"
-        frame.to_csv(written["csv"], index=False)
+        written["csv"] = write_csv(out / "results.csv", frame)
         parquet = write_parquet(out / "results.parquet", frame)
         if parquet:
             written["parquet"] = parquet
@@ -89,6 +88,21 @@ def write_results(out: Path, frame, run_info: dict) -> dict[str, Path]:
     written["json"] = out / "run.json"
     written["json"].write_text(json.dumps(clean(run_info), indent=2) + "\n")
     return written
+
+
+def write_csv(path: Path, frame) -> Path:
+    """frame as CSV, every float to full precision (round-trips exactly).
+
+    pyarrow's C++ writer when pyarrow is installed (a 400 s climb's 20,000 rows
+    of ~150 columns: ~0.3 s instead of pandas' ~3 s), else pandas."""
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+    except ImportError:
+        frame.to_csv(path, index=False)
+        return Path(path)
+    pacsv.write_csv(pa.Table.from_pandas(frame, preserve_index=False), str(path))
+    return Path(path)
 
 
 def write_parquet(path: Path, frame) -> Path | None:
