@@ -50,10 +50,12 @@ Plain floats and tuples: this runs on every communication step.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
+from typing import NamedTuple
 
 from .atmosphere import altitude, dqbar_dh, dqbar_dV, qbar as dynamic_pressure
-from .design_model import P1, regressors
+from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate, phi_command
+from .design_model import regressors
 from .params import DEG, PHI_0, PHI_1
 from .spline import phi_ch, phi_ch_with_gradient
 
@@ -64,6 +66,35 @@ from .spline import phi_ch, phi_ch_with_gradient
 # the rho law (b_dot does not depend on it); a small b_0 keeps the final decay of
 # rho, rho_dot = -eps_2 rho^2 / (rho^2 + b), as fast as the seed's form allows.
 B0 = 0.1
+
+
+# sigma_1, sigma_2 (chosen): weights of the velocity-loop and flight-path-loop terms
+# of the inner loop's Lyapunov function W relative to the cost J in the seed's
+# W + J. Proposition 3.1 gives W without numbers; with W = sum_i sigma_i (e_i^2 / 2 +
+# theta_i_tilde^T Gamma_i^-1 theta_i_tilde / 2) + ..., the update laws (4) are
+# unchanged and the cross terms rho l_i^T theta_i_tilde of (9) cancel with
+#     v_i = Gamma_i l_i rho / sigma_i.
+# Eq. (11) as printed is sigma_i = 1: unit weights, which mix ft/s and rad (in
+# degrees the gamma-loop weight would be 57.3^2 larger). With the controller's
+# Gamma_i = g_i diag(theta_i_nominal^2), sigma_i = g_i / g_1 makes W weigh equal
+# relative parameter errors equally in both loops, and keeps (11) literally for
+# v_1 (sigma_1 = 1): v_i = g_1 diag(theta_i_nominal^2) l_i rho. Measured on the
+# seed's climb (docs/guidance.md): with sigma_2 = 1, v_2 drives theta2_hat onto the
+# boundary of Theta_2 within 0.02 s (its rate is c rho / gamma_tilde ~ 3000 times
+# the flight-path adaptation's own) and leaves an altitude offset of 178 ft that
+# decays only as rho does, like 1/t; with sigma_2 = g_2 / g_1 it is under 0.2 ft.
+SIGMA2 = DEFAULT_GAMMA_SCALES[1] / DEFAULT_GAMMA_SCALES[0]
+
+# |kappa| <= kappa_max = KAPPA_MAX_FACTOR kappa_star (chosen safeguard, not in the
+# seed). The prefilter's only lever on Phi is V_ref_dot = kappa (V_inf - V_ref):
+# once V_ref has reached V_inf it is gone, and if the vehicle then overshoots
+# V_inf (so that law (3) asks Phi below trim) the barrier at Phi_0 can only be
+# held by kappa growing without bound (backward Euler finds kappa ~ 1e3..1e8).
+# The bound keeps the reference finite and its integration cost bounded; when it
+# binds, Phi may leave (Phi_0, Phi_ch), which the guidance reports (inside =
+# false) and the controller's static saturation then limits. Measured on the
+# seed's nominal climb: kappa stays below kappa_star (docs/guidance.md).
+KAPPA_MAX_FACTOR = 10.0
 
 
 def b0_bar(b0: float = B0, phi_max: float = PHI_1, phi_0: float = PHI_0) -> float:
@@ -86,10 +117,22 @@ class GuidanceParams:
     alpha_star: float = 2.0 * DEG  # seed Sec. V [rad]
     b0: float = B0               # chosen, see B0
     phi_0: float = PHI_0         # seed Table I
+    sigma1: float = 1.0          # chosen, see SIGMA2
+    sigma2: float | None = None  # chosen, see SIGMA2 (None: SIGMA2)
+    kappa_max: float | None = None  # chosen, see KAPPA_MAX_FACTOR (None: factor * kappa_star)
 
     def __post_init__(self):
         for name in ("eps1", "eps2", "rho0", "kappa_star", "V0_star", "Vinf_star",
                      "qbar_star", "b0"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"guidance parameter {name} = {getattr(self, name)} must be > 0")
+        if self.sigma2 is None:
+            object.__setattr__(self, "sigma2", SIGMA2)
+        if self.kappa_max is None:
+            object.__setattr__(self, "kappa_max", KAPPA_MAX_FACTOR * self.kappa_star)
+        if not self.kappa_max >= self.kappa_star:
+            raise ValueError(f"kappa_max = {self.kappa_max} must be >= kappa_star = {self.kappa_star}")
+        for name in ("sigma1", "sigma2"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"guidance parameter {name} = {getattr(self, name)} must be > 0")
         if not self.kappa0 >= 0.0:
@@ -244,15 +287,19 @@ def rho_rate(rho: float, b: float, l0: float, l1, l2, theta1_hat, theta2_hat, ep
     return -rho * (eps2 * rho + beta) / (rho * rho + b)
 
 
-def tuning_inputs(l1, l2, rho: float, gamma1, gamma2) -> tuple[tuple, tuple]:
-    """(v_1, v_2) = (Gamma_1 l_1 rho, Gamma_2 l_2 rho) (eq. 11); Gamma_i diagonal (tuples)."""
-    return (tuple([g * l * rho for g, l in zip(gamma1, l1)]),
-            tuple([g * l * rho for g, l in zip(gamma2, l2)]))
+def tuning_inputs(l1, l2, rho: float, gamma1, gamma2, sigma1: float = 1.0,
+                  sigma2: float = 1.0) -> tuple[tuple, tuple]:
+    """(v_1, v_2) = (Gamma_1 l_1 rho / sigma_1, Gamma_2 l_2 rho / sigma_2): eq. (11)
+    with the weights sigma_i of W (see SIGMA2; sigma_i = 1 is (11) as printed).
+    Gamma_i diagonal (tuples)."""
+    r1, r2 = rho / sigma1, rho / sigma2
+    return (tuple([g * l * r1 for g, l in zip(gamma1, l1)]),
+            tuple([g * l * r2 for g, l in zip(gamma2, l2)]))
 
 
 def kappa_backward_euler(kappa_n: float, h: float, rho: float, s: Sensitivity, eps1: float,
-                         kappa_star: float, phi_0: float = PHI_0, tol: float = 1e-13,
-                         max_iter: int = 100) -> float:
+                         kappa_star: float, phi_0: float = PHI_0, kappa_max: float = math.inf,
+                         tol: float = 1e-13, max_iter: int = 100) -> float:
     """kappa_{n+1} solving k = kappa_n + h kappa_dot(k), Phi affine in k at the held state.
 
     Phi(k) = s.phi + s.dphi_dkappa (k - kappa_n); l_kappa(k) = -b_Phi(Phi(k)) c with
@@ -260,7 +307,14 @@ def kappa_backward_euler(kappa_n: float, h: float, rho: float, s: Sensitivity, e
     increases strictly and, for rho > 0 and c != 0, tends to -/+ infinity at the ends
     of the interval where Phi_0 < Phi(k) < Phi_ch: the root is unique and inside.
     Safeguarded Newton (bisection whenever a Newton step leaves the bracket).
+    The root is then clipped to [-kappa_max, kappa_max] (KAPPA_MAX_FACTOR); when the
+    clip binds, Phi at the returned kappa may be outside the barrier's domain.
     """
+    k = _kappa_root(kappa_n, h, rho, s, eps1, kappa_star, phi_0, tol, max_iter)
+    return -kappa_max if k < -kappa_max else kappa_max if k > kappa_max else k
+
+
+def _kappa_root(kappa_n, h, rho, s, eps1, kappa_star, phi_0, tol, max_iter):
     d = s.dphi_dkappa
     he = h * eps1
     if rho <= 0.0 or abs(d) < 1e-300:
@@ -378,3 +432,111 @@ def check_setpoints(p: GuidanceParams, theta1_nominal, theta1_box=None,
     if bad and raise_error:
         raise InfeasibleSetpoint("infeasible: " + "; ".join(c.line() for c in bad))
     return out
+
+
+# --- the adaptive reference generator (what the guidance FMU wraps) ---------------------
+class Evaluation(NamedTuple):
+    """The guidance at one instant (inputs held): everything its FMU outputs."""
+    phi: float              # the controller's law (3) at the guidance's signals
+    phi_ch: float
+    b: float
+    J: float
+    kappa_dot: float
+    rho_dot: float
+    l0: float
+    l_kappa: float
+    v1: tuple
+    v2: tuple
+    l1: tuple
+    l2: tuple
+    inside: bool            # Phi_0 < phi < phi_ch
+
+
+class AdaptiveGuidance:
+    """Prefilter (6) with kappa adapted by (10), on top of the fixed reference filters.
+
+    ref: hypersonic.reference.Reference (V_ref, the h_ref command filter, alpha_ref);
+    the state is (s, kappa, rho), s the reference's state. The controller's k_V,
+    Gamma_1, Gamma_2 and Theta_1 are needed for Phi, v = Gamma l rho / sigma and
+    theta1_hat_dot (they must equal the controller's own).
+
+    Inputs, held over a step: x = (V, h, gamma, theta, Q), the estimates
+    theta1_hat, theta2_hat and the applied deflections delta = (delta_c, delta_e).
+    """
+
+    __slots__ = ("p", "ref", "k_V", "gamma1", "gamma2", "theta1_set", "ref_substep")
+
+    def __init__(self, p: GuidanceParams, ref, k_V: float, gamma1, gamma2, theta1_set,
+                 ref_substep: float):
+        if not ref_substep > 0.0:
+            raise ValueError("ref_substep must be positive")
+        self.p, self.ref, self.k_V = p, ref, float(k_V)
+        self.gamma1, self.gamma2 = tuple(gamma1), tuple(gamma2)
+        self.theta1_set, self.ref_substep = theta1_set, float(ref_substep)
+
+    def initial_state(self, alpha0: float):
+        return self.ref.initial_state(self.p.V0_star, alpha0), self.p.kappa0, self.p.rho0
+
+    def sensitivity(self, s, kappa: float, x, theta1_hat, delta) -> Sensitivity:
+        V_ref = s[0]
+        V_ref_dot = kappa * (self.p.Vinf_star - V_ref)
+        phi = phi_command(theta1_hat, x, V_ref, V_ref_dot, self.k_V)
+        return sensitivities(x, theta1_hat, delta, phi, V_ref, V_ref_dot, kappa,
+                             self.p.Vinf_star, self.k_V, self.p.b0, self.p.phi_0)
+
+    def evaluate(self, s, kappa: float, rho: float, x, theta1_hat, theta2_hat, delta,
+                 sens: Sensitivity | None = None) -> Evaluation:
+        """The laws at (s, kappa, rho) and the held inputs (sens: reuse a sensitivity
+        computed at the same s, kappa and inputs; rho does not enter it)."""
+        p = self.p
+        s_ = sens if sens is not None else self.sensitivity(s, kappa, x, theta1_hat, delta)
+        if not s_.inside:
+            # Phi outside (Phi_0, Phi_ch): b, l undefined. The tuning inputs are
+            # off and rho is held; kappa still follows its law with l_kappa = 0.
+            n1, n2 = len(self.gamma1), len(self.gamma2)
+            return Evaluation(s_.phi, s_.phi_ch, math.inf, math.inf,
+                              kappa_rate(kappa, rho, 0.0, p.eps1, p.kappa_star), 0.0,
+                              math.nan, math.nan, (0.0,) * n1, (0.0,) * n2,
+                              (math.nan,) * n1, (math.nan,) * n2, False)
+        v1, v2 = tuning_inputs(s_.l1, s_.l2, rho, self.gamma1, self.gamma2, p.sigma1, p.sigma2)
+        # theta1_hat_dot: the controller's update law (4), projection included
+        # (controller.theta1_rate, with the regressor Psi1 + B1 Phi already at hand)
+        th1_dot = adaptation_rate(theta1_hat, s_.w1, x[0] - s[0], self.gamma1, v1,
+                                  self.theta1_set)
+        l0 = s_.l0(th1_dot)
+        k_dot = kappa_rate(kappa, rho, s_.l_kappa, p.eps1, p.kappa_star)
+        r_dot = rho_rate(rho, s_.b, l0, s_.l1, s_.l2, theta1_hat, theta2_hat, p.eps2)
+        return Evaluation(s_.phi, s_.phi_ch, s_.b, cost(kappa, rho, s_.b, p.kappa_star),
+                          k_dot, r_dot, l0, s_.l_kappa, v1, v2, s_.l1, s_.l2, True)
+
+    def advance(self, s, kappa: float, rho: float, x, theta1_hat, theta2_hat, delta,
+                dt: float):
+        """(s, kappa, rho, evaluation at the end) after one step dt, inputs held.
+
+        1. s by the reference's RK4 with kappa held (V_ref: eq. 6);
+        2. rho by the exponential Euler step rho exp(dt rho_dot / rho), rho_dot at
+           (new s, old kappa): rho stays positive, as the law's flow does;
+        3. kappa by backward Euler at (new s, new rho) (kappa_backward_euler).
+        The end state then satisfies kappa_new = kappa + dt kappa_dot(end state)
+        exactly, its Phi is strictly inside (Phi_0, Phi_ch), and the evaluation
+        returned (at the end state) has as kappa_dot the step's actual rate, not
+        the stiff law at a point off its slow manifold.
+
+        One step per communication step, no substeps: in the Gauss-Seidel order
+        (plant, guidance, controller) the held inputs are the plant's values at
+        the end of the step, and substeps with them held were measured to be
+        less accurate than one step (docs/guidance.md)."""
+        p = self.p
+        s = self.ref.advance(s, kappa, dt, self.ref_substep)
+        sens = self.sensitivity(s, kappa, x, theta1_hat, delta)
+        if sens.inside:
+            ev = self.evaluate(s, kappa, rho, x, theta1_hat, theta2_hat, delta, sens)
+            rho = rho * math.exp(dt * ev.rho_dot / rho)
+        kappa = kappa_backward_euler(kappa, dt, rho, sens, p.eps1, p.kappa_star, p.phi_0,
+                                     p.kappa_max)
+        sens = self.sensitivity(s, kappa, x, theta1_hat, delta)
+        return s, kappa, rho, self.evaluate(s, kappa, rho, x, theta1_hat, theta2_hat, delta, sens)
+
+    def signals(self, s, kappa: float, kappa_dot: float):
+        """reference.SIGNALS with the adapted kappa and its rate."""
+        return self.ref.signals(s, kappa, kappa_dot)
