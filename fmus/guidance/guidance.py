@@ -1,19 +1,43 @@
-"""Guidance FMU, fixed-kappa mode: the seed's reference without adaptive guidance.
+"""Guidance FMU: the reference generator, with or without the adaptive guidance.
 
-A thin adapter over hypersonic.reference.Reference: the prefilter (6) with
-kappa = kappa_star held constant, the alpha_ref second-order filter of the step
-alpha0_star -> alpha_star, and h_ref from the constant-qbar law through a
-third-order command filter (why: hypersonic/reference.py). The tuning inputs
-v1, v2 of the controller (eq. 11) are zero in this mode. All outputs are
-states (no inputs, no direct feedthrough). The adaptive mode (fixed_kappa =
-false, eqs. 7-11) is not in this FMU yet: it refuses to initialise.
+A thin adapter over hypersonic.reference.Reference (the prefilter (6), the
+alpha_ref second-order filter of the step alpha0_star -> alpha_star, h_ref from
+the constant-qbar law through a third-order command filter; why:
+hypersonic/reference.py) and, in the adaptive mode, hypersonic.guidance.
+AdaptiveGuidance (the seed's Section IV, eqs. 6-11).
+
+fixed_kappa = true (the seed's first simulation): kappa = kappa_star held
+constant, the tuning inputs v1, v2 are zero, rho = 0; the barrier outputs (b, J,
+Phi_guidance, l0, l_kappa) are not evaluated (NaN) and the inputs are not used.
+
+fixed_kappa = false (the adaptive guidance): kappa and rho are states, updated
+by (10); v1, v2 by (11) with the weights sigma1, sigma2 (hypersonic/guidance.py,
+SIGMA2). The guidance reads the plant's V, h, gamma, theta, Q, the controller's
+estimates theta1_<name>, theta2_<name> and its applied delta_c, delta_e; it
+recomputes the controller's Phi (law 3) at its own reference (output
+Phi_guidance) and the barrier there. The controller's k_V, Gamma1, Gamma2,
+Theta1_width and Theta_eps are parameters here too and must equal the
+controller's (orchestrator.climb sets both from one value). Infeasible
+set-points (steady-state Phi not inside (Phi_0, Phi_ch) for every theta1_hat in
+Theta1, at V0_star or Vinf_star) are refused at initialisation with the numbers.
+
+Outputs at t_k+1 are computed from the state there and the inputs held over
+[t_k, t_k+1] (the inputs set before the doStep), as the plant does: no output
+depends directly on the inputs of the same instant, so a Gauss-Seidel master
+steps plant, guidance, controller, and the guidance integrates with the plant's
+newest state. At initialisation the outputs use the inputs as set then.
 """
 import math
 
+from hypersonic import controller as law
+from hypersonic.atmosphere import altitude
 from hypersonic.design_model import THETA1, THETA2
 from hypersonic.fmu.ports import Port
 from hypersonic.fmu.slave import FmuError, PortSlave
+from hypersonic.guidance import (B0, KAPPA_MAX_FACTOR, SIGMA2, AdaptiveGuidance, GuidanceParams,
+                                 InfeasibleSetpoint, check_setpoints)
 from hypersonic.params import ENVELOPE
+from hypersonic.plant import VehicleSystem
 from hypersonic.reference import SIGNALS, Reference
 
 DEG = math.pi / 180.0
@@ -21,6 +45,9 @@ UNITS = {"V_ref": "ft/s", "V_ref_dot": "ft/s2", "V_ref_ddot": "ft/s3",
          "h_ref": "ft", "h_ref_dot": "ft/s", "h_ref_ddot": "ft/s2", "h_ref_dddot": "ft/s3",
          "alpha_ref": "rad", "alpha_ref_dot": "rad/s", "alpha_ref_ddot": "rad/s2"}
 V_UNITS = ("ft2/(slug.s)", "ft2/(slug.s)")
+THETA_UNITS = ("ft2/slug", "ft2/slug")   # as the controller's outputs (g: ft/s2)
+MEASURED = ("V", "h", "gamma", "theta", "Q")
+MEASURED_UNITS = {"V": "ft/s", "h": "ft", "gamma": "rad", "theta": "rad", "Q": "rad/s"}
 # Defaults: the seed's Sec. V climb (9000 -> 10500 ft/s at 1800 psf, alpha 2 deg,
 # kappa_star = 75). Filter constants chosen, see docs/controller.md: omega_h = 0.5
 # rad/s keeps the direct-lift demand of gamma_ref_dot small (the canard moves by
@@ -29,13 +56,35 @@ V_UNITS = ("ft2/(slug.s)", "ft2/(slug.s)")
 # so these only shape other scenarios).
 V0, V_INF, QBAR, ALPHA = 9000.0, 10500.0, 1800.0, 2.0 * DEG
 OMEGA_H, OMEGA_A, ZETA_A, SUBSTEP = 0.5, 1.0, 0.9, 0.05
+GUIDED = GuidanceParams()   # the seed's guidance parameters (Sec. V) and the chosen ones
+_TRIM = VehicleSystem.trimmed(V0, QBAR, ALPHA)[1]   # input start values: the initial trim
 
 
 def _range(name):
     return ENVELOPE[name][0], ENVELOPE[name][1]
 
 
-def _ports():
+def _theta_unit(i, name):
+    return "ft/s2" if name == "g" else THETA_UNITS[i]
+
+
+def _inputs():
+    starts = {"V": V0, "h": altitude(QBAR, V0), "gamma": 0.0, "theta": ALPHA, "Q": 0.0}
+    ports = [Port(n, "input", unit=MEASURED_UNITS[n], start=starts[n],
+                  description="plant output (adaptive mode)") for n in MEASURED]
+    for i, names in enumerate((THETA1, THETA2)):
+        ports += [Port(f"theta{i + 1}_{n}", "input", unit=_theta_unit(i, n),
+                       start=law.NOMINAL[i][j],
+                       description=f"controller estimate of theta{i + 1} (adaptive mode)")
+                  for j, n in enumerate(names)]
+    ports += [Port("delta_c", "input", unit="rad", start=_TRIM.delta_c,
+                   description="applied canard deflection (adaptive mode)"),
+              Port("delta_e", "input", unit="rad", start=_TRIM.delta_e,
+                   description="applied elevator deflection (adaptive mode)")]
+    return ports
+
+
+def _outputs():
     ports = [Port(n, "output", unit=UNITS[n], depends_on=()) for n in SIGNALS]
     ports.append(Port("h_ref_law", "output", unit="ft", depends_on=(),
                       description="the seed's constant-qbar altitude at V_ref (filter input)"))
@@ -46,9 +95,27 @@ def _ports():
                        unit="ft/s3" if n == "g" else V_UNITS[i],
                        description=f"tuning input v{i + 1} of eq. (11); zero with fixed kappa")
                   for n in names]
+    text = {
+        "rho": ("1", "Kuhn-Tucker multiplier (eq. 10); 0 with fixed kappa"),
+        "kappa_dot": ("1/s2", "rate of kappa over the last step (eq. 10); 0 with fixed kappa"),
+        "rho_dot": ("1/s", "rate of rho by (10) at this instant; 0 with fixed kappa"),
+        "b": ("1", "barrier b(Phi_guidance, Phi_ch); +inf outside the domain, NaN with fixed kappa"),
+        "J": ("1", "cost J(kappa, rho, Phi, Phi_ch) (mixed units); NaN with fixed kappa"),
+        "Phi_guidance": ("1", "the controller's law (3) at this reference and the held inputs"),
+        "l0": ("1/s", "l_0 of the split (8) of b_dot; NaN with fixed kappa"),
+        "l_kappa": ("s", "l_kappa of the split (8) of b_dot; NaN with fixed kappa"),
+    }
+    ports += [Port(n, "output", unit=u, depends_on=(), description=d) for n, (u, d) in text.items()]
+    ports.append(Port("barrier_inside", "output", type="Boolean", depends_on=(),
+                      description="Phi_0 < Phi_guidance < Phi_ch (false with fixed kappa)"))
+    return ports
+
+
+def _parameters():
     v_lo, v_hi = _range("V")
     a_lo, a_hi = _range("alpha")
-    ports += [
+    g, s = law.DEFAULT_GAINS, law.DEFAULT_GAMMA_SCALES
+    return [
         Port("V0_star", "parameter", unit="ft/s", start=V0, min=v_lo, max=v_hi),
         Port("Vinf_star", "parameter", unit="ft/s", start=V_INF, min=v_lo, max=v_hi),
         Port("qbar_star", "parameter", unit="lbf/ft2", start=QBAR, min=_range("qbar")[0],
@@ -56,7 +123,7 @@ def _ports():
         Port("alpha0_star", "parameter", unit="rad", start=ALPHA, min=a_lo, max=a_hi),
         Port("alpha_star", "parameter", unit="rad", start=ALPHA, min=a_lo, max=a_hi),
         Port("kappa_star", "parameter", unit="1/s", start=75.0, min=0.0,
-             description="prefilter gain (held fixed when fixed_kappa)"),
+             description="prefilter gain (held fixed when fixed_kappa; the desired gain otherwise)"),
         Port("fixed_kappa", "parameter", type="Boolean", start=True,
              description="true: kappa = kappa_star, no adaptive guidance"),
         Port("omega_alpha", "parameter", unit="rad/s", start=OMEGA_A, min=1e-3,
@@ -67,32 +134,108 @@ def _ports():
              description="h_ref command filter: triple pole at -omega_h"),
         Port("substep", "parameter", unit="s", start=SUBSTEP, min=1e-5, max=1.0,
              description="largest RK4 substep of the reference filters"),
+        # adaptive guidance (seed Sec. V values; b0, sigma, kappa_max chosen)
+        Port("eps1", "parameter", unit="1", start=GUIDED.eps1, min=1e-9, description="epsilon_1 of (10)"),
+        Port("eps2", "parameter", unit="1", start=GUIDED.eps2, min=1e-9, description="epsilon_2 of (10)"),
+        Port("kappa0", "parameter", unit="1/s", start=GUIDED.kappa0, min=0.0,
+             description="kappa(0) (adaptive mode)"),
+        Port("rho0", "parameter", unit="1", start=GUIDED.rho0, min=1e-9, description="rho(0) > 0"),
+        Port("b0", "parameter", unit="1", start=B0, min=1e-9, description="b_0 of the barrier"),
+        Port("sigma1", "parameter", unit="1", start=GUIDED.sigma1, min=1e-9,
+             description="weight of the velocity loop in W: v1 = Gamma1 l1 rho / sigma1 (1: eq. 11)"),
+        Port("sigma2", "parameter", unit="1", start=SIGMA2, min=1e-9,
+             description="weight of the flight-path loop in W: v2 = Gamma2 l2 rho / sigma2 (1: eq. 11)"),
+        Port("kappa_max", "parameter", unit="1/s", start=KAPPA_MAX_FACTOR * 75.0, min=0.0,
+             description="safeguard |kappa| <= kappa_max (>= kappa_star)"),
+        # the controller's, needed by the guidance (must equal the controller's)
+        Port("k_V", "parameter", unit="1/s", start=g.k_V, min=0.0,
+             description="the controller's velocity gain (law 3)"),
+        Port("Gamma1", "parameter", unit="s2/ft2", start=s[0], min=0.0,
+             description="the controller's Gamma1 scale (Gamma1 = Gamma1 * diag(nominal^2))"),
+        Port("Gamma2", "parameter", unit="1/rad2", start=s[1], min=0.0,
+             description="the controller's Gamma2 scale"),
+        Port("Theta1_width", "parameter", unit="1", start=law.DEFAULT_WIDTH, min=1e-3, max=0.9,
+             description="the controller's Theta1: box nominal (1 +- width)"),
+        Port("Theta_eps", "parameter", unit="1", start=law.DEFAULT_EPS, min=1e-3, max=1.0,
+             description="the controller's projection boundary layer (relative)"),
     ]
-    return tuple(ports)
 
 
 class Guidance(PortSlave):
     author = "hypersonic-guidance"
-    description = "Reference generator and guidance (Serrani et al., eq. 6; fixed-kappa mode)"
-    PORTS = _ports()
-    state_names = ("state",)
+    description = ("Reference generator and adaptive guidance (Serrani et al., eqs. 6-11; "
+                   "fixed-kappa mode for the first simulation)")
+    PORTS = tuple(_inputs() + _outputs() + _parameters())
+    state_names = ("state", "evaluation")
 
     def setup(self):
-        if not self.fixed_kappa:
-            raise FmuError("fixed_kappa = false (adaptive guidance, eqs. 7-11) is not "
-                           "implemented in this FMU yet; set fixed_kappa = true")
         self.ref = Reference(self.Vinf_star, self.qbar_star, self.alpha_star,
                              self.omega_h, self.omega_alpha, self.zeta_alpha)
         self.state = self.ref.initial_state(self.V0_star, self.alpha0_star)
-        self.kappa = self.kappa_star
-        # v1, v2 are identically zero in this mode: their start values (0) stay.
+        self.evaluation = None
+        self._v_names = tuple(f"v1_{n}" for n in THETA1), tuple(f"v2_{n}" for n in THETA2)
+        self._theta_names = tuple(f"theta1_{n}" for n in THETA1), tuple(f"theta2_{n}" for n in THETA2)
+        if self.fixed_kappa:
+            self.guide = None
+            self.kappa = self.kappa_star
+            self.rho = self.kappa_dot = self.rho_dot = 0.0
+            for name in ("b", "J", "Phi_guidance", "l0", "l_kappa"):
+                setattr(self, name, math.nan)
+            self.barrier_inside = False
+            # v1, v2 are identically zero in this mode: their start values (0) stay.
+            return
+        try:
+            p = GuidanceParams(eps1=self.eps1, eps2=self.eps2, kappa0=self.kappa0, rho0=self.rho0,
+                               kappa_star=self.kappa_star, V0_star=self.V0_star,
+                               Vinf_star=self.Vinf_star, qbar_star=self.qbar_star,
+                               alpha_star=self.alpha_star, b0=self.b0, sigma1=self.sigma1,
+                               sigma2=self.sigma2, kappa_max=self.kappa_max)
+            box1 = law.box_around(law.NOMINAL[0], self.Theta1_width, self.Theta_eps)
+            check_setpoints(p, law.NOMINAL[0], (tuple(c - r for c, r in zip(box1.center, box1.half_width)),
+                                                tuple(c + r for c, r in zip(box1.center, box1.half_width))))
+        except (ValueError, InfeasibleSetpoint) as e:
+            raise FmuError(str(e)) from e
+        self.guide = AdaptiveGuidance(p, self.ref, self.k_V,
+                                      law.normalized_gamma(self.Gamma1, law.NOMINAL[0]),
+                                      law.normalized_gamma(self.Gamma2, law.NOMINAL[1]),
+                                      box1, self.substep)
+        self.state, self.kappa, self.rho = self.guide.initial_state(self.alpha0_star)
+
+    def _held_inputs(self):
+        d = self.__dict__
+        x = tuple([d[n] for n in MEASURED])
+        th1 = tuple([d[n] for n in self._theta_names[0]])
+        th2 = tuple([d[n] for n in self._theta_names[1]])
+        return x, th1, th2, (d["delta_c"], d["delta_e"])
 
     def compute_outputs(self):
         d = self.__dict__
-        for name, value in zip(SIGNALS, self.ref.signals(self.state, self.kappa)):
+        if self.guide is None:
+            kappa_dot = 0.0
+        else:
+            if self.evaluation is None:   # initialisation: the laws at the initial state
+                x, th1, th2, delta = self._held_inputs()
+                self.evaluation = self.guide.evaluate(self.state, self.kappa, self.rho, x, th1,
+                                                      th2, delta)
+            ev = self.evaluation
+            kappa_dot = ev.kappa_dot
+            d["kappa_dot"], d["rho_dot"], d["b"], d["J"] = kappa_dot, ev.rho_dot, ev.b, ev.J
+            d["Phi_guidance"], d["l0"], d["l_kappa"] = ev.phi, ev.l0, ev.l_kappa
+            d["barrier_inside"] = ev.inside
+            for names, values in zip(self._v_names, (ev.v1, ev.v2)):
+                for n, v in zip(names, values):
+                    d[n] = v
+        for name, value in zip(SIGNALS, self.ref.signals(self.state, self.kappa, kappa_dot)):
             d[name] = value
         self.h_ref_law = self.ref.h_command(self.state[0])
 
     def step(self, t, dt):
-        self.state = self.ref.advance(self.state, self.kappa, dt, self.substep)
+        if self.guide is None:
+            self.state = self.ref.advance(self.state, self.kappa, dt, self.substep)
+        else:
+            x, th1, th2, delta = self._held_inputs()
+            if not (x[0] > 0.0):
+                raise FmuError(f"V = {x[0]} must be positive")
+            self.state, self.kappa, self.rho, self.evaluation = self.guide.advance(
+                self.state, self.kappa, self.rho, x, th1, th2, delta, dt)
         self.compute_outputs()
