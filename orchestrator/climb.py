@@ -1,17 +1,28 @@
 """`python -m orchestrator climb`: the seed's climb (Sec. V) as a co-simulation.
 
+    python -m orchestrator climb [--stop 300] [--uncertainty 0.1 --seed 3] [--out DIR]
+
+runs the seed's two simulations of plant + controller + guidance: guided (the
+adaptive guidance, eqs. 6-11, with the seed's epsilon_1 = 0.1, epsilon_2 = 0.05,
+kappa_0 = 0, rho_0 = 1, kappa_star = 75) and unguided (kappa fixed at 75, static
+saturations), and writes DIR/guided.csv, DIR/unguided.csv (the columns
+`orchestrator run` writes), DIR/summary.json ({"guided": ..., "unguided": ...},
+see run_summary), DIR/guided.ssp, DIR/system.ssp and the figures of
+orchestrator.figures (the seed's Figs. 1-4); it prints a table of both runs.
+
     python -m orchestrator climb --no-guidance --kappa 75 --v-final 10500 --stop 400 --out DIR
 
-runs plant + controller + guidance (fixed-kappa mode: the seed's reference
-without adaptive guidance) and writes DIR/unguided.csv (the columns `orchestrator
-run` writes), DIR/summary.json and DIR/system.ssp. The orchestrator watches
+runs the fixed-kappa climb only (the seed's reference without adaptive
+guidance) and writes DIR/unguided.csv, DIR/summary.json (that run's summary
+alone) and DIR/system.ssp. The orchestrator watches
 plant.choked: by default the run stops at the first choke, as the seed says its
 run should have (the scramjet no longer works), and the time is reported;
 --keep-going notes the choke and continues. Set-points whose trim is not
 feasible (Phi_0 < Phi_trim < Phi_ch, inside Table I) are refused before
 anything runs (reading-the-paper.md, point 6).
 
-Python API: run_unguided(out, kappa=..., v_final=..., ...) -> (frame, summary).
+Python API: run_guided(out, stop=..., ...) and run_unguided(out, kappa=...,
+v_final=..., ...) -> (frame, summary).
 FMUs: taken from --build (default ./build), rebuilt there when missing or older
 than their sources.
 """
@@ -145,6 +156,177 @@ def run_unguided(out, kappa: float = 75.0, v_final: float = 10500.0, stop: float
     return frame, summary
 
 
+# --- the guided run (the seed's second simulation) ----------------------------------
+# Default stop time of the guided climb (chosen): the climb itself takes ~140 s
+# (V within 1 ft/s of V_inf by ~190 s); by 300 s kappa is within 1e-4 of kappa_star
+# and rho below 5% of its peak (its final decay is like 1/t, docs/guidance.md).
+GUIDED_STOP = 300.0
+# The controller's parameters the guidance FMU needs too (hypersonic.guidance):
+# the climb gives both FMUs the same value.
+SHARED = ("k_V", "Gamma1", "Gamma2", "Theta1_width", "Theta_eps")
+GUIDANCE_DEFAULTS = dict(eps1=0.1, eps2=0.05, kappa0=0.0, rho0=1.0)   # seed Sec. V
+
+
+def guided_parameters(v_initial: float, v_final: float, qbar: float, alpha: float,
+                      saturate: bool, multipliers: dict[str, float] | None,
+                      kappa_star: float = 75.0, guidance: dict[str, float] | None = None,
+                      extra: dict[str, object] | None = None) -> dict[str, object]:
+    """The SSP parameter set of the guided climb (adaptive guidance on).
+
+    guidance: guidance FMU parameters (eps1, eps2, kappa0, rho0, b0, sigma1, ...);
+    extra: any "instance.variable" value. A SHARED controller parameter set in
+    extra for one FMU is given to the other too; different values are refused."""
+    values = parameters(kappa_star, v_initial, v_final, qbar, alpha, saturate, multipliers)
+    values["guidance.fixed_kappa"] = False
+    for name, value in {**GUIDANCE_DEFAULTS, **(guidance or {})}.items():
+        values[f"guidance.{name}"] = value
+    values.update(extra or {})
+    for name in SHARED:
+        c, g = values.get(f"controller.{name}"), values.get(f"guidance.{name}")
+        if c is not None and g is not None and float(c) != float(g):
+            raise ClimbError(f"controller.{name} = {c} and guidance.{name} = {g} differ: the "
+                             f"guidance needs the controller's own value")
+        if c is not None or g is not None:
+            values[f"controller.{name}"] = values[f"guidance.{name}"] = c if c is not None else g
+    return values
+
+
+def check_guided_setpoints(values: dict[str, object]) -> None:
+    """Refuse the guided climb when a set-point is not feasible (reading-the-paper.md 6).
+
+    Over Theta_1 (the seed's definition: for every theta1_hat in it) and for the
+    true vehicle (its trim at both ends, when the plant is perturbed)."""
+    from hypersonic import controller as law
+    from hypersonic.guidance import GuidanceParams, InfeasibleSetpoint, check_setpoints as feasible
+    from hypersonic.model import Vehicle
+    from hypersonic.params import PHI_0, perturbed
+    from hypersonic.spline import phi_ch
+    from hypersonic.trim import trim
+
+    get = lambda k, d: float(values.get(k, d))  # noqa: E731
+    p = GuidanceParams(V0_star=get("guidance.V0_star", 9000.0),
+                       Vinf_star=get("guidance.Vinf_star", 10500.0),
+                       qbar_star=get("guidance.qbar_star", 1800.0),
+                       alpha_star=get("guidance.alpha_star", 2.0 * DEG))
+    width = get("controller.Theta1_width", law.DEFAULT_WIDTH)
+    box = law.box_around(law.NOMINAL[0], width, law.DEFAULT_EPS)
+    lo = tuple(c - r for c, r in zip(box.center, box.half_width))
+    hi = tuple(c + r for c, r in zip(box.center, box.half_width))
+    try:
+        feasible(p, law.NOMINAL[0], (lo, hi))
+    except InfeasibleSetpoint as e:
+        raise ClimbError(f"{e} (over Theta1 = nominal (1 +- {width:g}))") from None
+    multipliers = {k[len("plant.k_"):]: float(v) for k, v in values.items()
+                   if k.startswith("plant.k_")}
+    if multipliers:
+        vehicle = Vehicle(perturbed(multipliers))
+        for label, V in (("initial", p.V0_star), ("final", p.Vinf_star)):
+            t = trim(vehicle, V, p.qbar_star, p.alpha_star)
+            limit = phi_ch(p.alpha_star, p.qbar_star, V)
+            if not PHI_0 < t.Phi < limit:
+                raise ClimbError(f"infeasible: {label} set-point V = {V:.1f} ft/s, qbar = "
+                                 f"{p.qbar_star:.1f} psf, alpha = {p.alpha_star / DEG:.3f} deg: "
+                                 f"the perturbed vehicle's trim Phi = {t.Phi:.4f} is not inside "
+                                 f"(Phi_0 = {PHI_0:.4f}, Phi_ch = {limit:.4f})")
+
+
+def run_guided(out, stop: float = GUIDED_STOP, step: float = STEP, *,
+               v_initial: float = 9000.0, v_final: float = 10500.0, qbar: float = 1800.0,
+               alpha: float = 2.0 * DEG, kappa_star: float = 75.0,
+               guidance: dict[str, float] | None = None, saturate: bool = True,
+               multipliers: dict[str, float] | None = None, keep_going: bool = False,
+               fmus: dict[str, Path] | None = None, build_dir: Path | None = None,
+               extra: dict[str, object] | None = None, record_every: int = 1,
+               quiet: bool = True, name: str = "guided"):
+    """Run the climb with the adaptive guidance; write out/<name>.csv, out/<name>.ssp.
+
+    Returns (frame, summary) with summary = guided_summary(frame); a run that
+    fails part-way returns its results so far with summary["error"] set. The
+    run stops at the first choke unless keep_going (as the unguided one)."""
+    from .simulation import simulate
+    from .system_file import write_system
+
+    check_setpoints(v_initial, v_final, qbar, alpha)
+    values = guided_parameters(v_initial, v_final, qbar, alpha, saturate, multipliers,
+                               kappa_star, guidance, extra)
+    check_guided_setpoints(values)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fmus = fmus or ensure_fmus(build_dir or ROOT / "build")
+    ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values, (0.0, stop, step), name=name)
+    error = None
+    try:
+        frame = simulate(ssp, stop=stop, step=step, stop_when="plant.choked",
+                         keep_going=keep_going, quiet=quiet, record_every=record_every)
+    except OrchestratorError as e:
+        if e.results is None or e.results.empty:
+            raise
+        frame, error = e.results, str(e)
+    frame.to_csv(out / f"{name}.csv", index=False)
+    summary = run_summary(frame, v_final)
+    summary["error"] = error
+    summary["scenario"] = dict(case=name, kappa_star=kappa_star, V0=v_initial, V_final=v_final,
+                               qbar=qbar, alpha_deg=alpha / DEG, saturate=saturate,
+                               multipliers=multipliers or {}, stop=stop, step=step,
+                               parameters=values)
+    return frame, summary
+
+
+def run_summary(frame, v_final: float) -> dict:
+    """The per-run numbers of summary.json (both runs): choke, Phi margins, final
+    state, kappa and rho (peak, decay after the climb), wall time."""
+    import numpy as np
+
+    from hypersonic.atmosphere import altitude
+    from hypersonic.params import PHI_0
+
+    run = frame.attrs.get("run", {})
+    t = frame["time"].to_numpy()
+    phi = frame["plant.Phi"].to_numpy()               # applied (saturated if saturate)
+    cmd = frame["controller.Phi_cmd"].to_numpy()      # law (3) before any saturation
+    ch = frame["plant.Phi_ch"].to_numpy()
+    c = choke(frame)
+    last = frame.iloc[-1]
+    qbar = float(frame["plant.qbar"].iloc[0])
+    out = {"choked": c is not None, "choke_time": None if c is None else c["time"],
+           "min_phi_margin": float(np.min(ch - phi)),
+           "min_phi_margin_time": float(t[int(np.argmin(ch - phi))]),
+           "min_phi_cmd_margin": float(np.min(ch - cmd)),
+           "min_phi_cmd_above_phi0": float(np.min(cmd - PHI_0)),
+           "steps_phi_cmd_outside": int(np.count_nonzero((cmd <= PHI_0) | (cmd >= ch))),
+           "final_time": float(t[-1]), "final_V": float(last["plant.V"]),
+           "final_h": float(last["plant.h"]), "final_alpha_deg": float(last["plant.alpha"] / DEG),
+           "trim_h_final": altitude(qbar, v_final),
+           "final_kappa": float(last["guidance.kappa"]),
+           "final_rho": float(last["guidance.rho"]) if "guidance.rho" in frame else None,
+           "wall_time_s": run.get("wall_time_s"),
+           "real_time_factor": (float(t[-1]) / run["wall_time_s"]
+                                if run.get("wall_time_s") else None),
+           "choke": c}
+    if "guidance.rho" in frame and frame["guidance.rho"].abs().max() > 0.0:
+        rho = frame["guidance.rho"].to_numpy()
+        V = frame["plant.V"].to_numpy()
+        k = int(np.argmax(rho))
+        near = np.flatnonzero(np.abs(V - v_final) > 1.0)   # climb over: V within 1 ft/s
+        settled = int(near[-1]) + 1 if near.size else 0
+        out.update({"rho_peak": float(rho[k]), "rho_peak_time": float(t[k]),
+                    "rho_min": float(rho.min()),
+                    "climb_over_time": float(t[settled]) if settled < len(t) else None,
+                    "rho_at_climb_over": float(rho[settled]) if settled < len(t) else None,
+                    "rho_monotone_after_climb": bool(np.all(np.diff(rho[settled:]) <= 0.0)),
+                    "rho_final_over_peak": float(rho[-1] / rho[k]),
+                    "kappa_max": float(frame["guidance.kappa"].max()),
+                    "barrier_outside_steps": int((~frame["guidance.barrier_inside"]
+                                                  .astype(bool)).sum())})
+        # the decay like 1/t: rho(t) ~ b / (eps2 (t - t0)) at the end, fitted
+        tail = slice(settled + (len(t) - settled) // 2, len(t))
+        if len(t) - settled > 10:
+            inv = 1.0 / rho[tail]
+            slope = float(np.polyfit(t[tail], inv, 1)[0])
+            out["inverse_rho_slope_late"] = slope       # d(1/rho)/dt, ~ eps2 / b
+    return out
+
+
 # --- summary ----------------------------------------------------------------------
 def summarize(frame, assess_from: float, widths=(DEFAULT_WIDTH,) * 3) -> dict:
     """Choke, final tracking, input and estimate bounds of one run's frame."""
@@ -211,29 +393,52 @@ def estimates_inside(frame, widths) -> bool:
 def register(subparsers) -> None:
     p = subparsers.add_parser("climb", help="the seed's climb at constant qbar (Sec. V)")
     p.add_argument("--no-guidance", action="store_true",
-                   help="fixed prefilter gain (eq. 6 with kappa constant), no adaptive guidance")
-    p.add_argument("--kappa", type=float, default=75.0, help="prefilter gain [1/s] (75)")
+                   help="only the fixed-gain run (eq. 6 with kappa constant), no adaptive guidance")
+    p.add_argument("--kappa", type=float, default=75.0,
+                   help="prefilter gain [1/s] of the unguided run, and kappa_star of the guided one (75)")
     p.add_argument("--v-initial", type=float, default=9000.0, help="initial trim V [ft/s]")
     p.add_argument("--v-final", type=float, default=10500.0, help="final V [ft/s] (10500)")
     p.add_argument("--qbar", type=float, default=1800.0, help="dynamic pressure [psf] (1800)")
-    p.add_argument("--alpha-deg", type=float, default=2.0, help="angle of attack [deg] (2)")
-    p.add_argument("--stop", type=float, default=400.0, help="stop time [s] (400)")
+    p.add_argument("--alpha-deg", "--alpha", dest="alpha_deg", type=float, default=2.0,
+                   help="angle of attack [deg] (2)")
+    p.add_argument("--stop", type=float, default=None,
+                   help=f"stop time [s] ({GUIDED_STOP:g}; 400 with --no-guidance)")
     p.add_argument("--step", type=float, default=STEP, help=f"communication step [s] ({STEP})")
     p.add_argument("--no-saturation", action="store_true",
                    help="no static saturation of Phi, delta at the Table I limits")
     p.add_argument("--perturb", action="append", default=[], metavar="GROUP=M",
                    help="multiply the plant's coefficient group GROUP by M (repeatable)")
+    p.add_argument("--uncertainty", type=float, default=0.0, metavar="LEVEL",
+                   help="true vehicle: every coefficient group times U(1 - LEVEL, 1 + LEVEL)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the --uncertainty draw")
     p.add_argument("--keep-going", action="store_true",
                    help="report the first choke and continue instead of stopping")
     p.add_argument("--assess-from", type=float, default=200.0,
                    help="summary: largest tracking errors from this time on [s]")
     p.add_argument("--set", action="append", default=[], metavar="INSTANCE.VARIABLE=VALUE",
-                   help="any other parameter")
+                   help="any other parameter (both runs)")
+    p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     p.add_argument("--build", type=Path, default=ROOT / "build", help="folder of the FMUs")
     p.add_argument("--record-every", type=int, default=1, metavar="N")
-    p.add_argument("--out", type=Path, default=Path("results"))
+    p.add_argument("--out", type=Path, default=Path("results") / "climb")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=command_climb)
+
+
+def uncertainty_draw(level: float, seed: int) -> dict[str, float]:
+    """Multipliers of the true vehicle: each coefficient group times U(1 - level,
+    1 + level), drawn in params.GROUPS order by random.Random(seed). surface_drag
+    keeps its default (0: the seed's drag model has no deflection drag)."""
+    import random
+
+    from hypersonic.params import GROUPS
+
+    if not 0.0 <= level < 1.0:
+        raise ClimbError(f"--uncertainty {level} must be in [0, 1)")
+    if level == 0.0:
+        return {}
+    rng = random.Random(seed)
+    return {g: rng.uniform(1.0 - level, 1.0 + level) for g in GROUPS if g != "surface_drag"}
 
 
 def _pairs(items, convert):
@@ -247,26 +452,101 @@ def _pairs(items, convert):
 
 
 def command_climb(args) -> int:
-    if not args.no_guidance:
-        print("error: the adaptive guidance is not in the climb command yet; "
-              "use --no-guidance", file=sys.stderr)
-        return 2
+    multipliers = {**uncertainty_draw(args.uncertainty, args.seed), **_pairs(args.perturb, float)}
+    extra = _pairs(args.set, str)
+    stop = args.stop if args.stop is not None else (400.0 if args.no_guidance else GUIDED_STOP)
+    common = dict(v_initial=args.v_initial, qbar=args.qbar, alpha=args.alpha_deg * DEG,
+                  saturate=not args.no_saturation, multipliers=multipliers,
+                  keep_going=args.keep_going, build_dir=args.build,
+                  record_every=args.record_every, quiet=args.quiet)
+    runs, frames = {}, {}
     try:
-        frame, summary = run_unguided(
-            args.out, args.kappa, args.v_final, args.stop, args.step,
-            v_initial=args.v_initial, qbar=args.qbar, alpha=args.alpha_deg * DEG,
-            saturate=not args.no_saturation, multipliers=_pairs(args.perturb, float),
-            keep_going=args.keep_going, assess_from=args.assess_from,
-            build_dir=args.build, extra=_pairs(args.set, str),
-            record_every=args.record_every, quiet=args.quiet)
+        if not args.no_guidance:
+            frames["guided"], runs["guided"] = run_guided(
+                args.out, stop, args.step, v_final=args.v_final, kappa_star=args.kappa,
+                extra=extra, **common)
+        frame, summary = run_unguided(args.out, args.kappa, args.v_final, stop, args.step,
+                                      assess_from=args.assess_from,
+                                      extra={k: v for k, v in extra.items()
+                                             if not k.startswith("guidance.")}, **common)
+        summary.update(run_summary(frame, args.v_final))
+        frames["unguided"], runs["unguided"] = frame, summary
     except OrchestratorError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    report(summary, args.out)
-    if summary["error"]:
-        print(f"error: {summary['error']}", file=sys.stderr)
-        return 1
-    return 0
+    # summary.json: the unguided run's dict alone with --no-guidance (as before),
+    # otherwise {"guided": ..., "unguided": ...}
+    document = runs["unguided"] if args.no_guidance else runs
+    (args.out / "summary.json").write_text(json.dumps(document, indent=2, default=float) + "\n")
+    if args.no_guidance:
+        report(runs["unguided"], args.out)
+    else:
+        print(summary_table(runs))
+        print(f"wrote {args.out}/guided.csv, {args.out}/unguided.csv and {args.out}/summary.json")
+    if not args.no_figures:
+        from .figures import climb_figures
+        shown = frames["unguided"]
+        if runs["unguided"]["choked"] and not args.keep_going:
+            # for the figures only: the fixed-kappa run continued past its choke
+            continued = continued_unguided(args, common, extra, stop)
+            shown = shown if continued is None else continued
+        paths = climb_figures(args.out, frames.get("guided"), shown, args.qbar)
+        print("figures: " + ", ".join(str(p) for p in paths))
+    errors = [f"{name}: {r['error']}" for name, r in runs.items() if r.get("error")]
+    for e in errors:
+        print(f"error: {e}", file=sys.stderr)
+    return 1 if errors else 0
+
+
+FIGURE_CONTINUED = 10.0   # s: how long the figures show the unguided run past its choke (chosen)
+
+
+def continued_unguided(args, common, extra, stop):
+    """The unguided run continued past its first choke, up to FIGURE_CONTINUED s
+    or until the vehicle leaves Table I, into out/unguided_continued/ (for the
+    figures; None if it cannot run)."""
+    options = {**common, "keep_going": True, "quiet": True}
+    try:
+        frame, _ = run_unguided(args.out / "unguided_continued", args.kappa, args.v_final,
+                                min(stop, FIGURE_CONTINUED), args.step,
+                                assess_from=min(stop, FIGURE_CONTINUED),
+                                extra={k: v for k, v in extra.items()
+                                       if not k.startswith("guidance.")}, **options)
+    except OrchestratorError:
+        return None
+    if "plant.in_envelope" in frame:  # draw it while the vehicle is inside Table I
+        out = frame.index[~frame["plant.in_envelope"].astype(bool)]
+        if len(out):
+            frame = frame.loc[:out[0]]
+    return frame
+
+
+TABLE_ROWS = (("choked", "choked", "{}"), ("choke time [s]", "choke_time", "{:.3f}"),
+              ("min Phi_ch - Phi", "min_phi_margin", "{:.4f}"),
+              ("min Phi_ch - Phi_cmd", "min_phi_cmd_margin", "{:.4f}"),
+              ("min Phi_cmd - Phi_0", "min_phi_cmd_above_phi0", "{:.4f}"),
+              ("end time [s]", "final_time", "{:.2f}"), ("final V [ft/s]", "final_V", "{:.3f}"),
+              ("final h [ft]", "final_h", "{:.1f}"), ("trim h at V_final [ft]", "trim_h_final", "{:.1f}"),
+              ("final alpha [deg]", "final_alpha_deg", "{:.4f}"),
+              ("final kappa [1/s]", "final_kappa", "{:.4f}"), ("final rho", "final_rho", "{:.4f}"),
+              ("peak rho", "rho_peak", "{:.4f}"), ("peak rho at [s]", "rho_peak_time", "{:.2f}"),
+              ("climb over at [s]", "climb_over_time", "{:.2f}"),
+              ("rho falls after it", "rho_monotone_after_climb", "{}"),
+              ("wall time [s]", "wall_time_s", "{:.2f}"),
+              ("real-time factor", "real_time_factor", "{:.1f}"))
+
+
+def summary_table(runs: dict) -> str:
+    """The per-run numbers side by side (plain text)."""
+    names = list(runs)
+    lines = [f"{'':26s}" + "".join(f"{n:>14s}" for n in names)]
+    for label, key, fmt in TABLE_ROWS:
+        cells = []
+        for n in names:
+            v = runs[n].get(key)
+            cells.append("-" if v is None else fmt.format(v))
+        lines.append(f"{label:26s}" + "".join(f"{c:>14s}" for c in cells))
+    return "\n".join(lines)
 
 
 def report(summary: dict, out: Path) -> None:
