@@ -19,12 +19,7 @@ from hypersonic.guidance import (B0, GuidanceParams, InfeasibleSetpoint, Sensiti
 from hypersonic.params import DEG, PHI_0
 from hypersonic.spline import phi_ch, phi_ch_with_gradient
 
-try:  # the controller's law (3) and update law (4), once committed
-    from hypersonic.controller import phi_command
-except ImportError:  # pragma: no cover - until hypersonic/controller.py exists
-    def phi_command(theta1_hat, x, V_ref, V_ref_dot, k_V):
-        psi1, b1 = regressors(x, 0.0)[:2]
-        return (-k_V * (x[0] - V_ref) - dot(theta1_hat, psi1) + V_ref_dot) / dot(theta1_hat, b1)
+from hypersonic.controller import phi_command   # the controller's law (3)
 
 K_V = 1.0      # test value of the controller's velocity gain [1/s]
 GROUPS = [g for g in params.GROUPS if g not in ("surface_drag", "flex")]
@@ -384,3 +379,93 @@ def test_infeasible_setpoint_is_refused_with_the_numbers():
     ss, ch = steady_state_phi(th1, 5 * DEG, 1800.0), phi_ch(5 * DEG, 1800.0, 7500.0)
     assert ss > ch and f"{ss:.4f}" in msg and f"{ch:.4f}" in msg
     assert "\n" not in msg
+
+
+# --- AdaptiveGuidance: one communication step ---------------------------------------------
+def adaptive_guidance(**overrides):
+    from hypersonic import controller as law
+    from hypersonic.guidance import AdaptiveGuidance
+    from hypersonic.reference import Reference
+
+    p = GuidanceParams(**overrides)
+    ref = Reference(p.Vinf_star, p.qbar_star, p.alpha_star, 0.5, 1.0, 0.9)
+    box1 = law.box_around(law.NOMINAL[0], law.DEFAULT_WIDTH, law.DEFAULT_EPS)
+    return AdaptiveGuidance(p, ref, law.DEFAULT_GAINS.k_V,
+                            law.normalized_gamma(law.DEFAULT_GAMMA_SCALES[0], law.NOMINAL[0]),
+                            law.normalized_gamma(law.DEFAULT_GAMMA_SCALES[1], law.NOMINAL[1]),
+                            box1, 0.05), law
+
+
+@settings(max_examples=40, deadline=None)
+@given(dV=st.floats(-3.0, 3.0), dgamma=st.floats(-0.2 * DEG, 0.2 * DEG), Q=st.floats(-0.2 * DEG, 0.2 * DEG),
+       V_ref=st.floats(9000.0, 10499.0), kappa=st.floats(0.0, 0.5), rho=st.floats(0.05, 5.0),
+       dt=st.sampled_from([0.01, 0.02, 0.05]))
+def test_one_step_ends_on_the_backward_euler_solution_inside_the_barrier(dV, dgamma, Q, V_ref, kappa,
+                                                                         rho, dt):
+    g, law = adaptive_guidance()
+    s0 = g.ref.initial_state(V_ref, 2 * DEG)
+    V = V_ref + dV
+    x = (V, altitude(1800.0, V), dgamma, 2 * DEG + dgamma, Q)
+    th1, th2 = law.NOMINAL[0], law.NOMINAL[1]
+    delta = (0.0, 0.22)
+    s, k, r, ev = g.advance(s0, kappa, rho, x, th1, th2, delta, dt)
+    assert ev.inside and PHI_0 < ev.phi < ev.phi_ch
+    assert r > 0.0
+    # V_ref moved by (6) with the old kappa; the end state satisfies the backward
+    # Euler equation of (10): kappa_dot (the law at the end state) = the step's rate
+    assert s[0] == pytest.approx(10500.0 - (10500.0 - V_ref) * math.exp(-kappa * dt), rel=1e-9)
+    assert ev.kappa_dot == pytest.approx((k - kappa) / dt, rel=1e-6, abs=1e-9 * (1 + abs(k) / dt))
+    # rho by the exponential step of its law at (new s, old kappa)
+    mid = g.evaluate(s, kappa, rho, x, th1, th2, delta)
+    assert r == pytest.approx(rho * math.exp(dt * mid.rho_dot / rho), rel=1e-12)
+    # the outputs are the laws at the end state
+    again = g.evaluate(s, k, r, x, th1, th2, delta)
+    assert again == ev
+
+
+def test_first_step_puts_kappa_on_its_slow_manifold():
+    """From kappa_0 = 0 the stiff kappa law jumps in one step to the gain where
+    kappa - kappa* + rho l_kappa ~ 0: Phi moves from the trim 0.097 to the
+    barrier's balance (about 0.36 at the seed's start), not to kappa* = 75."""
+    g, law = adaptive_guidance()
+    s, kappa, rho = g.initial_state(2 * DEG)
+    x = (9000.0, altitude(1800.0, 9000.0), 0.0, 2 * DEG, 0.0)
+    ev0 = g.evaluate(s, kappa, rho, x, law.NOMINAL[0], law.NOMINAL[1], (0.0, 0.22))
+    assert ev0.phi == pytest.approx(steady_state_phi(law.NOMINAL[0], 2 * DEG, 1800.0), rel=1e-9)
+    assert ev0.kappa_dot > 100.0                     # the law at t = 0: stiff
+    s, k, r, ev = g.advance(s, kappa, rho, x, law.NOMINAL[0], law.NOMINAL[1], (0.0, 0.22), 0.02)
+    bracket = k - 75.0 + r * ev.l_kappa              # = -kappa_dot / eps1: small next to 75
+    assert bracket == pytest.approx(-(k - kappa) / (0.1 * 0.02), rel=1e-6)
+    assert abs(bracket) < 0.05 * 75.0
+    assert 0.001 < k < 0.01 and 0.3 < ev.phi < 0.45 < ev.phi_ch
+
+
+def test_kappa_safeguard_binds_only_without_a_lever():
+    """V_ref at V_inf and Phi pushed to Phi_0 (V overshoot): the prefilter has no
+    lever left; kappa stops at kappa_max and the barrier is reported violated."""
+    g, law = adaptive_guidance()
+    s = g.ref.initial_state(10500.0 - 1e-9, 2 * DEG)
+    V = 10500.0 + 3.0                                # law (3) asks Phi = 0.097 - 0.066
+    x = (V, altitude(1800.0, V), 0.0, 2 * DEG, 0.0)
+    s, k, r, ev = g.advance(s, 75.0, 1.0, x, law.NOMINAL[0], law.NOMINAL[1], (0.0, 0.22), 0.02)
+    assert k == pytest.approx(g.p.kappa_max) == 750.0
+    assert not ev.inside and ev.phi < PHI_0 and ev.b == math.inf
+    assert ev.v1 == (0.0,) * 12 and ev.rho_dot == 0.0
+
+
+def test_tuning_inputs_cancel_the_cross_terms_in_the_weighted_lyapunov_function():
+    """With W = sum_i sigma_i theta_tilde_i^T Gamma_i^-1 theta_tilde_i / 2 + ..., the
+    part of W_dot due to v_i is -sigma_i theta_tilde_i^T Gamma_i^-1 v_i, which must be
+    -rho l_i^T theta_tilde_i (eq. 9's cross term) for v = tuning_inputs(..., sigma)."""
+    rng = random.Random(5)
+    l1 = [rng.uniform(-5, 5) for _ in range(12)]
+    l2 = [rng.uniform(-5, 5) for _ in range(13)]
+    g1 = [rng.uniform(1e-6, 1e-2) for _ in range(12)]
+    g2 = [rng.uniform(1e-6, 1e-2) for _ in range(13)]
+    tt1 = [rng.uniform(-1, 1) for _ in range(12)]
+    tt2 = [rng.uniform(-1, 1) for _ in range(13)]
+    rho, s1, s2 = 0.7, 2.0, 3e5
+    v1, v2 = tuning_inputs(l1, l2, rho, g1, g2, s1, s2)
+    for v, g, tt, l, sig in ((v1, g1, tt1, l1, s1), (v2, g2, tt2, l2, s2)):
+        assert -sig * sum(t * vi / gi for t, vi, gi in zip(tt, v, g)) == pytest.approx(
+            -rho * dot(l, tt), rel=1e-12)

@@ -145,8 +145,9 @@ def _parameters():
              description="weight of the velocity loop in W: v1 = Gamma1 l1 rho / sigma1 (1: eq. 11)"),
         Port("sigma2", "parameter", unit="1", start=SIGMA2, min=1e-9,
              description="weight of the flight-path loop in W: v2 = Gamma2 l2 rho / sigma2 (1: eq. 11)"),
-        Port("kappa_max", "parameter", unit="1/s", start=KAPPA_MAX_FACTOR * 75.0, min=0.0,
-             description="safeguard |kappa| <= kappa_max (>= kappa_star)"),
+        Port("kappa_max", "parameter", unit="1/s", start=0.0, min=0.0,
+             description=f"safeguard |kappa| <= kappa_max (>= kappa_star); 0: "
+                         f"{KAPPA_MAX_FACTOR:g} kappa_star"),
         # the controller's, needed by the guidance (must equal the controller's)
         Port("k_V", "parameter", unit="1/s", start=g.k_V, min=0.0,
              description="the controller's velocity gain (law 3)"),
@@ -189,7 +190,7 @@ class Guidance(PortSlave):
                                kappa_star=self.kappa_star, V0_star=self.V0_star,
                                Vinf_star=self.Vinf_star, qbar_star=self.qbar_star,
                                alpha_star=self.alpha_star, b0=self.b0, sigma1=self.sigma1,
-                               sigma2=self.sigma2, kappa_max=self.kappa_max)
+                               sigma2=self.sigma2, kappa_max=self.kappa_max or None)
             box1 = law.box_around(law.NOMINAL[0], self.Theta1_width, self.Theta_eps)
             check_setpoints(p, law.NOMINAL[0], (tuple(c - r for c, r in zip(box1.center, box1.half_width)),
                                                 tuple(c + r for c, r in zip(box1.center, box1.half_width))))
