@@ -19,7 +19,10 @@ plant.choked: by default the run stops at the first choke, as the seed says its
 run should have (the scramjet no longer works), and the time is reported;
 --keep-going notes the choke and continues. Set-points whose trim is not
 feasible (Phi_0 < Phi_trim < Phi_ch, inside Table I) are refused before
-anything runs (reading-the-paper.md, point 6).
+anything runs (reading-the-paper.md, point 6); the guided run also refuses a
+set-point whose steady-state Phi leaves (Phi_0, Phi_ch) for some theta1_hat in
+Theta1 (the seed's definition) or for the perturbed true vehicle
+(check_guided_setpoints), with the numbers.
 
 Python API: run_guided(out, stop=..., ...) and run_unguided(out, kappa=...,
 v_final=..., ...) -> (frame, summary).
