@@ -5,6 +5,13 @@
 Each folder fmus/NAME/ holds one pythonfmu script NAME.py; the FMU is
 build/NAME.fmu and bundles the `hypersonic` core package in its resources.
 Exits non-zero, listing the problems, when an FMU fails to build or validate.
+
+build/system.ssp (SSP 1.0) holds the three FMUs, every connection (derived by
+port name, orchestrator.wiring) and the seed's two runs of Sec. V as parameter
+sets: "guided" (adaptive guidance, eps1 = 0.1, eps2 = 0.05, kappa0 = 0,
+rho0 = 1, kappa* = 75; the default) and "unguided" (kappa fixed at 75, static
+saturations). Third-party tools read it as it is, e.g.
+`ecos simulate --path build/system.ssp --parameterSet guided --stepSize 0.02`.
 """
 from __future__ import annotations
 
@@ -57,7 +64,23 @@ def main(argv=None) -> int:
     if problems:
         print("build_fmus: problems:", *problems, sep="\n  ", file=sys.stderr)
         return 1
+    if not args.only:
+        print(f"wrote {write_system_file(args.out, built)}")
     return 0
+
+
+def write_system_file(out: Path, fmus: dict[str, Path]) -> Path:
+    """out/system.ssp: the climb's components, their wiring and the seed's two runs."""
+    from orchestrator.climb import (DEG, GUIDED_STOP, STEP, guided_parameters,
+                                    parameters as unguided_parameters)
+    from orchestrator.system_file import write_system
+
+    scenario = dict(v_initial=9000.0, v_final=10500.0, qbar=1800.0, alpha=2.0 * DEG,
+                    multipliers=None)  # the seed's Sec. V climb
+    guided = guided_parameters(saturate=True, **scenario)
+    unguided = unguided_parameters(kappa=75.0, saturate=True, **scenario)
+    return write_system(out, fmus, guided, (0.0, GUIDED_STOP, STEP), parameter_set="guided",
+                        more_sets={"unguided": unguided})
 
 
 if __name__ == "__main__":

@@ -1,0 +1,52 @@
+"""build/system.ssp: written by build_fmus.py, read by our orchestrator and by Ecos."""
+import os
+import subprocess
+
+import numpy as np
+import pytest
+from fmpy.ssp.ssd import read_ssd
+
+import build_fmus
+import orchestrator
+from hypersonic.fmu.host import ecos_executable, external_host_env, read_ecos_csv
+
+STEP, STOP = 0.02, 2.0
+
+
+@pytest.fixture(scope="module")
+def system_ssp(project_fmus, tmp_path_factory):
+    return build_fmus.write_system_file(tmp_path_factory.mktemp("system"), project_fmus)
+
+
+def test_system_has_the_three_components_every_connection_and_both_runs(system_ssp):
+    ssd = read_ssd(str(system_ssp), validate=True)  # against the SSP 1.0 schema
+    names = {c.name for c in ssd.system.elements}
+    assert names == {"plant", "controller", "guidance"}
+    ends = {(c.startElement, c.startConnector, c.endElement, c.endConnector)
+            for c in ssd.system.connections}
+    for link in (("controller", "Phi", "plant", "Phi"), ("plant", "V", "controller", "V"),
+                 ("guidance", "V_ref", "controller", "V_ref"),
+                 ("controller", "theta1_CT_Phi_0", "guidance", "theta1_CT_Phi_0"),
+                 ("plant", "gamma", "guidance", "gamma")):
+        assert link in ends, link
+    system = orchestrator.ssp.read_ssp(system_ssp)
+    assert {"guided", "unguided"} <= set(system.parameter_sets)
+
+
+@pytest.mark.skipif(ecos_executable() is None, reason="ecos (ecospy + libtbb12) not installed")
+def test_ecos_runs_system_ssp_and_matches_our_jacobi_run(system_ssp, tmp_path):
+    command = [str(ecos_executable()), "simulate", "--path", str(system_ssp),
+               "--stepSize", repr(STEP), "--stopTime", repr(STOP + STEP / 2),
+               "--parameterSet", "guided", "--logLevel", "warn"]
+    result = subprocess.run(command, cwd=tmp_path, env={**os.environ, **external_host_env()},
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    ecos = read_ecos_csv(tmp_path / f"{system_ssp.stem}.csv")
+    ours = orchestrator.simulate(system_ssp, stop=STOP, step=STEP, jacobi=True,
+                                 parameter_set="guided")
+    V_ecos, V_ours = np.array(ecos["plant.V"]), ours["plant.V"].to_numpy()
+    assert len(V_ecos) == len(V_ours) == round(STOP / STEP) + 1
+    assert np.ptp(V_ours) > 1.0  # the vehicle accelerates: a real comparison
+    assert np.max(np.abs(V_ecos / V_ours - 1)) < 1e-9
+    h_ecos = np.array(ecos["plant.h"])
+    assert np.max(np.abs(h_ecos / ours["plant.h"].to_numpy() - 1)) < 1e-9
