@@ -175,15 +175,14 @@ def run_climb(task: SampleTask, out: Path):
     alpha = c.alpha_deg * DEG
     step = c.step or climb.STEP
     climb.check_setpoints(c.v_initial, c.v_final, c.qbar, alpha)
-    values = climb.parameters(c.kappa, c.v_initial, c.v_final, c.qbar, alpha, True,
-                              task.multipliers)
-    if c.guided:
-        guided = getattr(climb, "guided_parameters", None)
-        if guided is None:
-            raise ClimbModeError("the guided climb is not available in orchestrator.climb yet; "
-                                 "run the campaign with --no-guidance")
-        values = guided(values)
-    values.update(c.extra)
+    if c.guided:  # the seed's guided climb, kappa_star = c.kappa
+        values = climb.guided_parameters(c.v_initial, c.v_final, c.qbar, alpha, True,
+                                         task.multipliers, kappa_star=c.kappa, extra=c.extra)
+        climb.check_guided_setpoints(values)
+    else:
+        values = climb.parameters(c.kappa, c.v_initial, c.v_final, c.qbar, alpha, True,
+                                  task.multipliers)
+        values.update(c.extra)
     fmus = {n: Path(p) for n, p in task.fmus.items()}
     ssp = write_system(out, fmus, values, (0.0, c.stop, step))
     try:
@@ -194,10 +193,6 @@ def run_climb(task: SampleTask, out: Path):
             return None, str(e)
         return e.results, str(e)
     return frame, None
-
-
-class ClimbModeError(OrchestratorError):
-    """The requested climb mode is not available."""
 
 
 def summarize(frame, c: Campaign) -> dict:
