@@ -187,3 +187,12 @@ def test_a_killed_worker_loses_no_finished_sample(fmus, tmp_path):
     again = run_campaign(tmp_path, 4, workers=1, campaign=campaign, fmus=fmus,
                          retry_failed=True, figure=False)
     assert (again["status"] == "ok").all()
+
+
+def test_guided_samples_run_the_adaptive_guidance_below_the_choke(fmus, tmp_path):
+    frame = run_campaign(tmp_path, 2, workers=1, campaign=Campaign(guided=True, stop=3.0),
+                         fmus=fmus, figure=False)
+    assert (frame["status"] == "ok").all(), frame["error"].tolist()
+    assert not frame["choked"].any()
+    assert (frame["min_phi_margin"] > 0).all()
+    assert (frame["final_V"] > 9000.0).all()  # the reference moved: the guidance let it
