@@ -12,6 +12,7 @@ import pytest
 
 from hypersonic import closed_loop
 from hypersonic.closed_loop import COLUMNS, ContinuousLoop, SampledLoop, component_parameters
+from hypersonic.plant import H_MAX
 from orchestrator.climb import parameters, run_unguided
 
 DEG = math.pi / 180.0
@@ -63,7 +64,7 @@ def test_parameters_default_to_the_fmus_declared_starts():
     p = component_parameters({"plant.k_thrust": "0.9", "controller.saturate": "false"})
     assert p["plant"]["k_thrust"] == 0.9
     assert p["controller"]["saturate"] is False
-    assert p["plant"]["substep"] == pytest.approx(0.002)
+    assert p["plant"]["substep"] == pytest.approx(H_MAX)  # the plant FMU declares the core's default
     assert p["guidance"]["kappa_star"] == pytest.approx(75.0)
     with pytest.raises(KeyError, match="plant.no_such"):
         component_parameters({"plant.no_such": 1.0})

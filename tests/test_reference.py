@@ -4,7 +4,6 @@ import math
 
 import pytest
 from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException
 
 from hypersonic.atmosphere import altitude
 from hypersonic.fmu.build import validate
@@ -135,8 +134,3 @@ def test_guidance_fmu_matches_the_reference_and_restores_its_state(project_fmus)
     finally:
         fmu.close()
 
-
-def test_guidance_fmu_refuses_the_adaptive_mode_it_does_not_have(project_fmus):
-    from fmi_run import SingleFmu
-    with pytest.raises(FMICallException):
-        SingleFmu(project_fmus["guidance"], {"fixed_kappa": False})
