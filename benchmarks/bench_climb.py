@@ -94,7 +94,7 @@ def guidance_step_cost(P, ev, step, repeat):
 
     p = g.GuidanceParams()
     guid = g.AdaptiveGuidance(p, P.ref, P.loop.gains.k_V, P.loop.gamma[0], P.loop.gamma[1],
-                              P.loop.boxes[0], step, P.ref_substep)
+                              P.loop.boxes[0], P.ref_substep)
     s, kappa, rho = guid.initial_state(2.0 * DEG)
     x = P.x0[:5]
     delta = (ev.delta_c, ev.delta_e)

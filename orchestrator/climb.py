@@ -39,6 +39,7 @@ from pathlib import Path
 from hypersonic.controller import DEFAULT_WIDTH
 
 from .errors import OrchestratorError
+from .results import write_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 DEG = math.pi / 180.0
@@ -147,7 +148,7 @@ def run_unguided(out, kappa: float = 75.0, v_final: float = 10500.0, stop: float
         if e.results is None or e.results.empty:
             raise
         frame, error = e.results, str(e)
-    frame.to_csv(out / "unguided.csv", index=False)
+    write_csv(out / "unguided.csv", frame)
     widths = [float(values.get(f"controller.Theta{i}_width", DEFAULT_WIDTH)) for i in (1, 2, 3)]
     summary = summarize(frame, assess_from, widths)
     summary["error"] = error
@@ -265,7 +266,7 @@ def run_guided(out, stop: float = GUIDED_STOP, step: float = STEP, *,
         if e.results is None or e.results.empty:
             raise
         frame, error = e.results, str(e)
-    frame.to_csv(out / f"{name}.csv", index=False)
+    write_csv(out / f"{name}.csv", frame)
     summary = run_summary(frame, v_final)
     summary["error"] = error
     summary["scenario"] = dict(case=name, kappa_star=kappa_star, V0=v_initial, V_final=v_final,
