@@ -19,7 +19,7 @@ DT, T_END = 0.01, 10.0
 # The open-loop airframe is statically unstable in pitch (real eigenvalue
 # +1.63 1/s at this trim: a disturbance grows e^16 = 1e7 times in 10 s), so the
 # doublet must be tiny for the 10 s run to stay inside Table I: with 1e-5 deg,
-# alpha ends 0.28 deg off trim and V, h, Q all move visibly.
+# alpha ends 1.7 deg below trim (at 0.28 deg) and V, h, Q all move visibly.
 DOUBLET = 1e-5 * DEG
 
 
