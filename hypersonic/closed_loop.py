@@ -20,7 +20,8 @@ process:
 (b) ContinuousLoop: the same equations as one continuous system, with law (3)
     evaluated at every instant (no hold) and the update laws (4) as ODEs,
 
-        z = (x [11 plant states], s [reference state], theta1, theta2, theta3),
+        z = (x [11 plant states], s [reference state], theta1, theta2, theta3)
+            (guided: kappa, rho after s, see below),
         dz/dt = (f(x, u(z)), ref.rates(s, kappa), rates of (4) at u(z)),
         u(z) = law (3) at (x, ref.signals(s, kappa), theta),
 
@@ -34,8 +35,36 @@ orchestrator.climb.parameters() writes into the SSP); every parameter not given
 takes the default the FMU declares (read from the FMU scripts' PORTS, so the
 defaults cannot drift apart). Units: ft, slug, lbf, s, rad.
 
-Configuration covered: the fixed-kappa reference (the guidance FMU's mode
-fixed_kappa = true, the seed's first simulation).
+Configurations covered: the fixed-kappa reference (the guidance FMU's mode
+fixed_kappa = true, the seed's first simulation) and the guided climb (the
+adaptive guidance, fixed_kappa = false, the seed's second simulation: the
+parameter set of orchestrator.climb.guided_parameters):
+
+(a) guided: the guidance is hypersonic.guidance.AdaptiveGuidance built as
+    Guidance.setup builds it (its own copies of k_V, Gamma1, Gamma2, Theta1),
+    stepped as the FMU steps it: one AdaptiveGuidance.advance per step (RK4 of
+    the reference filters, exponential Euler of rho, backward Euler of kappa)
+    with inputs held at the plant's state of t_k+1 (the plant steps first) and
+    the controller's estimates and applied deflections of t_k (the controller
+    steps after it); its signals carry V_ref_ddot with the step's kappa_dot and
+    its v1, v2 feed the controller's update of the same step. Initialisation as
+    the master's: the guidance evaluates its laws with the deflections of the
+    controller's first evaluation at its inputs' start values (read in
+    initialisation mode, before the controller has its real inputs), then the
+    controller evaluates law (3) at the guidance's initial signals. Observed:
+    equal to the co-simulation bit for bit (every recorded column, differences
+    exactly 0) - the same Python functions on the same doubles in the same
+    order; the FMI layer only copies doubles.
+
+(b) guided: z also holds kappa and rho, z = (x, s, kappa, rho, theta), with
+    kappa_dot, rho_dot the laws (10) and v1, v2 the tuning inputs (11) at each
+    instant (ContinuousLoop.evaluate: kappa_dot first, as it does not depend on
+    the deflections, then law (3), then rho_dot, v1, v2 at its deflections).
+    The kappa law is stiff (time constant of microseconds on the seed's
+    climb), so the default integrator is LSODA (BDF once stiff), not DOP853.
+    No kappa_max clip in (b) (it does not bind on the climbs studied: kappa
+    stays below 1/s, kappa_max being 750 1/s, over the first 60 s of the seed's
+    climb).
 """
 from __future__ import annotations
 
@@ -47,6 +76,7 @@ from pathlib import Path
 
 from . import controller as law
 from .design_model import THETA1, THETA2, THETA3
+from .guidance import AdaptiveGuidance, GuidanceParams, check_setpoints, kappa_rate
 from .params import GROUPS
 from .plant import VehicleSystem
 from .reference import SIGNALS, Reference
@@ -61,15 +91,18 @@ COLUMNS = ("plant.V", "plant.h", "plant.gamma", "plant.theta", "plant.alpha", "p
            "plant.delta_e", "controller.Phi", "controller.Phi_cmd", "controller.V_tilde",
            "controller.h_tilde", "guidance.V_ref", "guidance.V_ref_dot", "guidance.h_ref",
            "guidance.alpha_ref", "guidance.kappa")
+# ... and, with the adaptive guidance, its states and laws (the guidance FMU's outputs)
+GUIDED_COLUMNS = ("guidance.rho", "guidance.kappa_dot", "guidance.rho_dot", "guidance.b",
+                  "guidance.Phi_guidance", "guidance.l_kappa", "guidance.barrier_inside")
 
 
 # --- parameters -------------------------------------------------------------------
-_DEFAULTS: dict[str, dict[str, object]] = {}
+_SLAVES: dict[str, type] = {}
 
 
-def fmu_defaults(component: str) -> dict[str, object]:
-    """{parameter: start value} as the FMU script of `component` declares them."""
-    if component not in _DEFAULTS:
+def _slave_class(component: str) -> type:
+    """The PortSlave class of `component`'s FMU script (loaded once)."""
+    if component not in _SLAVES:
         path = FMU_SCRIPTS / component / f"{component}.py"
         name = f"_closed_loop_fmu_{component}"
         spec = importlib.util.spec_from_file_location(name, path)
@@ -79,12 +112,22 @@ def fmu_defaults(component: str) -> dict[str, object]:
             spec.loader.exec_module(module)
         finally:
             sys.modules.pop(name, None)
-        slave = next(v for v in vars(module).values()
-                     if isinstance(v, type) and getattr(v, "PORTS", None)
-                     and v.__module__ == name)
-        _DEFAULTS[component] = {p.name: p.initial_value for p in slave.PORTS
-                                if p.causality == "parameter"}
-    return dict(_DEFAULTS[component])
+        _SLAVES[component] = next(v for v in vars(module).values()
+                                  if isinstance(v, type) and getattr(v, "PORTS", None)
+                                  and v.__module__ == name)
+    return _SLAVES[component]
+
+
+def fmu_defaults(component: str) -> dict[str, object]:
+    """{parameter: start value} as the FMU script of `component` declares them."""
+    return {p.name: p.initial_value for p in _slave_class(component).PORTS
+            if p.causality == "parameter"}
+
+
+def fmu_input_starts(component: str) -> dict[str, object]:
+    """{input: start value} as the FMU script of `component` declares them."""
+    return {p.name: p.initial_value for p in _slave_class(component).PORTS
+            if p.causality == "input"}
 
 
 def component_parameters(values: dict[str, object] | None = None) -> dict[str, dict[str, object]]:
@@ -131,19 +174,44 @@ class Parts:
         initial = tuple(tuple(co[f"theta{i + 1}_{n}_init"] for n in names)
                         for i, names in enumerate((THETA1, THETA2, THETA3)))
         self.theta0 = tuple(law.clip_to(t, b) for t, b in zip(initial, self.loop.boxes))
-        # guidance (fmus/guidance/guidance.py, Guidance.setup; fixed-kappa mode)
-        if not gu["fixed_kappa"]:
-            raise NotImplementedError(
-                "the monolithic reference covers the fixed-kappa guidance only "
-                "(guidance.fixed_kappa = true)")
+        # guidance (fmus/guidance/guidance.py, Guidance.setup)
         self.ref = Reference(gu["Vinf_star"], gu["qbar_star"], gu["alpha_star"],
                              gu["omega_h"], gu["omega_alpha"], gu["zeta_alpha"])
-        self.s0 = self.ref.initial_state(gu["V0_star"], gu["alpha0_star"])
-        self.kappa = float(gu["kappa_star"])
         self.ref_substep = float(gu["substep"])
         # tuning inputs of (11): zero with fixed kappa (the guidance FMU's outputs)
         self.v1 = (0.0,) * len(THETA1)
         self.v2 = (0.0,) * len(THETA2)
+        self.guided = not gu["fixed_kappa"]
+        if not self.guided:
+            self.guide = None
+            self.s0 = self.ref.initial_state(gu["V0_star"], gu["alpha0_star"])
+            self.kappa = float(gu["kappa_star"])
+            self.rho0 = 0.0
+            return
+        # adaptive mode: AdaptiveGuidance with the guidance FMU's own copies of the
+        # controller's k_V, Gamma1, Gamma2, Theta1 (as Guidance.setup builds it)
+        p = GuidanceParams(eps1=gu["eps1"], eps2=gu["eps2"], kappa0=gu["kappa0"],
+                           rho0=gu["rho0"], kappa_star=gu["kappa_star"], V0_star=gu["V0_star"],
+                           Vinf_star=gu["Vinf_star"], qbar_star=gu["qbar_star"],
+                           alpha_star=gu["alpha_star"], b0=gu["b0"], sigma1=gu["sigma1"],
+                           sigma2=gu["sigma2"], kappa_max=gu["kappa_max"] or None)
+        box1 = law.box_around(law.NOMINAL[0], gu["Theta1_width"], gu["Theta_eps"])
+        check_setpoints(p, law.NOMINAL[0],
+                        (tuple(c - r for c, r in zip(box1.center, box1.half_width)),
+                         tuple(c + r for c, r in zip(box1.center, box1.half_width))))
+        self.guide = AdaptiveGuidance(p, self.ref, gu["k_V"],
+                                      law.normalized_gamma(gu["Gamma1"], law.NOMINAL[0]),
+                                      law.normalized_gamma(gu["Gamma2"], law.NOMINAL[1]),
+                                      box1, self.ref_substep)
+        self.s0, self.kappa, self.rho0 = self.guide.initial_state(gu["alpha0_star"])
+        # the controller's law (3) at its inputs' start values (fmus/controller PORTS),
+        # as the master's first read in initialisation mode computes it: its applied
+        # delta_c, delta_e are the guidance's inputs when the guidance initialises
+        # (the guidance initialises before the controller in Gauss-Seidel order)
+        starts = fmu_input_starts("controller")
+        x_start = tuple(float(starts[n]) for n in ("V", "h", "gamma", "theta", "Q"))
+        sig_start = tuple(float(starts[n]) for n in SIGNALS)
+        self.ev_start = self.loop.evaluate(x_start, sig_start, self.theta0)
 
 
 # --- (a) sampled data, the co-simulation's schedule --------------------------------
@@ -167,22 +235,43 @@ class SampledLoop:
             raise ValueError(f"step {step} must be positive")
         wall = clock.perf_counter()
         P = self.parts
-        plant, loop, ref = P.plant, P.loop, P.ref
+        plant, loop, ref, guide = P.plant, P.loop, P.ref, P.guide
         plant.x = P.x0
         kappa, dt, sub = P.kappa, float(step), P.ref_substep
         v1, v2 = P.v1, P.v2
-        s, theta = P.s0, P.theta0
-        sig = ref.signals(s, kappa)
+        s, theta, rho = P.s0, P.theta0, P.rho0
+        if guide is None:
+            gev = None
+            sig = ref.signals(s, kappa)
+            start_u = P.trim.u
+        else:
+            # initialisation in the master's order: the guidance evaluates its laws at
+            # the plant's trim, the controller's initial estimates and the deflections
+            # of the controller's first (start-input) evaluation; the controller then
+            # evaluates law (3) at the guidance's signals (kappa_dot included)
+            start_u = plant_inputs(P.ev_start)
+            gev = guide.evaluate(s, kappa, rho, plant.x[:5], theta[0], theta[1],
+                                 start_u[1:])
+            sig = guide.signals(s, kappa, gev.kappa_dot)
+            v1, v2 = gev.v1, gev.v2
+        columns = COLUMNS + (GUIDED_COLUMNS if guide is not None else ())
         ev = loop.evaluate(plant.x[:5], sig, theta)
         u = plant_inputs(ev)
         end = max(0, math.ceil(stop / dt - 1e-9))
         rows = end // record_every + 2
-        data = np.empty((rows, len(COLUMNS) + 1))
-        # t = 0: the plant has held no input yet (its outputs at initialisation
-        # are computed with its start inputs, the trim), so it is not choked
-        measured = plant.measure(P.trim.u)
+        data = np.empty((rows, len(columns) + 1))
+        # t = 0: the plant has held no input yet; its outputs at initialisation are
+        # computed with the inputs set then (only plant.choked depends on them): in
+        # the guided loop the controller's start-input evaluation, with fixed kappa
+        # the trim (as this reference has always taken them)
+        measured = plant.measure(start_u)
+
+        def row(t, measured, u, ev, sig, kappa, rho, gev):
+            r = _row(t, measured, u, ev, sig, kappa)
+            return r if gev is None else r + _guided_row(rho, gev)
+
         n = 0
-        data[n] = _row(0.0, measured, u, ev, sig, kappa)
+        data[n] = row(0.0, measured, u, ev, sig, kappa, rho, gev)
         n += 1
         events = []
         if stop_when_choked and measured["choked"]:
@@ -193,9 +282,17 @@ class SampledLoop:
         while k < end:
             plant.step(u, dt)
             measured = plant.measure(u)
-            s = advance_ref(s, kappa, dt, sub)
-            sig = ref.signals(s, kappa)
             x5 = plant.x[:5]
+            if guide is None:
+                s = advance_ref(s, kappa, dt, sub)
+                sig = ref.signals(s, kappa)
+            else:
+                # the guidance FMU: inputs held over the step = the plant's newest
+                # state, the controller's estimates and applied deflections of t_k
+                s, kappa, rho, gev = guide.advance(s, kappa, rho, x5, theta[0], theta[1],
+                                                   u[1:], dt)
+                sig = guide.signals(s, kappa, gev.kappa_dot)
+                v1, v2 = gev.v1, gev.v2
             # the controller FMU: its outputs are recomputed from the inputs just set
             # (x, signals at t_k+1) before its doStep, which adapts from that evaluation
             ev = evaluate(x5, sig, theta)
@@ -207,17 +304,17 @@ class SampledLoop:
             # are their connection's value at t_k (as the master records them)
             u_new = plant_inputs(ev)
             if k % record_every == 0:
-                data[n] = _row(k * dt, measured, u_new, ev, sig, kappa)
+                data[n] = row(k * dt, measured, u_new, ev, sig, kappa, rho, gev)
                 n += 1
             if stop_when_choked and measured["choked"]:
                 events.append({"time": k * dt, "variable": "plant.choked", "stopped": True})
                 if k % record_every:
-                    data[n] = _row(k * dt, measured, u_new, ev, sig, kappa)
+                    data[n] = row(k * dt, measured, u_new, ev, sig, kappa, rho, gev)
                     n += 1
                 break
             u = u_new
-        frame = pd.DataFrame(data[:n], columns=("time",) + COLUMNS)
-        frame["plant.choked"] = frame["plant.choked"] != 0.0
+        frame = pd.DataFrame(data[:n], columns=("time",) + columns)
+        _booleans(frame)
         frame.attrs["run"] = {"engine": "monolithic-sampled", "step": dt,
                               "wall_time_s": clock.perf_counter() - wall, "steps": k,
                               "end_time": k * dt}
@@ -227,6 +324,16 @@ class SampledLoop:
 
 def plant_inputs(ev) -> tuple[float, float, float]:
     return (ev.Phi, ev.delta_c, ev.delta_e)
+
+
+def _guided_row(rho, gev):
+    return (rho, gev.kappa_dot, gev.rho_dot, gev.b, gev.phi, gev.l_kappa, float(gev.inside))
+
+
+def _booleans(frame):
+    for column in ("plant.choked", "guidance.barrier_inside"):
+        if column in frame:
+            frame[column] = frame[column] != 0.0
 
 
 def _row(t, m, u, ev, sig, kappa):
@@ -242,56 +349,94 @@ class ContinuousLoop:
     def __init__(self, values: dict[str, object] | None = None):
         P = self.parts = Parts(values)
         self.n_x, self.n_s = len(P.x0), len(P.s0)
+        self.n_g = 2 if P.guided else 0          # kappa, rho (adaptive guidance)
         self.sizes = tuple(len(t) for t in P.theta0)
         self.evaluations = 0
 
     def initial_state(self) -> list[float]:
         P = self.parts
         z = list(P.x0) + list(P.s0)
+        if P.guided:
+            z += [P.kappa, P.rho0]
         for t in P.theta0:
             z += list(t)
         return z
 
     def split(self, z):
-        """(x, s, theta) from a state vector z (a list or an array)."""
+        """(x, s, kappa, rho, theta) from a state vector z (a list or an array);
+        with fixed kappa, kappa = kappa_star and rho = 0 (not states)."""
         z = z.tolist() if hasattr(z, "tolist") else list(z)
         i, j = self.n_x, self.n_x + self.n_s
         x, s = tuple(z[:i]), tuple(z[i:j])
+        if self.n_g:
+            kappa, rho = z[j], z[j + 1]
+            j += 2
+        else:
+            kappa, rho = self.parts.kappa, 0.0
         theta = []
         for n in self.sizes:
             theta.append(tuple(z[j:j + n]))
             j += n
-        return x, s, tuple(theta)
+        return x, s, kappa, rho, tuple(theta)
 
     def evaluate(self, z):
-        """(x, s, theta, signals, law (3) evaluation) at state z."""
-        x, s, theta = self.split(z)
-        sig = self.parts.ref.signals(s, self.parts.kappa)
-        return x, s, theta, sig, self.parts.loop.evaluate(x[:5], sig, theta)
+        """(x, s, kappa, rho, theta, signals, law (3) evaluation, guidance evaluation
+        or None) at state z.
+
+        Guided: kappa_dot does not depend on the deflections (l_kappa involves
+        Phi, Phi_ch and V_ref only), so it is computed first, from a sensitivity
+        at the deflections (0, 0); the signals (V_ref_ddot needs kappa_dot), law (3)
+        and the applied deflections follow, then the guidance's laws at them
+        (rho_dot, v1, v2): no algebraic loop."""
+        P = self.parts
+        x, s, kappa, rho, theta = self.split(z)
+        if P.guide is None:
+            sig = P.ref.signals(s, kappa)
+            return x, s, kappa, rho, theta, sig, P.loop.evaluate(x[:5], sig, theta), None
+        guide, gp, x5 = P.guide, P.guide.p, x[:5]
+        first = guide.sensitivity(s, kappa, x5, theta[0], (0.0, 0.0))
+        l_kappa = first.l_kappa if first.inside else 0.0
+        kappa_dot = kappa_rate(kappa, rho, l_kappa, gp.eps1, gp.kappa_star)
+        sig = guide.signals(s, kappa, kappa_dot)
+        ev = P.loop.evaluate(x5, sig, theta)
+        delta = (ev.delta_c, ev.delta_e)
+        gev = guide.evaluate(s, kappa, rho, x5, theta[0], theta[1], delta,
+                             guide.sensitivity(s, kappa, x5, theta[0], delta))
+        return x, s, kappa, rho, theta, sig, ev, gev
 
     def rhs(self, t, z):
         self.evaluations += 1
         P = self.parts
-        x, s, theta, sig, ev = self.evaluate(z)
+        x, s, kappa, rho, theta, sig, ev, gev = self.evaluate(z)
         out = list(P.plant.vehicle.derivatives(x, plant_inputs(ev)))
-        out += P.ref.rates(s, P.kappa)
-        for r in P.loop.rates(ev, theta, P.v1, P.v2):
+        out += P.ref.rates(s, kappa)
+        if gev is None:
+            v1, v2 = P.v1, P.v2
+        else:
+            out += (gev.kappa_dot, gev.rho_dot)
+            v1, v2 = gev.v1, gev.v2
+        for r in P.loop.rates(ev, theta, v1, v2):
             out += r
         return out
 
     def tolerances(self, rtol: float):
         """atol per state: rtol times a scale of each state (chosen: its initial
         magnitude, floored at 1e-3 of its unit so that zero states, e.g. gamma,
-        Q, get an absolute tolerance of rtol * 1e-3 rad)."""
+        Q, kappa(0) = 0, get an absolute tolerance of rtol * 1e-3)."""
         return [rtol * max(abs(v), 1e-3) for v in self.initial_state()]
 
-    def run(self, stop: float, t_eval, method: str = "DOP853", rtol: float = 1e-10,
+    def run(self, stop: float, t_eval, method: str | None = None, rtol: float = 1e-10,
             max_step: float = math.inf):
-        """Integrate from 0 to stop; return a DataFrame of COLUMNS at t_eval."""
+        """Integrate from 0 to stop; return a DataFrame of COLUMNS at t_eval.
+
+        method: solve_ivp's; default DOP853 with fixed kappa, LSODA (stiff) with
+        the adaptive guidance (the kappa law's time constant is microseconds)."""
         import numpy as np
         import pandas as pd
         from scipy.integrate import solve_ivp
 
+        P = self.parts
+        method = method or ("LSODA" if P.guided else "DOP853")
         wall = clock.perf_counter()
         t_eval = np.asarray(t_eval, dtype=float)
         self.evaluations = 0
@@ -300,23 +445,27 @@ class ContinuousLoop:
                         max_step=max_step)
         if sol.status < 0:
             raise RuntimeError(f"solve_ivp ({method}) failed: {sol.message}")
-        plant = self.parts.plant
-        data = np.empty((len(sol.t), len(COLUMNS) + 1))
+        plant = P.plant
+        columns = COLUMNS + (GUIDED_COLUMNS if P.guided else ())
+        data = np.empty((len(sol.t), len(columns) + 1))
         for k, t in enumerate(sol.t):
-            x, s, theta, sig, ev = self.evaluate(sol.y[:, k])
+            x, s, kappa, rho, theta, sig, ev, gev = self.evaluate(sol.y[:, k])
             u = plant_inputs(ev)
             plant.x = x
-            data[k] = _row(t, plant.measure(u), u, ev, sig, self.parts.kappa)
-        plant.x = self.parts.x0
-        frame = pd.DataFrame(data, columns=("time",) + COLUMNS)
-        frame["plant.choked"] = frame["plant.choked"] != 0.0
+            r = _row(t, plant.measure(u), u, ev, sig, kappa)
+            data[k] = r if gev is None else r + _guided_row(rho, gev)
+        plant.x = P.x0
+        frame = pd.DataFrame(data, columns=("time",) + columns)
+        _booleans(frame)
         frame.attrs["run"] = {"engine": f"monolithic-continuous-{method}", "rtol": rtol,
                               "wall_time_s": clock.perf_counter() - wall,
-                              "rhs_evaluations": self.evaluations, "steps_accepted": None,
+                              "rhs_evaluations": self.evaluations,
+                              "jacobian_evaluations": getattr(sol, "njev", None),
+                              "steps_accepted": None,
                               "end_time": float(sol.t[-1]) if len(sol.t) else 0.0}
         frame.attrs["events"] = []
         return frame
 
 
 __all__ = ["SampledLoop", "ContinuousLoop", "Parts", "component_parameters", "fmu_defaults",
-           "COLUMNS", "SIGNALS"]
+           "fmu_input_starts", "COLUMNS", "GUIDED_COLUMNS", "SIGNALS"]

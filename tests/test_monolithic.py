@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from hypersonic import closed_loop
-from hypersonic.closed_loop import COLUMNS, ContinuousLoop, SampledLoop, component_parameters
+from hypersonic.closed_loop import (COLUMNS, GUIDED_COLUMNS, ContinuousLoop, SampledLoop,
+                                    component_parameters)
 from hypersonic.plant import H_MAX
-from orchestrator.climb import parameters, run_unguided
+from orchestrator.climb import guided_parameters, parameters, run_guided, run_unguided
 
 DEG = math.pi / 180.0
 # A climb that does not choke: kappa = 0.005 1/s asks V_ref_dot = 7.5 ft/s^2 at the
@@ -25,10 +26,15 @@ def values(kappa=SLOW, saturate=True, multipliers=None):
     return parameters(kappa, 9000.0, 10500.0, 1800.0, 2.0 * DEG, saturate, multipliers)
 
 
-def compare(mono, cosim):
+def guided_values(multipliers=None):
+    """The seed's guided climb (orchestrator.climb.run_guided's parameter set)."""
+    return guided_parameters(9000.0, 10500.0, 1800.0, 2.0 * DEG, True, multipliers)
+
+
+def compare(mono, cosim, columns=COLUMNS):
     assert len(mono) == len(cosim)
     worst = {}
-    for column in ("time",) + COLUMNS:
+    for column in ("time",) + columns:
         a = mono[column].to_numpy(float)
         b = cosim[column].to_numpy(float)
         scale = max(1.0, float(np.max(np.abs(b))))
@@ -101,9 +107,80 @@ def test_continuous_loop_is_the_limit_of_the_sampled_loop():
     assert gaps[-1] < 1e-4  # ft/s
 
 
-def test_unknown_guidance_mode_is_refused():
-    with pytest.raises(NotImplementedError, match="fixed-kappa"):
-        closed_loop.Parts({**values(), "guidance.fixed_kappa": False})
+def test_guided_parts_are_built_as_the_guidance_fmu_builds_them():
+    P = closed_loop.Parts(guided_values())
+    assert P.guided and P.guide is not None
+    p = P.guide.p
+    assert (p.eps1, p.eps2, p.kappa0, p.rho0, p.kappa_star) == (0.1, 0.05, 0.0, 1.0, 75.0)
+    assert p.kappa_max == pytest.approx(750.0)       # guidance.kappa_max = 0: 10 kappa_star
+    assert (P.kappa, P.rho0) == (0.0, 1.0)
+    assert P.guide.gamma1 == P.loop.gamma[0] and P.guide.gamma2 == P.loop.gamma[1]
+    assert P.guide.theta1_set == P.loop.boxes[0]
+    assert not closed_loop.Parts(values()).guided
+
+
+# --- the guided climb (adaptive guidance on: guidance.fixed_kappa = false) ---------------
+@pytest.mark.parametrize("case", ["nominal", "perturbed"])
+def test_sampled_loop_reproduces_the_guided_cosimulation(case, project_fmus, tmp_path):
+    """Bit for bit: the guidance FMU's AdaptiveGuidance, stepped in the master's
+    order (plant, guidance with the controller's estimates and deflections of
+    t_k, controller), initialised as the master initialises the FMUs."""
+    multipliers = {"thrust": 0.95, "drag": 1.05} if case == "perturbed" else None
+    cosim, summary = run_guided(tmp_path, stop=6.0, step=0.02, fmus=project_fmus,
+                                multipliers=multipliers)
+    assert summary["error"] is None and not summary["choked"]
+    mono = SampledLoop(guided_values(multipliers)).run(6.0, 0.02, stop_when_choked=True)
+    worst = compare(mono, cosim, COLUMNS + GUIDED_COLUMNS)
+    # the same floating-point operations in the same order: equal, not only to rounding
+    assert max(worst.values()) == 0.0, {k: v for k, v in worst.items() if v}
+    # and the guidance did something: kappa left 0, rho moved, the barrier held
+    assert 0.0 < mono["guidance.kappa"].iloc[-1] < 75.0
+    assert 0.9 < mono["guidance.rho"].iloc[-1] < 1.0
+    assert mono["guidance.barrier_inside"].all()
+
+
+@pytest.fixture(scope="module")
+def guided_reference():
+    """(b) on the guided climb, 0..2 s at rtol 1e-10 (LSODA), on the 0.1 s grid."""
+    t_eval = np.arange(0.0, 2.0 + 1e-9, 0.1)
+    return t_eval, ContinuousLoop(guided_values()).run(2.0, t_eval, rtol=1e-10)
+
+
+GUIDED_CHECKED = ("plant.V", "plant.h", "plant.Phi", "guidance.kappa", "guidance.rho")
+
+
+def largest_gaps(a, b):
+    return {c: float(np.max(np.abs(a[c].to_numpy(float) - b[c].to_numpy(float))))
+            for c in GUIDED_CHECKED}
+
+
+def test_guided_continuous_loop_is_consistent_across_tolerances_and_integrators(
+        guided_reference):
+    """(b)'s own error: the stiff kappa law (time constant of microseconds) solved
+    by LSODA at rtol 1e-10 against LSODA at 1e-8 and against Radau at 1e-8."""
+    t_eval, ref = guided_reference
+    assert ref.attrs["run"]["engine"] == "monolithic-continuous-LSODA"
+    loose = ContinuousLoop(guided_values()).run(2.0, t_eval, rtol=1e-8)
+    radau = ContinuousLoop(guided_values()).run(2.0, t_eval, method="Radau", rtol=1e-8)
+    bounds = {"plant.V": 1e-8, "plant.h": 1e-7, "plant.Phi": 1e-10, "guidance.kappa": 1e-11,
+              "guidance.rho": 1e-10}
+    for other in (loose, radau):
+        gaps = largest_gaps(other, ref)
+        assert all(gaps[c] < bounds[c] for c in bounds), gaps
+    # kappa leaves 0 within the first 0.1 s onto the barrier's slow manifold
+    assert 0.003 < ref["guidance.kappa"].iloc[1] < 0.005
+    assert ref["guidance.barrier_inside"].all()
+
+
+def test_guided_continuous_loop_is_the_limit_of_the_sampled_loop(guided_reference):
+    t_eval, ref = guided_reference
+    gaps = []
+    for step in (0.02, 0.01, 0.005):
+        a = SampledLoop(guided_values()).run(2.0, step)
+        gaps.append(largest_gaps(a.iloc[::round(0.1 / step)].reset_index(drop=True), ref))
+    for c in GUIDED_CHECKED:
+        orders = [math.log2(gaps[i][c] / gaps[i + 1][c]) for i in range(2)]
+        assert all(0.85 < p < 1.15 for p in orders), (c, gaps, orders)
 
 
 # --- the plant's fast RK4 (hypersonic/plant.py) is the generic one to rounding ----------
