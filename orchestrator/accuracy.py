@@ -2,6 +2,8 @@
 
     python -m orchestrator accuracy [--stop 100] [--steps 0.1 0.05 0.025 0.02 0.01 0.005]
                                     [--substeps 0.002 0.005 0.01] [--out docs]
+    python -m orchestrator accuracy --guided --stop 30 --steps 0.05 0.025 0.02 0.01 0.005
+                                    --substeps --out docs/guided
 
 Runs the climb as a co-simulation (the FMUs under the orchestrator) at each
 communication step, and the monolithic reference (b) of hypersonic.closed_loop
@@ -21,6 +23,12 @@ kappa = --kappa (default 0.005 1/s, chosen: the largest round gain whose
 start, V_ref_dot = 7.5 ft/s^2, stays inside the Phi margin at 9000 ft/s, so
 that the run neither chokes nor saturates and measures the co-simulation's
 error, not the saturation's), from 9000 to 10500 ft/s at 1800 psf, alpha 2 deg.
+
+--guided: the guided climb instead (the adaptive guidance on: the parameter
+set of orchestrator.climb.guided_parameters, the seed's second simulation,
+kappa_star = 75, from 9000 to 10500 ft/s at 1800 psf, alpha 2 deg); the
+reference (b) is then integrated by LSODA (the kappa law is stiff), and the
+tables add the errors of kappa and rho. --kappa does not apply.
 
 Python API: study(...) -> (step table, substep table, reference info).
 """
@@ -45,12 +53,19 @@ SLOW_KAPPA = 0.005    # 1/s, see the module docstring
 TOLERANCE = {"V": 0.01, "h": 1.0, "Phi": 1e-4}
 NYQUIST_MODE = 109.1  # rad/s, the third bending mode (params omega3)
 COLUMNS = {"V": "plant.V", "h": "plant.h", "Phi": "plant.Phi"}
+GUIDED_COLUMNS = {**COLUMNS, "kappa": "guidance.kappa", "rho": "guidance.rho"}
 
 
 def climb_values(kappa: float, multipliers=None) -> dict:
     from .climb import parameters
 
     return parameters(kappa, 9000.0, 10500.0, 1800.0, 2.0 * DEG, True, multipliers)
+
+
+def guided_values(multipliers=None) -> dict:
+    from .climb import guided_parameters
+
+    return guided_parameters(9000.0, 10500.0, 1800.0, 2.0 * DEG, True, multipliers)
 
 
 def on_grid(frame, grid: float = GRID):
@@ -62,14 +77,16 @@ def on_grid(frame, grid: float = GRID):
     return frame[keep].reset_index(drop=True)
 
 
-def errors(frame, reference) -> dict[str, float]:
+def errors(frame, reference, columns=None) -> dict[str, float]:
     import numpy as np
+
+    columns = columns or (GUIDED_COLUMNS if "guidance.rho" in reference else COLUMNS)
 
     a, b = on_grid(frame), on_grid(reference)
     if len(a) != len(b) or np.max(np.abs(a["time"].to_numpy() - b["time"].to_numpy())) > 1e-9:
         raise ValueError("the run and the reference do not share the comparison points")
     return {name: float(np.max(np.abs(a[c].to_numpy() - b[c].to_numpy())))
-            for name, c in COLUMNS.items()}
+            for name, c in columns.items()}
 
 
 def cosimulate(values: dict, stop: float, step: float, fmus: dict, workdir: Path):
@@ -82,11 +99,12 @@ def cosimulate(values: dict, stop: float, step: float, fmus: dict, workdir: Path
 
 def study(stop: float = 100.0, steps=STEPS, substeps=SUBSTEPS, kappa: float = SLOW_KAPPA,
           fmus: dict | None = None, rtol: float = 1e-10, engine: str = "cosim",
-          log=None):
+          log=None, guided: bool = False):
     """Run the study; return (step rows, substep rows, reference info).
 
     engine "cosim" runs the FMUs under the orchestrator; "monolithic" runs the
-    sampled loop (a) instead (equal to rounding, tests/test_monolithic.py)."""
+    sampled loop (a) instead (equal to rounding, tests/test_monolithic.py).
+    guided: the guided climb (adaptive guidance; kappa does not apply)."""
     import numpy as np
 
     from hypersonic.closed_loop import ContinuousLoop, SampledLoop
@@ -97,16 +115,19 @@ def study(stop: float = 100.0, steps=STEPS, substeps=SUBSTEPS, kappa: float = SL
     for dt in steps:
         if abs(GRID / dt - round(GRID / dt)) > 1e-9:
             raise ValueError(f"step {dt} does not divide the comparison grid {GRID} s")
-    values = climb_values(kappa)
+    values = guided_values() if guided else climb_values(kappa)
+    keys = GUIDED_COLUMNS if guided else COLUMNS
     t_eval = np.arange(0.0, stop + 1e-9, GRID)
     wall = time.perf_counter()
     reference = ContinuousLoop(values).run(stop, t_eval, rtol=rtol)
     ref_wall = time.perf_counter() - wall
-    loose = ContinuousLoop(values).run(stop, t_eval, rtol=rtol * 100.0)
-    info = {"rtol": rtol, "wall_time_s": ref_wall,
+    method = reference.attrs["run"]["engine"].rsplit("-", 1)[-1]
+    loose = ContinuousLoop(values).run(stop, t_eval, method=method, rtol=rtol * 100.0)
+    info = {"rtol": rtol, "wall_time_s": ref_wall, "method": method, "guided": guided,
             "rhs_evaluations": reference.attrs["run"]["rhs_evaluations"],
-            "self_error": errors(loose, reference), "stop": stop, "kappa": kappa}
-    log(f"reference (b): DOP853 rtol {rtol:g}, {ref_wall:.1f} s, "
+            "self_error": errors(loose, reference), "stop": stop,
+            "kappa": float(values["guidance.kappa_star"])}
+    log(f"reference (b): {method} rtol {rtol:g}, {ref_wall:.1f} s, "
         f"{info['rhs_evaluations']} evaluations")
     if engine == "cosim":
         fmus = {n: Path(p) for n, p in (fmus or ensure_fmus(ROOT / "build")).items()}
@@ -127,11 +148,11 @@ def study(stop: float = 100.0, steps=STEPS, substeps=SUBSTEPS, kappa: float = SL
         log(f"step {dt:g} s: " + ", ".join(f"{k} {v:.3g}" for k, v in e.items()))
     for prev, row in zip(rows, rows[1:]):
         ratio = math.log(prev["step"] / row["step"])
-        for k in COLUMNS:
+        for k in keys:
             a, b = prev[f"err_{k}"], row[f"err_{k}"]
             row[f"order_{k}"] = math.log(a / b) / ratio if a > 0 and b > 0 else math.nan
     if rows:
-        for k in COLUMNS:
+        for k in keys:
             rows[0][f"order_{k}"] = math.nan
     chosen = choose_step(rows)
     sub_rows = []
@@ -167,12 +188,17 @@ def markdown(rows, sub_rows, info) -> str:
     def fmt(v, spec=".3g"):
         return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
 
-    lines = ["| step [s] | V error [ft/s] | order | h error [ft] | order | Phi error | order "
-             "| wall [s] |", "|---|---|---|---|---|---|---|---|"]
+    guided = info.get("guided", False)
+    extra = ("kappa", "rho") if guided else ()
+    head = "| step [s] | V error [ft/s] | order | h error [ft] | order | Phi error | order "
+    head += "".join(f"| {k} error{' [1/s]' if k == 'kappa' else ''} | order " for k in extra)
+    lines = [head + "| wall [s] |", "|---" * (8 + 2 * len(extra)) + "|"]
     for r in rows:
+        cells = "".join(f" {fmt(r[f'err_{k}'])} | {fmt(r.get(f'order_{k}'), '.2f')} |"
+                        for k in extra)
         lines.append(f"| {r['step']:g} | {fmt(r['err_V'])} | {fmt(r.get('order_V'), '.2f')} | "
                      f"{fmt(r['err_h'])} | {fmt(r.get('order_h'), '.2f')} | {fmt(r['err_Phi'])} | "
-                     f"{fmt(r.get('order_Phi'), '.2f')} | {r['wall_time_s']:.1f} |")
+                     f"{fmt(r.get('order_Phi'), '.2f')} |{cells} {r['wall_time_s']:.1f} |")
     if sub_rows:
         h0 = sub_rows[0]["substep"]
         lines += ["", f"| step [s] | plant substep [s] | V error [ft/s] | h error [ft] | Phi error "
@@ -183,10 +209,12 @@ def markdown(rows, sub_rows, info) -> str:
                          f"{fmt(r['err_h'])} | {fmt(r['err_Phi'])} | {fmt(r['diff_V'])} | "
                          f"{fmt(r['diff_h'])} | {fmt(r['diff_Phi'])} | {r['wall_time_s']:.1f} |")
     s = info["self_error"]
-    lines += ["", f"Reference (b): DOP853, rtol {info['rtol']:g}, {info['rhs_evaluations']} "
+    more = "".join(f", {k} {s[k]:.2g}" for k in extra)
+    lines += ["", f"Reference (b): {info.get('method', 'DOP853')}, rtol {info['rtol']:g}, "
+              f"{info['rhs_evaluations']} "
               f"right-hand-side evaluations, {info['wall_time_s']:.1f} s; its distance to "
               f"rtol {info['rtol'] * 100:g}: V {s['V']:.2g} ft/s, h {s['h']:.2g} ft, "
-              f"Phi {s['Phi']:.2g}.",
+              f"Phi {s['Phi']:.2g}{more}.",
               f"Chosen step: {fmt(info['chosen_step'], 'g')} s."]
     return "\n".join(lines)
 
@@ -211,8 +239,10 @@ def figure(rows, path: Path, info) -> Path:
         ax.set_ylabel(f"max |{k} - {k}_ref| [{unit}]")
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"Co-simulation error against the continuous loop (fixed kappa = "
-                 f"{info['kappa']:g} 1/s, 0..{info['stop']:g} s)", fontsize=10)
+    scenario = (f"guided climb, kappa_star = {info['kappa']:g} 1/s" if info.get("guided")
+                else f"fixed kappa = {info['kappa']:g} 1/s")
+    fig.suptitle(f"Co-simulation error against the continuous loop ({scenario}, "
+                 f"0..{info['stop']:g} s)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -238,6 +268,8 @@ def register(subparsers) -> None:
                    help="plant RK4 substeps [s] tried at the chosen step")
     p.add_argument("--kappa", type=float, default=SLOW_KAPPA, help="prefilter gain [1/s]")
     p.add_argument("--rtol", type=float, default=1e-10, help="reference tolerance (1e-10)")
+    p.add_argument("--guided", action="store_true",
+                   help="the guided climb (adaptive guidance on) instead of the fixed-kappa one")
     p.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
                    help="co-simulation (FMUs) or the monolithic sampled loop (a)")
     p.add_argument("--out", type=Path, default=Path("docs"), help="folder for the table and figure")
@@ -250,7 +282,8 @@ def command_accuracy(args) -> int:
     try:
         rows, sub_rows, info = study(args.stop, args.steps, args.substeps, args.kappa,
                                      rtol=args.rtol, engine=args.engine,
-                                     log=lambda s: print(s, file=sys.stderr))
+                                     log=lambda s: print(s, file=sys.stderr),
+                                     guided=args.guided)
     except (OrchestratorError, ValueError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

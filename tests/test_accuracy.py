@@ -56,3 +56,17 @@ def test_command_writes_the_table_and_the_figure(tmp_path, capsys):
     assert list(table["step"]) == [0.05, 0.025]
     assert math.isfinite(table["order_V"].iloc[1])
     assert (tmp_path / "accuracy.png").stat().st_size > 10_000
+
+
+def test_guided_study_measures_first_order_convergence(capsys):
+    """The guided climb (adaptive guidance on): the reference (b) is LSODA (the
+    kappa law is stiff), the sampled loop converges to it at order 1 in V, h,
+    Phi, kappa and rho, and the tables say which climb they are."""
+    rows, sub_rows, info = accuracy.study(stop=2.0, steps=(0.02, 0.01), substeps=(),
+                                          engine="monolithic", guided=True)
+    assert info["guided"] and info["method"] == "LSODA" and info["kappa"] == 75.0
+    for k in ("V", "h", "Phi", "kappa", "rho"):
+        assert 0.85 < rows[1][f"order_{k}"] < 1.15, (k, rows)
+        assert info["self_error"][k] < 1e-3 * rows[-1][f"err_{k}"]
+    text = accuracy.markdown(rows, sub_rows, info)
+    assert "kappa error" in text and "Reference (b): LSODA" in text
