@@ -17,8 +17,6 @@ layer and the master add is the remainder.
 """
 from __future__ import annotations
 
-import argparse
-import os
 import math
 import sys
 import tempfile
@@ -30,6 +28,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from orchestrator import climb  # noqa: E402
+import bench_args  # noqa: E402 (benchmarks/ is the script's folder)
 
 DEG = math.pi / 180.0
 UNGUIDED_KAPPA = 0.005  # 1/s: a fixed gain that does not choke (see orchestrator/accuracy.py)
@@ -105,14 +104,7 @@ def guidance_step_cost(P, ev, step, repeat):
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--stop", type=float, default=400.0)
-    parser.add_argument("--step", type=float, default=climb.STEP)
-    parser.add_argument("--repeat", type=int, default=2)
-    args = parser.parse_args(argv)
-    load = os.getloadavg()[0]
-    print(f"(machine: {os.cpu_count()} cores, 1-minute load average {load:.2f} before the "
-          "benchmark: other processes share the cores)")
+    args = bench_args.parse(__doc__, argv, stop=400.0, step=climb.STEP, repeat=2)
     fmus = climb.ensure_fmus(ROOT / "build")
     runs = []
     with tempfile.TemporaryDirectory(prefix="bench-climb-") as work:

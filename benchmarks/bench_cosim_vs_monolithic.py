@@ -16,8 +16,6 @@ configuration the monolithic reference covers).
 """
 from __future__ import annotations
 
-import argparse
-import os
 import math
 import sys
 import tempfile
@@ -32,20 +30,14 @@ from hypersonic.closed_loop import SampledLoop  # noqa: E402
 from orchestrator import climb  # noqa: E402
 from orchestrator.simulation import simulate  # noqa: E402
 from orchestrator.system_file import write_system  # noqa: E402
+import bench_args  # noqa: E402 (benchmarks/ is the script's folder)
 
 DEG = math.pi / 180.0
 KAPPA = 0.005  # 1/s: the fixed gain that does not choke (orchestrator/accuracy.py)
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--stop", type=float, default=100.0)
-    parser.add_argument("--step", type=float, default=climb.STEP)
-    parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args(argv)
-    load = os.getloadavg()[0]
-    print(f"(machine: {os.cpu_count()} cores, 1-minute load average {load:.2f} before the "
-          "benchmark: other processes share the cores)")
+    args = bench_args.parse(__doc__, argv, stop=100.0, step=climb.STEP, repeat=3)
     values = climb.parameters(KAPPA, 9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
     fmus = climb.ensure_fmus(ROOT / "build")
     steps = round(args.stop / args.step)

@@ -15,7 +15,6 @@ and  orchestrator / ecos  (target <= 1.0). Needs ecos (ecospy + libtbb12).
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import subprocess
@@ -31,6 +30,7 @@ if str(ROOT) not in sys.path:
 from hypersonic.fmu.host import ecos_executable, external_host_env  # noqa: E402
 from orchestrator import climb  # noqa: E402
 from orchestrator.system_file import write_system  # noqa: E402
+import bench_args  # noqa: E402 (benchmarks/ is the script's folder)
 
 DEG = math.pi / 180.0
 KAPPA = 0.005  # 1/s: the fixed gain that does not choke (orchestrator/accuracy.py)
@@ -47,14 +47,7 @@ def timed(command, cwd, env=None) -> float:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--stop", type=float, default=100.0)
-    parser.add_argument("--step", type=float, default=climb.STEP)
-    parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args(argv)
-    load = os.getloadavg()[0]
-    print(f"(machine: {os.cpu_count()} cores, 1-minute load average {load:.2f} before the "
-          "benchmark: other processes share the cores)")
+    args = bench_args.parse(__doc__, argv, stop=100.0, step=climb.STEP, repeat=3)
     ecos = ecos_executable()
     if ecos is None:
         print("ecos not available (needs the ecospy package and Debian's libtbb12)")
