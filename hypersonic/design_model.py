@@ -22,6 +22,7 @@ Plain floats and tuples (this runs every control step).
 from __future__ import annotations
 
 import math
+import operator
 
 from .atmosphere import qbar as dynamic_pressure
 
@@ -58,26 +59,32 @@ def regressors(x, phi: float):
     V, h, gamma, theta = x[0], x[1], x[2], x[3]
     a = theta - gamma
     q = dynamic_pressure(h, V)
-    pw = _powers(a)
+    a3, a2, a1, _ = _powers(a)
     ca, sa = math.cos(a), math.sin(a)
     qc = q * ca
-    z4 = (0.0, 0.0, 0.0, 0.0)
-    psi1 = z4 + tuple(qc * p for p in pw) + (-q * a * a, -q * a, -q, -math.sin(gamma))
-    b1 = tuple(qc * p for p in pw) + z4 + (0.0, 0.0, 0.0, 0.0)
+    # Written out element by element (the same products as a loop over the
+    # powers of alpha, without building intermediate tuples: hot path).
+    c3, c2, c1 = qc * a3, qc * a2, qc * a1
+    psi1 = (0.0, 0.0, 0.0, 0.0, c3, c2, c1, qc * 1.0, -q * a * a, -q * a, -q, -math.sin(gamma))
+    b1 = (c3, c2, c1, qc * 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     qv = q / V
     qvs = qv * sa
-    psi2 = ((qv * a, qv, 0.0, 0.0) + tuple(qvs * phi * p for p in pw)
-            + tuple(qvs * p for p in pw) + (-math.cos(gamma) / V,))
-    b2c = (0.0, 0.0, qv, 0.0) + (0.0,) * 9
-    b2e = (0.0, 0.0, 0.0, qv) + (0.0,) * 9
-    psi3 = tuple(q * phi * p for p in pw) + tuple(q * p for p in pw) + (q * a * a, q * a, q, 0.0, 0.0)
-    b3c = (0.0,) * 11 + (q, 0.0)
-    b3e = (0.0,) * 12 + (q,)
+    qvsp = qvs * phi
+    psi2 = (qv * a, qv, 0.0, 0.0, qvsp * a3, qvsp * a2, qvsp * a1, qvsp * 1.0,
+            qvs * a3, qvs * a2, qvs * a1, qvs * 1.0, -math.cos(gamma) / V)
+    b2c = (0.0, 0.0, qv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    b2e = (0.0, 0.0, 0.0, qv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    qp = q * phi
+    psi3 = (qp * a3, qp * a2, qp * a1, qp * 1.0, q * a3, q * a2, q * a1, q * 1.0,
+            q * a * a, q * a, q, 0.0, 0.0)
+    b3c = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q, 0.0)
+    b3e = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q)
     return psi1, b1, psi2, b2c, b2e, psi3, b3c, b3e
 
 
 def dot(a, b) -> float:
-    return sum(p * q for p, q in zip(a, b))
+    """sum of a_i b_i, in order (map: the same sum as a generator, at C speed)."""
+    return sum(map(operator.mul, a, b))
 
 
 def rigid_rates(theta, x, u) -> tuple[float, float, float]:
