@@ -34,6 +34,8 @@ H_MAX = 0.005  # s, largest RK4 substep (chosen): see the note below
 # the climb's V changes by about 1e-10 ft/s between 2 ms and 10 ms
 # (docs/accuracy.md). 2 ms costs 2.5 times more per step for nothing visible.
 
+# The real-valued outputs measure() gives besides the held inputs (the plant FMU's
+# output ports, in this order).
 MEASURED = ("V", "h", "gamma", "theta", "alpha", "Q", "qbar", "Mach",
             "eta1", "eta2", "eta3", "eta1_dot", "eta2_dot", "eta3_dot", "Phi_ch")
 

@@ -11,7 +11,7 @@ import math
 from hypersonic.fmu.ports import Port
 from hypersonic.fmu.slave import FmuError, PortSlave
 from hypersonic.params import ENVELOPE, GROUPS, DEFAULT_MULTIPLIERS
-from hypersonic.plant import H_MAX, VehicleSystem
+from hypersonic.plant import H_MAX, MEASURED, VehicleSystem
 
 DEG = math.pi / 180.0
 V0, QBAR0, ALPHA0 = 9000.0, 1800.0, 2.0 * DEG  # seed Sec. V: initial trim of the climb
@@ -33,8 +33,7 @@ def _ports():
         Port("delta_c", "input", unit="rad", start=_DEFAULT_TRIM.delta_c, description="canard deflection"),
         Port("delta_e", "input", unit="rad", start=_DEFAULT_TRIM.delta_e, description="elevator deflection"),
     ]
-    for name in ("V", "h", "gamma", "theta", "alpha", "Q", "qbar", "Mach",
-                 "eta1", "eta2", "eta3", "eta1_dot", "eta2_dot", "eta3_dot", "Phi_ch"):
+    for name in MEASURED:
         ports.append(Port(name, "output", unit=UNITS[name], depends_on=()))
     ports += [
         Port("Phi_trim", "output", unit="1", depends_on=(), description="Phi at the initial trim"),
@@ -89,5 +88,4 @@ class Plant(PortSlave):
         self.compute_outputs()
 
 
-MEASURED_PORTS = ("V", "h", "gamma", "theta", "alpha", "Q", "qbar", "Mach", "eta1", "eta2",
-                  "eta3", "eta1_dot", "eta2_dot", "eta3_dot", "Phi_ch", "choked", "in_envelope")
+MEASURED_PORTS = MEASURED + ("choked", "in_envelope")
