@@ -29,6 +29,9 @@ from .atmosphere import qbar as dynamic_pressure
 _CT_PHI = ("CT_Phi_a3", "CT_Phi_a2", "CT_Phi_a", "CT_Phi_0")
 _CT = ("CT_a3", "CT_a2", "CT_a", "CT_0")
 
+# The plant outputs the design model (and so law 3 and the guidance) reads: x.
+RIGID_STATE = ("V", "h", "gamma", "theta", "Q")
+
 THETA1 = _CT_PHI + _CT + ("CD_a2", "CD_a", "CD_0", "g")
 THETA2 = ("CL_a", "CL_0", "CL_dc", "CL_de") + _CT_PHI + _CT + ("g",)
 THETA3 = _CT_PHI + _CT + ("CM_a2", "CM_a", "CM_0", "CM_dc", "CM_de")

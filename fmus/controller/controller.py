@@ -19,14 +19,14 @@ import math
 
 from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
-from hypersonic.design_model import THETA1, THETA2, THETA3
+from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
 from hypersonic.fmu.ports import Port
 from hypersonic.fmu.slave import FmuError, PortSlave
 from hypersonic.reference import SIGNALS
 
 THETAS = (THETA1, THETA2, THETA3)
 SCALAR_OUTPUTS = law.Evaluation._fields[:13]  # Phi .. Q_cmd, in Evaluation's order
-MEASURED = ("V", "h", "gamma", "theta", "Q")
+MEASURED = RIGID_STATE
 UNITS = {"V": "ft/s", "h": "ft", "gamma": "rad", "theta": "rad", "Q": "rad/s",
          "V_ref": "ft/s", "V_ref_dot": "ft/s2", "V_ref_ddot": "ft/s3",
          "h_ref": "ft", "h_ref_dot": "ft/s", "h_ref_ddot": "ft/s2", "h_ref_dddot": "ft/s3",

@@ -31,7 +31,7 @@ import math
 
 from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
-from hypersonic.design_model import THETA1, THETA2
+from hypersonic.design_model import RIGID_STATE, THETA1, THETA2
 from hypersonic.fmu.ports import Port
 from hypersonic.fmu.slave import FmuError, PortSlave
 from hypersonic.guidance import (B0, KAPPA_MAX_FACTOR, SIGMA2, AdaptiveGuidance, GuidanceParams,
@@ -46,7 +46,7 @@ UNITS = {"V_ref": "ft/s", "V_ref_dot": "ft/s2", "V_ref_ddot": "ft/s3",
          "alpha_ref": "rad", "alpha_ref_dot": "rad/s", "alpha_ref_ddot": "rad/s2"}
 V_UNITS = ("ft2/(slug.s)", "ft2/(slug.s)")
 THETA_UNITS = ("ft2/slug", "ft2/slug")   # as the controller's outputs (g: ft/s2)
-MEASURED = ("V", "h", "gamma", "theta", "Q")
+MEASURED = RIGID_STATE
 MEASURED_UNITS = {"V": "ft/s", "h": "ft", "gamma": "rad", "theta": "rad", "Q": "rad/s"}
 # Defaults: the seed's Sec. V climb (9000 -> 10500 ft/s at 1800 psf, alpha 2 deg,
 # kappa_star = 75). Filter constants chosen, see docs/controller.md: omega_h = 0.5
