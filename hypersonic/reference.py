@@ -32,17 +32,27 @@ Plain floats and tuples (runs every communication step).
 """
 from __future__ import annotations
 
+import math
+
 from .atmosphere import altitude
-from .integrate import advance
+from .integrate import substeps
 
 STATE = ("V_ref", "h_ref", "h_ref_dot", "h_ref_ddot", "alpha_ref", "alpha_ref_dot")
 SIGNALS = ("V_ref", "V_ref_dot", "V_ref_ddot", "h_ref", "h_ref_dot", "h_ref_ddot",
            "h_ref_dddot", "alpha_ref", "alpha_ref_dot", "alpha_ref_ddot")
 N_STATE = len(STATE)
 
-# Largest kappa * (RK4 substep): chosen, keeps the RK4 error of the exponential
-# V_ref below 1e-7 relative per substep ((0.1)^5 / 120).
-KAPPA_SUBSTEP = 0.1
+# Substeps of the h_ref filter (chosen tolerance). V_ref is exact (advance), but
+# h_c(V_ref(t)) drives the filter and changes on the time scale 1/kappa. RK4
+# samples that input like Simpson's rule, whose error on
+# u(t) = h_c(V_inf) + D exp(-kappa t) over a substep h is h^5 kappa^4 D / 2880;
+# in the filter's h_ref_ddot that is omega_h^3 h (kappa h)^4 D / 2880, with
+# D = |h_c(V_ref) - h_c(V_inf)|. advance takes enough substeps to keep this
+# bound below H_DDOT_TOL per communication step. In the seed's guided climb
+# kappa grows only once V_ref is near V_inf (D -> 0), so one substep of 20 ms
+# suffices almost everywhere; at kappa = 75 from V_ref - V_inf = -1500 ft/s
+# (the first simulation) it asks about 30 substeps in the first steps.
+H_DDOT_TOL = 1e-9  # ft/s^2
 
 
 class Reference:
@@ -90,8 +100,58 @@ class Reference:
                 s[4], s[5], self._alpha_accel(s))
 
     def advance(self, s, kappa: float, dt: float, h_max: float) -> tuple[float, ...]:
-        """s after dt with kappa held: RK4, substeps <= h_max and kappa h <= KAPPA_SUBSTEP."""
-        if kappa > 0.0:
-            h_max = min(h_max, KAPPA_SUBSTEP / kappa)
-        return advance(lambda z: self.rates(z, kappa), tuple(s), dt, h_max)
+        """s after dt with kappa held.
 
+        V_ref is the exact solution of (6), V_inf + (V_ref - V_inf) exp(-kappa t).
+        The h_ref and alpha_ref filters take equal RK4 substeps of at most h_max
+        (fewer if H_DDOT_TOL asks), with h_c(V_ref(t)) evaluated at the exact
+        V_ref of each stage time (RK4 for a time-varying input). Written out:
+        this runs every communication step.
+        """
+        V_inf, qbar_star = self.V_inf, self.qbar_star
+        w = self.omega_h
+        w3, w2_3, w_3 = w * w * w, 3.0 * w * w, 3.0 * w
+        wa = self.omega_a
+        wa2, wa_2z, a_star = wa * wa, 2.0 * self.zeta_a * wa, self.alpha_star
+        n = substeps(dt, h_max)
+        e0 = s[0] - V_inf
+        if kappa != 0.0 and e0 != 0.0:
+            D = abs(self.h_command(s[0]) - self.h_command(V_inf))
+            kd2 = kappa * kappa * dt * dt
+            bound = w3 * dt * kd2 * kd2 * D / 2880.0    # the Simpson bound with one substep
+            if bound > H_DDOT_TOL:
+                n = max(n, math.ceil((bound / H_DDOT_TOL) ** 0.2))
+        h = dt / n
+        hh, h6 = 0.5 * h, h / 6.0
+        half = math.exp(-kappa * hh)           # V_ref - V_inf shrinks by this per half step
+        e = e0
+        hr, hr1, hr2, ar, ar1 = s[1], s[2], s[3], s[4], s[5]
+        hc_a = altitude(qbar_star, V_inf + e)
+        for _ in range(n):
+            e_mid = e * half
+            e = e_mid * half
+            hc_m = altitude(qbar_star, V_inf + e_mid)
+            hc_b = altitude(qbar_star, V_inf + e)
+            # h_ref filter (states hr, hr1, hr2; jerk = w^3 (h_c - hr) - 3 w^2 hr1 - 3 w hr2)
+            k1 = (hr1, hr2, w3 * (hc_a - hr) - w2_3 * hr1 - w_3 * hr2)
+            y = (hr + hh * k1[0], hr1 + hh * k1[1], hr2 + hh * k1[2])
+            k2 = (y[1], y[2], w3 * (hc_m - y[0]) - w2_3 * y[1] - w_3 * y[2])
+            y = (hr + hh * k2[0], hr1 + hh * k2[1], hr2 + hh * k2[2])
+            k3 = (y[1], y[2], w3 * (hc_m - y[0]) - w2_3 * y[1] - w_3 * y[2])
+            y = (hr + h * k3[0], hr1 + h * k3[1], hr2 + h * k3[2])
+            k4 = (y[1], y[2], w3 * (hc_b - y[0]) - w2_3 * y[1] - w_3 * y[2])
+            hr = hr + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+            hr1 = hr1 + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+            hr2 = hr2 + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+            # alpha_ref filter (linear, time-invariant)
+            j1 = wa2 * (a_star - ar) - wa_2z * ar1
+            a2, b2 = ar + hh * ar1, ar1 + hh * j1
+            j2 = wa2 * (a_star - a2) - wa_2z * b2
+            a3, b3 = ar + hh * b2, ar1 + hh * j2
+            j3 = wa2 * (a_star - a3) - wa_2z * b3
+            a4, b4 = ar + h * b3, ar1 + h * j3
+            j4 = wa2 * (a_star - a4) - wa_2z * b4
+            ar = ar + h6 * (ar1 + 2.0 * (b2 + b3) + b4)
+            ar1 = ar1 + h6 * (j1 + 2.0 * (j2 + j3) + j4)
+            hc_a = hc_b
+        return (V_inf + e0 * math.exp(-kappa * dt), hr, hr1, hr2, ar, ar1)

@@ -45,6 +45,22 @@ def test_v_ref_is_the_exact_solution_of_the_prefilter(kappa, dt):
     assert end[0] == pytest.approx(exact, rel=1e-9, abs=1e-6)
 
 
+@pytest.mark.parametrize("kappa, dt", [(0.005, 0.02), (1.0, 0.1), (10.0, 0.02), (75.0, 0.02)])
+def test_h_ref_filter_is_accurate_when_kappa_is_large(kappa, dt):
+    """advance (exact V_ref, substeps from H_DDOT_TOL) against RK4 of rates() with
+    substeps of 1e-4 s, over 2 s from V_ref - V_inf = -1500 ft/s: the fast input
+    h_c(V_ref(t)) must not cost accuracy."""
+    from hypersonic.integrate import advance
+    ref = reference(10500.0)
+    s = fine = ref.initial_state(9000.0, 2 * DEG)
+    for _ in range(round(2.0 / dt)):
+        s = ref.advance(s, kappa, dt, 0.05)
+        fine = advance(lambda z: ref.rates(z, kappa), fine, dt, 1e-4)
+    assert abs(s[0] - fine[0]) < 1e-9 * 10500.0
+    assert max(abs(a - b) for a, b in zip(s[1:4], fine[1:4])) < 3e-5  # ft, ft/s, ft/s^2
+    assert fine[1] - ref.initial_state(9000.0, 0.0)[1] > 1.0  # h_ref moved: not vacuous
+
+
 def test_signals_are_the_time_derivatives_of_the_states():
     """Central differences along a run with a time-varying kappa (kappa_dot != 0)."""
     ref = reference()
