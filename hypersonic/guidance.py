@@ -54,8 +54,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from .atmosphere import altitude, dqbar_dh, dqbar_dV, qbar as dynamic_pressure
-from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate, phi_command
-from .design_model import regressors
+from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate
+from .design_model import dot, regressors
 from .params import DEG, PHI_0, PHI_1
 from .spline import phi_ch, phi_ch_with_gradient
 
@@ -171,6 +171,15 @@ def phi_partials(theta1_hat, alpha: float, gamma: float, qbar: float, phi: float
     The theta1 layout is design_model.THETA1 (S/m times CT_Phi_a3..0, CT_a3..0,
     CD_a2, CD_a, CD_0; then g).
     """
+    num_a, num_q, num_g, den, den_a, den_q = _phi_partial_parts(theta1_hat, alpha, gamma, qbar)
+    inv = 1.0 / den
+    return ((-num_a - phi * den_a) * inv, -num_g * inv, (-num_q - phi * den_q) * inv,
+            -k_V * inv, k_V * inv, inv, den)
+
+
+def _phi_partial_parts(theta1_hat, alpha: float, gamma: float, qbar: float):
+    """The pieces of phi_partials that do not depend on phi:
+    (d th^T Psi1 / dalpha, / dqbar, / dgamma, th^T B1, d th^T B1 / dalpha, / dqbar)."""
     t = theta1_hat
     a = alpha
     ca, sa = math.cos(a), math.sin(a)
@@ -180,15 +189,12 @@ def phi_partials(theta1_hat, alpha: float, gamma: float, qbar: float, phi: float
     ct_a = (3.0 * t[4] * a + 2.0 * t[5]) * a + t[6]
     cd = (t[8] * a + t[9]) * a + t[10]
     cd_a = 2.0 * t[8] * a + t[9]
-    den = qbar * ca * ctp                                  # th^T B1
-    num_a = qbar * (ca * ct_a - sa * ct - cd_a)            # d(th^T Psi1)/dalpha
-    num_q = ca * ct - cd                                   # d(th^T Psi1)/dqbar
-    num_g = -t[11] * math.cos(gamma)                       # d(th^T Psi1)/dgamma
-    den_a = qbar * (ca * ctp_a - sa * ctp)
-    den_q = ca * ctp
-    inv = 1.0 / den
-    return ((-num_a - phi * den_a) * inv, -num_g * inv, (-num_q - phi * den_q) * inv,
-            -k_V * inv, k_V * inv, inv, den)
+    return (qbar * (ca * ct_a - sa * ct - cd_a),             # d(th^T Psi1)/dalpha
+            ca * ct - cd,                                    # d(th^T Psi1)/dqbar
+            -t[11] * math.cos(gamma),                        # d(th^T Psi1)/dgamma
+            qbar * ca * ctp,                                 # th^T B1
+            qbar * (ca * ctp_a - sa * ctp),
+            ca * ctp)
 
 
 # --- the split (8) of b_dot -----------------------------------------------------------
@@ -223,6 +229,58 @@ class Sensitivity:
         return self.l0_base + sum(g[i] * theta1_hat_dot[i] for i in range(len(g)))
 
 
+class HeldPoint(NamedTuple):
+    """What the split (8) needs from the inputs held over a step, computed once:
+    x = (V, h, gamma, theta, Q), theta1_hat and delta enter only through these."""
+    V: float
+    gamma: float
+    Q: float
+    psi1: tuple             # Psi1(x), B1(x) of the design model
+    b1: tuple
+    th_psi1: float          # theta1_hat^T Psi1, theta1_hat^T B1 (as law 3 forms them)
+    th_b1: float
+    w2_parts: tuple         # Psi2 + B2 delta = w2_parts[0] + Phi w2_parts[1], see w2()
+    ch: float               # Phi_ch and its gradient (alpha, qbar, V)
+    ch_a: float
+    ch_q: float
+    ch_V: float
+    dq_dV: float            # d qbar / dV, d qbar / dh, sin(gamma)
+    dq_dh: float
+    sin_gamma: float
+    parts: tuple            # _phi_partial_parts
+
+
+def held_point(x, theta1_hat, delta) -> HeldPoint:
+    """HeldPoint at state x, estimate theta1_hat and deflections delta = (delta_c, delta_e)."""
+    V, h, gamma, theta, Q = x[0], x[1], x[2], x[3], x[4]
+    alpha = theta - gamma
+    q = dynamic_pressure(h, V)
+    psi1, b1, psi2, b2c, b2e, _, _, _ = regressors(x, 0.0)
+    dc, de = delta[0], delta[1]
+    w2_0 = tuple([p + dc * c + de * e for p, c, e in zip(psi2, b2c, b2e)])
+    # Psi2(x, Phi) is affine in Phi: entries 4..7 are (q / V) sin(alpha) Phi alpha^(3..0)
+    a2 = alpha * alpha
+    thrust = (q / V * math.sin(alpha), a2 * alpha, a2, alpha)
+    ch, ch_a, ch_q, ch_V = phi_ch_with_gradient(alpha, q, V)
+    return HeldPoint(V, gamma, Q, psi1, b1, dot(theta1_hat, psi1), dot(theta1_hat, b1),
+                     (w2_0, thrust), ch, ch_a, ch_q, ch_V, dqbar_dV(h, V), dqbar_dh(h, V),
+                     math.sin(gamma),
+                     _phi_partial_parts(theta1_hat, alpha, gamma, q))
+
+
+def w2(pt: HeldPoint, phi: float) -> tuple:
+    """Psi2(x, Phi) + B2 delta at Phi = phi (the regressor of gamma_dot)."""
+    w, (qvs, a3, a2, a1) = pt.w2_parts
+    qvsp = qvs * phi   # the same products as design_model.regressors
+    return w[:4] + (qvsp * a3, qvsp * a2, qvsp * a1, qvsp * 1.0) + w[8:]
+
+
+def phi_at(pt: HeldPoint, V_ref: float, V_ref_dot: float, k_V: float) -> float:
+    """The controller's law (3), first line, at the held point (same operations as
+    controller.phi_from_regressors, so the same value to the last bit)."""
+    return (-k_V * (pt.V - V_ref) - pt.th_psi1 + V_ref_dot) / pt.th_b1
+
+
 def sensitivities(x, theta1_hat, delta, phi: float, V_ref: float, V_ref_dot: float,
                   kappa: float, Vinf: float, k_V: float, b0: float = B0,
                   phi_0: float = PHI_0) -> Sensitivity:
@@ -241,35 +299,39 @@ def sensitivities(x, theta1_hat, delta, phi: float, V_ref: float, V_ref_dot: flo
       l_0 = (b_Phi Phi_alpha + b_ch Ch_alpha) Q + (b_Phi Phi_q + b_ch Ch_q) qbar_h V sin(gamma)
             + b_Phi (Phi_Vref - kappa Phi_Vrefdot) V_ref_dot + b_Phi Phi_theta1^T theta1_hat_dot.
     """
-    V, h, gamma, theta, Q = x[0], x[1], x[2], x[3], x[4]
-    alpha = theta - gamma
-    q = dynamic_pressure(h, V)
-    psi1, b1, psi2, b2c, b2e, _, _, _ = regressors(x, phi)
-    dc, de = delta[0], delta[1]
-    w1 = tuple([p + phi * b for p, b in zip(psi1, b1)])
-    w2 = tuple([p + dc * c + de * e for p, c, e in zip(psi2, b2c, b2e)])
-    ch, ch_a, ch_q, ch_V = phi_ch_with_gradient(alpha, q, V)
-    p_a, p_g, p_q, p_V, p_Vr, p_Vrd, den = phi_partials(theta1_hat, alpha, gamma, q, phi, k_V)
+    return sensitivity_at(held_point(x, theta1_hat, delta), phi, V_ref, V_ref_dot, kappa,
+                          Vinf, k_V, b0, phi_0)
+
+
+def sensitivity_at(pt: HeldPoint, phi: float, V_ref: float, V_ref_dot: float, kappa: float,
+                   Vinf: float, k_V: float, b0: float = B0, phi_0: float = PHI_0) -> Sensitivity:
+    """sensitivities() at a precomputed HeldPoint."""
+    num_a, num_q, num_g, den, den_a, den_q = pt.parts
+    inv = 1.0 / den
+    p_Vrd = inv
+    w1 = tuple([p + phi * b for p, b in zip(pt.psi1, pt.b1)])
+    w2_ = w2(pt, phi)
+    ch = pt.ch
     dphi_dkappa = p_Vrd * (Vinf - V_ref)
     b = barrier(phi, ch, b0, phi_0)
-    nan = math.nan
     if not math.isfinite(b):
-        z1, z2 = (nan,) * len(w1), (nan,) * len(w2)
-        return Sensitivity(phi, ch, b, nan, nan, nan, nan, z1, z1, z2, nan, dphi_dkappa, w1, w2)
+        nan = math.nan
+        z1, z2 = (nan,) * len(w1), (nan,) * len(w2_)
+        return Sensitivity(phi, ch, b, nan, nan, nan, nan, z1, z1, z2, nan, dphi_dkappa, w1, w2_)
     b_p, b_c, b_pp = barrier_gradient(phi, ch, phi_0)
-    s_alpha = b_p * p_a + b_c * ch_a
-    s_q = b_p * p_q + b_c * ch_q
-    c1 = s_q * dqbar_dV(h, V) + b_p * p_V + b_c * ch_V
-    c2 = b_p * p_g - s_alpha
+    s_alpha = b_p * ((-num_a - phi * den_a) * inv) + b_c * pt.ch_a
+    s_q = b_p * ((-num_q - phi * den_q) * inv) + b_c * pt.ch_q
+    c1 = s_q * pt.dq_dV + b_p * (-k_V * inv) + b_c * pt.ch_V
+    c2 = b_p * (-num_g * inv) - s_alpha
     l1 = tuple([c1 * w for w in w1])
-    l2 = tuple([c2 * w for w in w2])
+    l2 = tuple([c2 * w for w in w2_])
     l_kappa = -b_p * p_Vrd * (V_ref - Vinf)
-    l0_base = (s_alpha * Q + s_q * dqbar_dh(h, V) * V * math.sin(gamma)
-               + b_p * (p_Vr - kappa * p_Vrd) * V_ref_dot)
+    l0_base = (s_alpha * pt.Q + s_q * pt.dq_dh * pt.V * pt.sin_gamma
+               + b_p * (k_V * inv - kappa * p_Vrd) * V_ref_dot)
     g = -b_p / den
     g_theta1 = tuple([g * w for w in w1])
     return Sensitivity(phi, ch, b, b_p, b_c, b_pp, l0_base, g_theta1, l1, l2, l_kappa,
-                       dphi_dkappa, w1, w2)
+                       dphi_dkappa, w1, w2_)
 
 
 # --- update laws (10) and tuning inputs (11) ------------------------------------------
@@ -477,12 +539,17 @@ class AdaptiveGuidance:
     def initial_state(self, alpha0: float):
         return self.ref.initial_state(self.p.V0_star, alpha0), self.p.kappa0, self.p.rho0
 
-    def sensitivity(self, s, kappa: float, x, theta1_hat, delta) -> Sensitivity:
+    def sensitivity(self, s, kappa: float, x, theta1_hat, delta,
+                    point: HeldPoint | None = None) -> Sensitivity:
+        """The split (8) at (s, kappa) and the held inputs (point: their HeldPoint,
+        if already computed)."""
+        p = self.p
+        pt = point if point is not None else held_point(x, theta1_hat, delta)
         V_ref = s[0]
-        V_ref_dot = kappa * (self.p.Vinf_star - V_ref)
-        phi = phi_command(theta1_hat, x, V_ref, V_ref_dot, self.k_V)
-        return sensitivities(x, theta1_hat, delta, phi, V_ref, V_ref_dot, kappa,
-                             self.p.Vinf_star, self.k_V, self.p.b0, self.p.phi_0)
+        V_ref_dot = kappa * (p.Vinf_star - V_ref)
+        phi = phi_at(pt, V_ref, V_ref_dot, self.k_V)
+        return sensitivity_at(pt, phi, V_ref, V_ref_dot, kappa, p.Vinf_star, self.k_V, p.b0,
+                              p.phi_0)
 
     def evaluate(self, s, kappa: float, rho: float, x, theta1_hat, theta2_hat, delta,
                  sens: Sensitivity | None = None) -> Evaluation:
@@ -528,13 +595,14 @@ class AdaptiveGuidance:
         less accurate than one step (docs/guidance.md)."""
         p = self.p
         s = self.ref.advance(s, kappa, dt, self.ref_substep)
-        sens = self.sensitivity(s, kappa, x, theta1_hat, delta)
+        pt = held_point(x, theta1_hat, delta)
+        sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)
         if sens.inside:
             ev = self.evaluate(s, kappa, rho, x, theta1_hat, theta2_hat, delta, sens)
             rho = rho * math.exp(dt * ev.rho_dot / rho)
         kappa = kappa_backward_euler(kappa, dt, rho, sens, p.eps1, p.kappa_star, p.phi_0,
                                      p.kappa_max)
-        sens = self.sensitivity(s, kappa, x, theta1_hat, delta)
+        sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)
         return s, kappa, rho, self.evaluate(s, kappa, rho, x, theta1_hat, theta2_hat, delta, sens)
 
     def signals(self, s, kappa: float, kappa_dot: float):
