@@ -62,21 +62,27 @@ def box_around(nominal, relative: float, eps: float) -> Box:
 def project(theta_hat, y, box: Box) -> tuple[float, ...]:
     """Proj_{theta_hat in box}(y), component by component (module docstring)."""
     eps = box.eps
-    out = []
-    for th, yj, c, r in zip(theta_hat, y, box.center, box.half_width):
-        d = th - c
-        if yj * d > 0.0:
-            f = ((1.0 + eps) * d * d - r * r) / (eps * r * r)
-            if f > 0.0:
-                yj *= 1.0 - f
-        out.append(yj)
-    return tuple(out)
+    # f is evaluated only where y_j d_j > 0 (walrus keeps it one C-level pass)
+    return tuple([yj * (1.0 - f) if yj * (d := th - c) > 0.0
+                  and (f := ((1.0 + eps) * d * d - r * r) / (eps * r * r)) > 0.0 else yj
+                  for th, yj, c, r in zip(theta_hat, y, box.center, box.half_width)])
 
 
 def clip_to(theta_hat, box: Box) -> tuple[float, ...]:
     """theta_hat clipped into the box (guards a finite integration step only)."""
-    return tuple(min(max(th, c - r), c + r)
-                 for th, c, r in zip(theta_hat, box.center, box.half_width))
+    return _clip_between(theta_hat, *box_bounds(box))
+
+
+def box_bounds(box: Box) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(lower, upper) corners of the box."""
+    return (tuple([c - r for c, r in zip(box.center, box.half_width)]),
+            tuple([c + r for c, r in zip(box.center, box.half_width)]))
+
+
+def _clip_between(values, lower, upper) -> tuple[float, ...]:
+    """min(max(v, lo), hi) per component (NaN stays NaN, as with min/max)."""
+    return tuple([lo if v < lo else hi if v > hi else v
+                  for v, lo, hi in zip(values, lower, upper)])
 
 
 def adaptation_rate(theta_hat, regressor, error: float, gamma, v, box: Box):
@@ -129,7 +135,7 @@ def theta3_rate(theta3_hat, x, phi: float, delta, Q_tilde: float, gamma3, theta3
 
 def _surface_regressor(psi, bc, be, delta):
     dc, de = delta
-    return tuple(p + c * dc + e * de for p, c, e in zip(psi, bc, be))
+    return tuple([p + c * dc + e * de for p, c, e in zip(psi, bc, be)])
 
 
 # --- commanded trajectories ----------------------------------------------------
@@ -213,13 +219,14 @@ class InnerLoop:
     static saturation, or None for none.
     """
 
-    __slots__ = ("gains", "gamma", "boxes", "limits")
+    __slots__ = ("gains", "gamma", "boxes", "limits", "bounds")
 
     def __init__(self, gains: Gains, gamma, boxes, limits=None):
         self.gains = Gains(*gains)
         self.gamma = tuple(tuple(g) for g in gamma)
         self.boxes = tuple(boxes)
         self.limits = limits
+        self.bounds = tuple(box_bounds(b) for b in self.boxes)
 
     def evaluate(self, x, ref, theta) -> Evaluation:
         """Law (3) at plant state x, reference signals ref, estimates theta."""
@@ -254,10 +261,9 @@ class InnerLoop:
     def advance(self, theta, ev: Evaluation, dt: float, v1=None, v2=None):
         """Estimates after dt with the plant's signals held (sampled-data update:
         forward Euler, then clipped into Theta_i so a finite step cannot leave it)."""
-        out = []
-        for th, rate, box in zip(theta, self.rates(ev, theta, v1, v2), self.boxes):
-            out.append(clip_to([a + dt * b for a, b in zip(th, rate)], box))
-        return tuple(out)
+        return tuple([_clip_between([a + dt * b for a, b in zip(th, rate)], lo, hi)
+                      for th, rate, (lo, hi) in zip(theta, self.rates(ev, theta, v1, v2),
+                                                    self.bounds)])
 
 
 # --- defaults (chosen; justified in docs/controller.md) -----------------------------

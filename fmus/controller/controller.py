@@ -16,6 +16,8 @@ hypersonic.design_model.THETA1..3. Phi, delta_c, delta_e and the tracking
 errors depend directly on the inputs; the estimates are states.
 """
 import math
+from itertools import chain
+from operator import itemgetter
 
 from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
@@ -130,10 +132,16 @@ class Controller(PortSlave):
                                         self.Theta_eps, self.saturate)
         initial = tuple(tuple(d[f + "_init"] for f in theta_names(i)) for i in range(3))
         self.estimates = tuple(law.clip_to(t, b) for t, b in zip(initial, self.loop.boxes))
-        self._measured = MEASURED
-        self._signals = SIGNALS
-        self._v_names = tuple(f"v1_{n}" for n in THETA1), tuple(f"v2_{n}" for n in THETA2)
-        self._theta_names = tuple(theta_names(i) for i in range(3))
+        # C-level readers of the input groups (hot path: every communication step)
+        self._read_x = itemgetter(*MEASURED)
+        self._read_ref = itemgetter(*SIGNALS)
+        self._read_v1 = itemgetter(*(f"v1_{n}" for n in THETA1))
+        self._read_v2 = itemgetter(*(f"v2_{n}" for n in THETA2))
+        self._theta_names = tuple(n for i in range(3) for n in theta_names(i))
+        self._write_estimates()
+
+    def _write_estimates(self):
+        self.__dict__.update(zip(self._theta_names, chain.from_iterable(self.estimates)))
 
     # Direct feedthrough: PortSlave recomputes the outputs from newly set inputs
     # before they are read and before a doStep, so step() starts from an
@@ -141,23 +149,19 @@ class Controller(PortSlave):
 
     def compute_outputs(self):
         d = self.__dict__
-        x = tuple([d[n] for n in self._measured])
-        ref = tuple([d[n] for n in self._signals])
+        x = self._read_x(d)
+        ref = self._read_ref(d)
         if not (x[0] > 0.0 and ref[0] > 0.0):
             raise FmuError(f"V = {x[0]} and V_ref = {ref[0]} must be positive")
         ev = self.loop.evaluate(x, ref, self.estimates)
         self.evaluation = ev
-        for name, value in zip(SCALAR_OUTPUTS, ev):
-            d[name] = value
+        d.update(zip(SCALAR_OUTPUTS, ev))
         d["saturated"] = (ev.Phi != ev.Phi_cmd or ev.delta_c != ev.delta_c_cmd
                           or ev.delta_e != ev.delta_e_cmd)
-        for names, values in zip(self._theta_names, self.estimates):
-            for n, v in zip(names, values):
-                d[n] = v
 
     def step(self, t, dt):
         d = self.__dict__
-        v1 = tuple([d[n] for n in self._v_names[0]])
-        v2 = tuple([d[n] for n in self._v_names[1]])
-        self.estimates = self.loop.advance(self.estimates, self.evaluation, dt, v1, v2)
+        self.estimates = self.loop.advance(self.estimates, self.evaluation, dt,
+                                           self._read_v1(d), self._read_v2(d))
+        self._write_estimates()
         self.compute_outputs()

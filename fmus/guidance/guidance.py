@@ -28,6 +28,8 @@ steps plant, guidance, controller, and the guidance integrates with the plant's
 newest state. At initialisation the outputs use the inputs as set then.
 """
 import math
+from itertools import chain
+from operator import itemgetter
 
 from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
@@ -175,7 +177,12 @@ class Guidance(PortSlave):
         self.state = self.ref.initial_state(self.V0_star, self.alpha0_star)
         self.evaluation = None
         self._v_names = tuple(f"v1_{n}" for n in THETA1), tuple(f"v2_{n}" for n in THETA2)
-        self._theta_names = tuple(f"theta1_{n}" for n in THETA1), tuple(f"theta2_{n}" for n in THETA2)
+        # C-level readers of the input groups (hot path: every communication step)
+        self._read_x = itemgetter(*MEASURED)
+        self._read_th1 = itemgetter(*(f"theta1_{n}" for n in THETA1))
+        self._read_th2 = itemgetter(*(f"theta2_{n}" for n in THETA2))
+        self._read_delta = itemgetter("delta_c", "delta_e")
+        self._v_outputs = self._v_names[0] + self._v_names[1]
         if self.fixed_kappa:
             self.guide = None
             self.kappa = self.kappa_star
@@ -204,10 +211,7 @@ class Guidance(PortSlave):
 
     def _held_inputs(self):
         d = self.__dict__
-        x = tuple([d[n] for n in MEASURED])
-        th1 = tuple([d[n] for n in self._theta_names[0]])
-        th2 = tuple([d[n] for n in self._theta_names[1]])
-        return x, th1, th2, (d["delta_c"], d["delta_e"])
+        return self._read_x(d), self._read_th1(d), self._read_th2(d), self._read_delta(d)
 
     def compute_outputs(self):
         d = self.__dict__
@@ -223,11 +227,8 @@ class Guidance(PortSlave):
             d["kappa_dot"], d["rho_dot"], d["b"], d["J"] = kappa_dot, ev.rho_dot, ev.b, ev.J
             d["Phi_guidance"], d["l0"], d["l_kappa"] = ev.phi, ev.l0, ev.l_kappa
             d["barrier_inside"] = ev.inside
-            for names, values in zip(self._v_names, (ev.v1, ev.v2)):
-                for n, v in zip(names, values):
-                    d[n] = v
-        for name, value in zip(SIGNALS, self.ref.signals(self.state, self.kappa, kappa_dot)):
-            d[name] = value
+            d.update(zip(self._v_outputs, chain(ev.v1, ev.v2)))
+        d.update(zip(SIGNALS, self.ref.signals(self.state, self.kappa, kappa_dot)))
         self.h_ref_law = self.ref.h_command(self.state[0])
 
     def step(self, t, dt):

@@ -277,11 +277,10 @@ class PortSlave(Fmi2Slave):
             raise
 
     def _inputs_finite(self) -> bool:
-        """One C-level pass: the sum of finite floats is finite (or overflows)."""
-        try:
-            return math.isfinite(math.fsum(map(self.__dict__.__getitem__, self._real_inputs)))
-        except (OverflowError, ValueError):  # huge finite values, or inf - inf
-            return False
+        """One C-level pass: a sum with a NaN or an infinity in it is not finite. A
+        finite sum proves every term finite; an overflow only sends the caller to
+        check_inputs, which looks at each input."""
+        return math.isfinite(sum(map(self.__dict__.__getitem__, self._real_inputs)))
 
     def check_inputs(self) -> None:
         for name in self._real_inputs:
