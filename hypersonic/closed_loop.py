@@ -194,7 +194,8 @@ class Parts:
                            rho0=gu["rho0"], kappa_star=gu["kappa_star"], V0_star=gu["V0_star"],
                            Vinf_star=gu["Vinf_star"], qbar_star=gu["qbar_star"],
                            alpha_star=gu["alpha_star"], b0=gu["b0"], sigma1=gu["sigma1"],
-                           sigma2=gu["sigma2"], kappa_max=gu["kappa_max"] or None)
+                           sigma2=gu["sigma2"], kappa_max=gu["kappa_max"] or None,
+                           settle_kappa0=gu["settle_kappa0"])
         box1 = law.box_around(law.NOMINAL[0], gu["Theta1_width"], gu["Theta_eps"])
         check_setpoints(p, law.NOMINAL[0],
                         (tuple(c - r for c, r in zip(box1.center, box1.half_width)),
@@ -250,8 +251,8 @@ class SampledLoop:
             # of the controller's first (start-input) evaluation; the controller then
             # evaluates law (3) at the guidance's signals (kappa_dot included)
             start_u = plant_inputs(P.ev_start)
-            gev = guide.evaluate(s, kappa, rho, plant.x[:5], theta[0], theta[1],
-                                 start_u[1:])
+            kappa, gev = guide.start(s, kappa, rho, plant.x[:5], theta[0], theta[1],
+                                     start_u[1:])
             sig = guide.signals(s, kappa, gev.kappa_dot)
             v1, v2 = gev.v1, gev.v2
         columns = COLUMNS + (GUIDED_COLUMNS if guide is not None else ())
@@ -357,7 +358,11 @@ class ContinuousLoop:
         P = self.parts
         z = list(P.x0) + list(P.s0)
         if P.guided:
-            z += [P.kappa, P.rho0]
+            # kappa(0) as the guidance FMU starts it (AdaptiveGuidance.start: on its slow
+            # manifold unless settle_kappa0 is off; the manifold does not depend on delta)
+            kappa0 = P.guide.start(P.s0, P.kappa, P.rho0, P.x0[:5], P.theta0[0], P.theta0[1],
+                                   (0.0, 0.0))[0]
+            z += [kappa0, P.rho0]
         for t in P.theta0:
             z += list(t)
         return z

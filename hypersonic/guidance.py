@@ -120,6 +120,7 @@ class GuidanceParams:
     sigma1: float = 1.0          # chosen, see SIGMA2
     sigma2: float | None = None  # chosen, see SIGMA2 (None: SIGMA2)
     kappa_max: float | None = None  # chosen, see KAPPA_MAX_FACTOR (None: factor * kappa_star)
+    settle_kappa0: bool = True   # chosen, see AdaptiveGuidance.start
 
     def __post_init__(self):
         for name in ("eps1", "eps2", "rho0", "kappa_star", "V0_star", "Vinf_star",
@@ -364,6 +365,8 @@ def kappa_backward_euler(kappa_n: float, h: float, rho: float, s: Sensitivity, e
                          tol: float = 1e-13, max_iter: int = 100) -> float:
     """kappa_{n+1} solving k = kappa_n + h kappa_dot(k), Phi affine in k at the held state.
 
+    h = inf gives the slow manifold itself, k - kappa_star + rho l_kappa(k) = 0.
+
     Phi(k) = s.phi + s.dphi_dkappa (k - kappa_n); l_kappa(k) = -b_Phi(Phi(k)) c with
     c = Phi_Vrefdot (V_ref - Vinf) = -s.dphi_dkappa. F(k) = k - kappa_n - h kappa_dot(k)
     increases strictly and, for rho > 0 and c != 0, tends to -/+ infinity at the ends
@@ -380,7 +383,7 @@ def _kappa_root(kappa_n, h, rho, s, eps1, kappa_star, phi_0, tol, max_iter):
     d = s.dphi_dkappa
     he = h * eps1
     if rho <= 0.0 or abs(d) < 1e-300:
-        return (kappa_n + he * kappa_star) / (1.0 + he)
+        return kappa_star if he == math.inf else (kappa_n + he * kappa_star) / (1.0 + he)
     ch, phi_n = s.phi_ch, s.phi
     # bracket in k where Phi(k) is inside
     k_a = kappa_n + (phi_0 - phi_n) / d
@@ -389,13 +392,20 @@ def _kappa_root(kappa_n, h, rho, s, eps1, kappa_star, phi_0, tol, max_iter):
     if not hi > lo:
         raise ValueError(f"barrier domain empty: Phi_0 = {phi_0}, Phi_ch = {ch}")
 
-    def F(k):
-        phi = phi_n + d * (k - kappa_n)
-        r_lo, r_hi = 1.0 / (phi - phi_0), 1.0 / (ch - phi)
-        b_p = r_hi - r_lo
-        f = k - kappa_n + he * (k - kappa_star + rho * b_p * d)
-        df = 1.0 + he * (1.0 + rho * d * d * (r_lo * r_lo + r_hi * r_hi))
-        return f, df
+    if he == math.inf:  # the slow manifold itself: k - kappa_star + rho l_kappa(k) = 0
+        def F(k):
+            phi = phi_n + d * (k - kappa_n)
+            r_lo, r_hi = 1.0 / (phi - phi_0), 1.0 / (ch - phi)
+            return (k - kappa_star + rho * (r_hi - r_lo) * d,
+                    1.0 + rho * d * d * (r_lo * r_lo + r_hi * r_hi))
+    else:
+        def F(k):
+            phi = phi_n + d * (k - kappa_n)
+            r_lo, r_hi = 1.0 / (phi - phi_0), 1.0 / (ch - phi)
+            b_p = r_hi - r_lo
+            f = k - kappa_n + he * (k - kappa_star + rho * b_p * d)
+            df = 1.0 + he * (1.0 + rho * d * d * (r_lo * r_lo + r_hi * r_hi))
+            return f, df
 
     k = min(max(kappa_n, lo), hi)
     if not lo < k < hi:
@@ -538,6 +548,29 @@ class AdaptiveGuidance:
 
     def initial_state(self, alpha0: float):
         return self.ref.initial_state(self.p.V0_star, alpha0), self.p.kappa0, self.p.rho0
+
+    def start(self, s, kappa: float, rho: float, x, theta1_hat, theta2_hat, delta):
+        """(kappa, evaluation) at t = 0 with the inputs held then.
+
+        With settle_kappa0 (chosen, the default) kappa starts on its slow
+        manifold, the root of kappa - kappa_star + rho l_kappa(kappa) = 0
+        (kappa_backward_euler with an infinite step), instead of at kappa0. The
+        law (10) takes it there in an initial layer of time constant
+        1 / (eps_1 (1 + rho c^2 b_PhiPhi)), about 5 microseconds at the seed's
+        start (c^2 b_PhiPhi ~ 2e6), so the continuous closed loop is on the
+        manifold at t = 0+ whatever kappa0 is, and a sampled guidance that held
+        kappa0 over its first step would leave V_ref (and V with it) behind by
+        kappa(0+) (V_inf - V0) dt for the rest of the climb (docs/accuracy.md).
+        Without it, or when rho = 0 or Phi is outside the barrier's domain
+        (no manifold), kappa starts at kappa0.
+        """
+        p = self.p
+        sens = self.sensitivity(s, kappa, x, theta1_hat, delta)
+        if p.settle_kappa0 and sens.inside and rho > 0.0:
+            kappa = kappa_backward_euler(kappa, math.inf, rho, sens, p.eps1, p.kappa_star,
+                                         p.phi_0, p.kappa_max)
+            sens = self.sensitivity(s, kappa, x, theta1_hat, delta)
+        return kappa, self.evaluate(s, kappa, rho, x, theta1_hat, theta2_hat, delta, sens)
 
     def sensitivity(self, s, kappa: float, x, theta1_hat, delta,
                     point: HeldPoint | None = None) -> Sensitivity:

@@ -65,9 +65,11 @@ def test_adaptive_fmu_equals_the_core_step_by_step(project_fmus):
         g = core_guidance()
         x, th1, th2, delta = held_inputs()
         s, kappa, rho = g.initial_state(2 * DEG)
-        ev = g.evaluate(s, kappa, rho, x, th1, th2, delta)
-        # t = 0: the laws at the initial state (kappa = kappa0 = 0, rho = rho0 = 1)
-        assert fmu.get("kappa", "rho", "b", "kappa_dot") == [0.0, 1.0, ev.b, ev.kappa_dot]
+        assert (kappa, rho) == (0.0, 1.0)               # kappa0, rho0 (seed Sec. V)
+        kappa, ev = g.start(s, kappa, rho, x, th1, th2, delta)
+        # t = 0: the laws at the initial state, kappa settled on its slow manifold
+        assert fmu.get("kappa", "rho", "b", "kappa_dot") == [kappa, 1.0, ev.b, ev.kappa_dot]
+        assert 0.003 < kappa < 0.005
         for k in range(40):
             fmu.step(0.02)
             s, kappa, rho, ev = g.advance(s, kappa, rho, x, th1, th2, delta, 0.02)

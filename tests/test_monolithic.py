@@ -172,15 +172,40 @@ def test_guided_continuous_loop_is_consistent_across_tolerances_and_integrators(
     assert ref["guidance.barrier_inside"].all()
 
 
+def sampled_gaps(ref, step, values=None):
+    a = SampledLoop(values or guided_values()).run(2.0, step)
+    return largest_gaps(a.iloc[::round(0.1 / step)].reset_index(drop=True), ref)
+
+
 def test_guided_continuous_loop_is_the_limit_of_the_sampled_loop(guided_reference):
     t_eval, ref = guided_reference
-    gaps = []
-    for step in (0.02, 0.01, 0.005):
-        a = SampledLoop(guided_values()).run(2.0, step)
-        gaps.append(largest_gaps(a.iloc[::round(0.1 / step)].reset_index(drop=True), ref))
+    gaps = [sampled_gaps(ref, step) for step in (0.02, 0.01, 0.005)]
     for c in GUIDED_CHECKED:
         orders = [math.log2(gaps[i][c] / gaps[i + 1][c]) for i in range(2)]
         assert all(0.85 < p < 1.15 for p in orders), (c, gaps, orders)
+
+
+def test_starting_kappa_on_its_slow_manifold_stands_for_the_initial_layer(guided_reference):
+    """The seed starts kappa at kappa0 = 0; law (10) takes it to its slow manifold in
+    a layer of some 70 microseconds. (b) started there (the default) and (b) started
+    at kappa0 (resolving the layer) differ by the layer's own effect on V_ref and V
+    (under 1e-3 ft/s). The sampled loop holding kappa0 over its first step instead
+    lags the literal (b) by about kappa(0+) (V_inf - V0) dt = 0.12 ft/s; started on
+    the manifold it is ten times closer to it (in V; h, which inherits the lag
+    through h_ref = h_c(V_ref), five times over these 2 s)."""
+    t_eval, settled = guided_reference
+    literal_values = dict(guided_values(), **{"guidance.settle_kappa0": False})
+    literal = ContinuousLoop(literal_values).run(2.0, t_eval, rtol=1e-10)
+    assert literal["guidance.kappa"].iloc[0] == 0.0 < settled["guidance.kappa"].iloc[0]
+    layer = largest_gaps(literal.iloc[1:], settled.iloc[1:])
+    assert layer["plant.V"] < 1e-3 and layer["guidance.kappa"] < 1e-8, layer
+    held = largest_gaps(SampledLoop(literal_values).run(2.0, 0.02).iloc[::5].iloc[1:],
+                        literal.iloc[1:])
+    started = largest_gaps(SampledLoop(guided_values()).run(2.0, 0.02).iloc[::5].iloc[1:],
+                           literal.iloc[1:])
+    assert 0.1 < held["plant.V"] < 0.15
+    assert started["plant.V"] < held["plant.V"] / 10.0
+    assert started["plant.h"] < held["plant.h"] / 5.0   # h_ref = h_c(V_ref) inherits it slowly
 
 
 # --- the plant's fast RK4 (hypersonic/plant.py) is the generic one to rounding ----------

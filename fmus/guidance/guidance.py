@@ -141,6 +141,9 @@ def _parameters():
         Port("eps2", "parameter", unit="1", start=GUIDED.eps2, min=1e-9, description="epsilon_2 of (10)"),
         Port("kappa0", "parameter", unit="1/s", start=GUIDED.kappa0, min=0.0,
              description="kappa(0) (adaptive mode)"),
+        Port("settle_kappa0", "parameter", type="Boolean", start=GUIDED.settle_kappa0,
+             description="start kappa on its slow manifold instead of at kappa0 "
+                         "(AdaptiveGuidance.start)"),
         Port("rho0", "parameter", unit="1", start=GUIDED.rho0, min=1e-9, description="rho(0) > 0"),
         Port("b0", "parameter", unit="1", start=B0, min=1e-9, description="b_0 of the barrier"),
         Port("sigma1", "parameter", unit="1", start=GUIDED.sigma1, min=1e-9,
@@ -197,7 +200,8 @@ class Guidance(PortSlave):
                                kappa_star=self.kappa_star, V0_star=self.V0_star,
                                Vinf_star=self.Vinf_star, qbar_star=self.qbar_star,
                                alpha_star=self.alpha_star, b0=self.b0, sigma1=self.sigma1,
-                               sigma2=self.sigma2, kappa_max=self.kappa_max or None)
+                               sigma2=self.sigma2, kappa_max=self.kappa_max or None,
+                               settle_kappa0=self.settle_kappa0)
             box1 = law.box_around(law.NOMINAL[0], self.Theta1_width, self.Theta_eps)
             check_setpoints(p, law.NOMINAL[0], (tuple(c - r for c, r in zip(box1.center, box1.half_width)),
                                                 tuple(c + r for c, r in zip(box1.center, box1.half_width))))
@@ -220,8 +224,8 @@ class Guidance(PortSlave):
         else:
             if self.evaluation is None:   # initialisation: the laws at the initial state
                 x, th1, th2, delta = self._held_inputs()
-                self.evaluation = self.guide.evaluate(self.state, self.kappa, self.rho, x, th1,
-                                                      th2, delta)
+                self.kappa, self.evaluation = self.guide.start(self.state, self.kappa, self.rho,
+                                                               x, th1, th2, delta)
             ev = self.evaluation
             kappa_dot = ev.kappa_dot
             d["kappa_dot"], d["rho_dot"], d["b"], d["J"] = kappa_dot, ev.rho_dot, ev.b, ev.J
