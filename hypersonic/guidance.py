@@ -226,8 +226,7 @@ class Sensitivity:
         return math.isfinite(self.b)
 
     def l0(self, theta1_hat_dot) -> float:
-        g = self.g_theta1
-        return self.l0_base + sum(g[i] * theta1_hat_dot[i] for i in range(len(g)))
+        return self.l0_base + dot(self.g_theta1, theta1_hat_dot)
 
 
 class HeldPoint(NamedTuple):
@@ -346,7 +345,7 @@ def rho_rate(rho: float, b: float, l0: float, l1, l2, theta1_hat, theta2_hat, ep
 
     Eq. (10), second line, with certainty equivalence and the factor rho on l_0
     that (7) implies (module docstring)."""
-    beta = l0 + sum(a * t for a, t in zip(l1, theta1_hat)) + sum(a * t for a, t in zip(l2, theta2_hat))
+    beta = l0 + dot(l1, theta1_hat) + dot(l2, theta2_hat)
     return -rho * (eps2 * rho + beta) / (rho * rho + b)
 
 
@@ -355,9 +354,13 @@ def tuning_inputs(l1, l2, rho: float, gamma1, gamma2, sigma1: float = 1.0,
     """(v_1, v_2) = (Gamma_1 l_1 rho / sigma_1, Gamma_2 l_2 rho / sigma_2): eq. (11)
     with the weights sigma_i of W (see SIGMA2; sigma_i = 1 is (11) as printed).
     Gamma_i diagonal (tuples)."""
-    r1, r2 = rho / sigma1, rho / sigma2
-    return (tuple([g * l * r1 for g, l in zip(gamma1, l1)]),
-            tuple([g * l * r2 for g, l in zip(gamma2, l2)]))
+    return tuning_input(l1, rho, gamma1, sigma1), tuning_input(l2, rho, gamma2, sigma2)
+
+
+def tuning_input(l, rho: float, gamma, sigma: float) -> tuple:
+    """v_i = Gamma_i l_i rho / sigma_i (one loop of tuning_inputs)."""
+    r = rho / sigma
+    return tuple([g * li * r for g, li in zip(gamma, l)])
 
 
 def kappa_backward_euler(kappa_n: float, h: float, rho: float, s: Sensitivity, eps1: float,
@@ -598,16 +601,21 @@ class AdaptiveGuidance:
                               kappa_rate(kappa, rho, 0.0, p.eps1, p.kappa_star), 0.0,
                               math.nan, math.nan, (0.0,) * n1, (0.0,) * n2,
                               (math.nan,) * n1, (math.nan,) * n2, False)
-        v1, v2 = tuning_inputs(s_.l1, s_.l2, rho, self.gamma1, self.gamma2, p.sigma1, p.sigma2)
+        v1, l0, r_dot = self._rho_rate(s_, s, rho, x, theta1_hat, theta2_hat)
+        v2 = tuning_input(s_.l2, rho, self.gamma2, p.sigma2)
+        k_dot = kappa_rate(kappa, rho, s_.l_kappa, p.eps1, p.kappa_star)
+        return Evaluation(s_.phi, s_.phi_ch, s_.b, cost(kappa, rho, s_.b, p.kappa_star),
+                          k_dot, r_dot, l0, s_.l_kappa, v1, v2, s_.l1, s_.l2, True)
+
+    def _rho_rate(self, s_: Sensitivity, s, rho: float, x, theta1_hat, theta2_hat):
+        """(v1, l0, rho_dot) inside the barrier's domain (what the rho law needs)."""
+        v1 = tuning_input(s_.l1, rho, self.gamma1, self.p.sigma1)
         # theta1_hat_dot: the controller's update law (4), projection included
         # (controller.theta1_rate, with the regressor Psi1 + B1 Phi already at hand)
         th1_dot = adaptation_rate(theta1_hat, s_.w1, x[0] - s[0], self.gamma1, v1,
                                   self.theta1_set)
         l0 = s_.l0(th1_dot)
-        k_dot = kappa_rate(kappa, rho, s_.l_kappa, p.eps1, p.kappa_star)
-        r_dot = rho_rate(rho, s_.b, l0, s_.l1, s_.l2, theta1_hat, theta2_hat, p.eps2)
-        return Evaluation(s_.phi, s_.phi_ch, s_.b, cost(kappa, rho, s_.b, p.kappa_star),
-                          k_dot, r_dot, l0, s_.l_kappa, v1, v2, s_.l1, s_.l2, True)
+        return v1, l0, rho_rate(rho, s_.b, l0, s_.l1, s_.l2, theta1_hat, theta2_hat, self.p.eps2)
 
     def advance(self, s, kappa: float, rho: float, x, theta1_hat, theta2_hat, delta,
                 dt: float):
@@ -631,8 +639,8 @@ class AdaptiveGuidance:
         pt = held_point(x, theta1_hat, delta)
         sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)
         if sens.inside:
-            ev = self.evaluate(s, kappa, rho, x, theta1_hat, theta2_hat, delta, sens)
-            rho = rho * math.exp(dt * ev.rho_dot / rho)
+            rho_dot = self._rho_rate(sens, s, rho, x, theta1_hat, theta2_hat)[2]
+            rho = rho * math.exp(dt * rho_dot / rho)
         kappa = kappa_backward_euler(kappa, dt, rho, sens, p.eps1, p.kappa_star, p.phi_0,
                                      p.kappa_max)
         sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)

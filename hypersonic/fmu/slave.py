@@ -101,10 +101,15 @@ def make_getter(type_name: str, convert):
         try:
             if self._dirty:
                 self._refresh()
-            key = (type_name, tuple(vrs))
-            fetch = self._fetchers.get(key)
-            if fetch is None:
-                fetch = self._fetcher(type_name, key[1])
+            last = self._last_fetch[type_name]
+            if last is not None and last[0] == vrs:  # hosts ask the same list every step
+                fetch = last[1]
+            else:
+                key = (type_name, tuple(vrs))
+                fetch = self._fetchers.get(key)
+                if fetch is None:
+                    fetch = self._fetcher(type_name, key[1])
+                self._last_fetch[type_name] = (list(vrs), fetch)
             values = fetch(self.__dict__)
             if convert is float:  # Reals are floats already (or ints, which the C layer takes)
                 return list(values)
@@ -120,10 +125,9 @@ def make_getter(type_name: str, convert):
 def make_setter(type_name: str):
     def set_(self, vrs, values):
         try:
-            names, d = self._setters[type_name], self.__dict__
-            try:
-                for vr, value in zip(vrs, values):
-                    d[names[vr]] = value
+            names = self._setters[type_name]
+            try:  # one C-level pass; a bad reference raises before anything is written
+                self.__dict__.update(zip(list(map(names.__getitem__, vrs)), values))
                 self._dirty = self._refresh_on_set
             except KeyError as e:
                 raise TypeError(
@@ -177,6 +181,7 @@ class PortSlave(Fmi2Slave):
             self.register_variable(make_variable(port))
         self._getters = {t: self._vr_names(t, settable=False) for t in VARIABLE_CLASSES}
         self._fetchers = {}  # (type, value references) -> itemgetter over __dict__
+        self._last_fetch = {t: None for t in VARIABLE_CLASSES}  # the last list asked, per type
         self._setters = {t: self._vr_names(t, settable=True) for t in VARIABLE_CLASSES}
         self._real_inputs = tuple(p.name for p in inputs(self.PORTS) if p.type == "Real")
         self._port_names = tuple(p.name for p in self.PORTS)
