@@ -97,6 +97,14 @@ SIGMA2 = DEFAULT_GAMMA_SCALES[1] / DEFAULT_GAMMA_SCALES[0]
 KAPPA_MAX_FACTOR = 10.0
 
 
+# Floor of ln(rho_new / rho) per step (chosen): next to a barrier l_0 + l^T theta
+# grows like 1 / distance and the exponential step of the rho law can underflow
+# to rho = 0, an equilibrium the law never leaves (and without rho > 0 kappa's
+# backward-Euler step no longer keeps Phi inside). exp(-700) = 1e-304 keeps rho
+# positive and normal; the law then regrows it as soon as its rate turns positive.
+RHO_LOG_STEP_MIN = -700.0
+
+
 def b0_bar(b0: float = B0, phi_max: float = PHI_1, phi_0: float = PHI_0) -> float:
     """Lower bound of b over Phi_0 < Phi < Phi_ch <= phi_max."""
     return b0 + 2.0 * math.log(2.0 / (phi_max - phi_0))
@@ -640,7 +648,8 @@ class AdaptiveGuidance:
         sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)
         if sens.inside:
             rho_dot = self._rho_rate(sens, s, rho, x, theta1_hat, theta2_hat)[2]
-            rho = rho * math.exp(dt * rho_dot / rho)
+            # the exponent floored at RHO_LOG_STEP_MIN: rho stays a positive normal float
+            rho = rho * math.exp(max(dt * rho_dot / rho, RHO_LOG_STEP_MIN))
         kappa = kappa_backward_euler(kappa, dt, rho, sens, p.eps1, p.kappa_star, p.phi_0,
                                      p.kappa_max)
         sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)

@@ -409,6 +409,10 @@ def test_one_step_ends_on_the_backward_euler_solution_inside_the_barrier(dV, dga
     th1, th2 = law.NOMINAL[0], law.NOMINAL[1]
     delta = (0.0, 0.22)
     s, k, r, ev = g.advance(s0, kappa, rho, x, th1, th2, delta, dt)
+    mid = g.evaluate(s, kappa, rho, x, th1, th2, delta)
+    # Not where rho's own law collapses it within the step (a held state within a
+    # hair of a barrier: test_rho_stays_positive_where_its_law_collapses_it)
+    assume(mid.inside and dt * mid.rho_dot / rho > -50.0)
     assert ev.inside and PHI_0 < ev.phi < ev.phi_ch
     assert r > 0.0
     # V_ref moved by (6) with the old kappa; the end state satisfies the backward
@@ -416,11 +420,26 @@ def test_one_step_ends_on_the_backward_euler_solution_inside_the_barrier(dV, dga
     assert s[0] == pytest.approx(10500.0 - (10500.0 - V_ref) * math.exp(-kappa * dt), rel=1e-9)
     assert ev.kappa_dot == pytest.approx((k - kappa) / dt, rel=1e-6, abs=1e-9 * (1 + abs(k) / dt))
     # rho by the exponential step of its law at (new s, old kappa)
-    mid = g.evaluate(s, kappa, rho, x, th1, th2, delta)
     assert r == pytest.approx(rho * math.exp(dt * mid.rho_dot / rho), rel=1e-12)
     # the outputs are the laws at the end state
     again = g.evaluate(s, k, r, x, th1, th2, delta)
     assert again == ev
+
+
+def test_rho_stays_positive_where_its_law_collapses_it():
+    """Held V 2.15 ft/s above V_ref with kappa = 0 puts Phi a hair above Phi_0:
+    l_0 + l^T theta ~ 1 / distance and the exponential step of rho would be
+    exp(-1e5), which underflows to rho = 0, the law's equilibrium. The floor
+    RHO_LOG_STEP_MIN keeps rho positive (found by hypothesis)."""
+    from hypersonic.guidance import RHO_LOG_STEP_MIN
+    g, law = adaptive_guidance()
+    s0 = g.ref.initial_state(9000.0, 2 * DEG)
+    V = 9000.0 + 2.1494513292812822
+    x = (V, altitude(1800.0, V), 0.0, 2 * DEG, 0.0)
+    s, k, r, ev = g.advance(s0, 0.0, 1.0, x, law.NOMINAL[0], law.NOMINAL[1], (0.0, 0.22), 0.01)
+    mid = g.evaluate(s, 0.0, 1.0, x, law.NOMINAL[0], law.NOMINAL[1], (0.0, 0.22))
+    assert mid.inside and 0.01 * mid.rho_dot < RHO_LOG_STEP_MIN   # would underflow
+    assert r == math.exp(RHO_LOG_STEP_MIN) > 0.0
 
 
 def test_first_step_puts_kappa_on_its_slow_manifold():
