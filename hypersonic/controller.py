@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .design_model import dot, regressors, theta_true
+from .design_model import dot, regressor_parts, regressors, theta_true, with_phi
 from .params import ENVELOPE, PHI_0, PHI_1, perturbed
 
 
@@ -219,7 +219,7 @@ class InnerLoop:
     static saturation, or None for none.
     """
 
-    __slots__ = ("gains", "gamma", "boxes", "limits", "bounds")
+    __slots__ = ("gains", "gamma", "boxes", "limits", "bounds", "_memo")
 
     def __init__(self, gains: Gains, gamma, boxes, limits=None):
         self.gains = Gains(*gains)
@@ -227,24 +227,35 @@ class InnerLoop:
         self.boxes = tuple(boxes)
         self.limits = limits
         self.bounds = tuple(box_bounds(b) for b in self.boxes)
+        self._memo = ((), (), None)
+
+    def _prepared(self, x, ref):
+        """(regressor parts, commands) at (x, ref): what evaluate() computes without
+        the estimates. The last pair is kept: a sampled-data step evaluates the law
+        twice at the same inputs (before and after its update of the estimates)."""
+        mx, mref, prep = self._memo
+        if mx == x and mref == ref:
+            return prep
+        prep = (regressor_parts(x), commands(x, ref, self.gains.k_h, self.gains.k_theta))
+        self._memo = (tuple(x), tuple(ref), prep)
+        return prep
 
     def evaluate(self, x, ref, theta) -> Evaluation:
         """Law (3) at plant state x, reference signals ref, estimates theta."""
         k_V, k_h, k_gamma, k_theta, k_Q = self.gains
         th1, th2, th3 = theta
         V_ref, V_ref_dot = ref[0], ref[1]
-        r0 = regressors(x, 0.0)
-        phi_c = phi_from_regressors(th1, r0[0], r0[1], x[0], V_ref, V_ref_dot, k_V)
+        parts, (g_cmd, g_cmd1, th_ref, q_cmd, q_cmd1) = self._prepared(x, ref)
+        phi_c = phi_from_regressors(th1, parts[0], parts[1], x[0], V_ref, V_ref_dot, k_V)
         phi = phi_c if self.limits is None else _clip(phi_c, *self.limits[0])
-        r = regressors(x, phi)
-        g_cmd, g_cmd1, th_ref, q_cmd, q_cmd1 = commands(x, ref, k_h, k_theta)
+        r = with_phi(parts, phi)
         e_g, e_q = x[2] - g_cmd, x[4] - q_cmd
         dc_c, de_c = delta_from_regressors(th2, th3, r, -k_gamma * e_g + g_cmd1,
                                            -k_Q * e_q + q_cmd1)
         dc, de = dc_c, de_c
         if self.limits is not None:
             dc, de = _clip(dc_c, *self.limits[1]), _clip(de_c, *self.limits[2])
-        reg1 = tuple(p + b * phi for p, b in zip(r[0], r[1]))
+        reg1 = tuple([p + b * phi for p, b in zip(r[0], r[1])])
         reg2 = _surface_regressor(r[2], r[3], r[4], (dc, de))
         reg3 = _surface_regressor(r[5], r[6], r[7], (dc, de))
         return Evaluation(phi, dc, de, phi_c, dc_c, de_c, x[0] - V_ref, x[1] - ref[3], e_g,

@@ -59,6 +59,11 @@ def regressors(x, phi: float):
 
     B2c, B2e (B3c, B3e) are the columns of B2 (B3) multiplying delta_c, delta_e.
     """
+    return with_phi(regressor_parts(x), phi)
+
+
+def regressor_parts(x):
+    """What regressors() computes from the state alone (for with_phi)."""
     V, h, gamma, theta = x[0], x[1], x[2], x[3]
     a = theta - gamma
     q = dynamic_pressure(h, V)
@@ -72,16 +77,24 @@ def regressors(x, phi: float):
     b1 = (c3, c2, c1, qc * 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     qv = q / V
     qvs = qv * sa
-    qvsp = qvs * phi
-    psi2 = (qv * a, qv, 0.0, 0.0, qvsp * a3, qvsp * a2, qvsp * a1, qvsp * 1.0,
-            qvs * a3, qvs * a2, qvs * a1, qvs * 1.0, -math.cos(gamma) / V)
+    psi2_head = (qv * a, qv, 0.0, 0.0)
+    psi2_tail = (qvs * a3, qvs * a2, qvs * a1, qvs * 1.0, -math.cos(gamma) / V)
     b2c = (0.0, 0.0, qv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     b2e = (0.0, 0.0, 0.0, qv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    qp = q * phi
-    psi3 = (qp * a3, qp * a2, qp * a1, qp * 1.0, q * a3, q * a2, q * a1, q * 1.0,
-            q * a * a, q * a, q, 0.0, 0.0)
+    psi3_tail = (q * a3, q * a2, q * a1, q * 1.0, q * a * a, q * a, q, 0.0, 0.0)
     b3c = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q, 0.0)
     b3e = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q)
+    return (psi1, b1, psi2_head, psi2_tail, b2c, b2e, psi3_tail, b3c, b3e, q, qvs, a3, a2, a1)
+
+
+def with_phi(parts, phi: float):
+    """regressors() from regressor_parts(x) at fuel ratio phi (Psi2, Psi3 carry the
+    thrust terms, which are linear in phi)."""
+    psi1, b1, psi2_head, psi2_tail, b2c, b2e, psi3_tail, b3c, b3e, q, qvs, a3, a2, a1 = parts
+    qvsp = qvs * phi
+    psi2 = psi2_head + (qvsp * a3, qvsp * a2, qvsp * a1, qvsp * 1.0) + psi2_tail
+    qp = q * phi
+    psi3 = (qp * a3, qp * a2, qp * a1, qp * 1.0) + psi3_tail
     return psi1, b1, psi2, b2c, b2e, psi3, b3c, b3e
 
 

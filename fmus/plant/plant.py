@@ -7,6 +7,7 @@ on qbar and alpha only, not on V). It integrates inside doStep with RK4
 substeps of at most `substep` seconds, whatever the communication step.
 """
 import math
+from operator import itemgetter
 
 from hypersonic.fmu.ports import Port
 from hypersonic.fmu.slave import FmuError, PortSlave
@@ -79,9 +80,7 @@ class Plant(PortSlave):
 
     def compute_outputs(self):
         values = self.system.measure((self.Phi, self.delta_c, self.delta_e))
-        d = self.__dict__
-        for name in MEASURED_PORTS:
-            d[name] = values[name]
+        self.__dict__.update(zip(MEASURED_PORTS, _read_measured(values)))
 
     def step(self, t, dt):
         self.system.step((self.Phi, self.delta_c, self.delta_e), dt)
@@ -89,3 +88,4 @@ class Plant(PortSlave):
 
 
 MEASURED_PORTS = MEASURED + ("choked", "in_envelope")
+_read_measured = itemgetter(*MEASURED_PORTS)
