@@ -207,8 +207,7 @@ def _phi_partial_parts(theta1_hat, alpha: float, gamma: float, qbar: float):
 
 
 # --- the split (8) of b_dot -----------------------------------------------------------
-@dataclass
-class Sensitivity:
+class Sensitivity(NamedTuple):
     """The pieces of b_dot = l_0 + l_1^T theta_1 + l_2^T theta_2 + l_kappa kappa_dot.
 
     l0_base + g_theta1^T theta1_hat_dot = l_0 (see l0()).

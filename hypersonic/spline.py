@@ -90,8 +90,18 @@ def phi_ch_with_gradient(alpha: float, qbar: float, V: float):
 
 
 def phi_ch(alpha: float, qbar: float, V: float) -> float:
-    """Spline value of the choking limit at alpha [rad], qbar [psf], V [ft/s]."""
-    return phi_ch_with_gradient(alpha, qbar, V)[0]
+    """Spline value of the choking limit at alpha [rad], qbar [psf], V [ft/s]
+    (the value of phi_ch_with_gradient, with the same operations, without the gradient)."""
+    i, u, _ = _locate(_BA, alpha)
+    j, v, _ = _locate(_BQ, math.log(qbar))
+    k, w, _ = _locate(_BV, V)
+    p = 0.0
+    for row in _CELLS[(i * _NQ + j) * _NV + k]:      # s1 = 3, 2, 1, 0
+        g = 0.0
+        for c0, c1, c2, c3 in row:                   # s2 = 3, 2, 1, 0
+            g = g * v + (c0 + w * (c1 + w * (c2 + w * c3)))
+        p = p * u + g
+    return p
 
 
 # --- generation (scipy, offline) ----------------------------------------------------

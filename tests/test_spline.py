@@ -131,3 +131,11 @@ def test_cost_per_call():
         f(0.03, 1800.0, 9000.0 + 0.05 * i)
     per_call = (time.perf_counter() - t) / n
     assert per_call < 30e-6
+
+
+@settings(max_examples=300, deadline=None)
+@given(alpha=st.floats(-0.1, 0.2), qbar=st.floats(300.0, 3000.0), V=st.floats(6000.0, 12000.0))
+def test_value_only_evaluation_equals_the_gradient_one(alpha, qbar, V):
+    """phi_ch (the plant's, value only) is phi_ch_with_gradient's value to the last bit."""
+    from hypersonic.spline import phi_ch_with_gradient
+    assert S.phi_ch(alpha, qbar, V) == phi_ch_with_gradient(alpha, qbar, V)[0]
