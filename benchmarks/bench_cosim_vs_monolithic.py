@@ -1,6 +1,7 @@
 """Co-simulation over the monolithic reference (a), same system, same step.
 
-    python benchmarks/bench_cosim_vs_monolithic.py [--stop 100] [--step STEP] [--repeat 3]
+    python benchmarks/bench_cosim_vs_monolithic.py [--stop 300] [--step STEP] [--repeat 3]
+                                                   [--fixed-kappa]
 
 Side by side in one process, best of `repeat` alternating runs: the climb as a
 co-simulation (orchestrator.simulate on the climb's system.ssp: FMU loading,
@@ -11,8 +12,9 @@ so the ratio is the cost of the FMI layer and the master. Prints
 
     co-simulation / monolithic (a) wall time        (target <= 1.5)
 
-and the per-step difference. The system is the fixed-kappa climb (the
-configuration the monolithic reference covers).
+and the per-step difference. The system is the seed's guided climb
+(orchestrator.climb.guided_parameters), or with --fixed-kappa the climb with
+kappa fixed at 0.005 1/s (no adaptive guidance).
 """
 from __future__ import annotations
 
@@ -37,8 +39,14 @@ KAPPA = 0.005  # 1/s: the fixed gain that does not choke (orchestrator/accuracy.
 
 
 def main(argv=None) -> int:
-    args = bench_args.parse(__doc__, argv, stop=100.0, step=climb.STEP, repeat=3)
-    values = climb.parameters(KAPPA, 9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
+    args = bench_args.parse(__doc__, argv, stop=300.0, step=climb.STEP, repeat=3,
+                            fixed_kappa=True)
+    if args.fixed_kappa:
+        name = f"fixed-kappa climb (kappa = {KAPPA} 1/s)"
+        values = climb.parameters(KAPPA, 9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
+    else:
+        name = "guided climb"
+        values = climb.guided_parameters(9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
     fmus = climb.ensure_fmus(ROOT / "build")
     steps = round(args.stop / args.step)
     cosim, mono = [], []
@@ -54,7 +62,7 @@ def main(argv=None) -> int:
             SampledLoop(values).run(args.stop, args.step)
             mono.append(time.perf_counter() - t)
     c, m = min(cosim), min(mono)
-    print(f"fixed-kappa climb, {args.stop:g} s at step {args.step:g} s ({steps} steps), "
+    print(f"{name}, {args.stop:g} s at step {args.step:g} s ({steps} steps), "
           f"best of {args.repeat}:")
     print(f"  co-simulation (3 FMUs, orchestrator): {c:.3f} s  ({c / steps * 1e6:.1f} us/step)")
     print(f"  monolithic (a) (same core, no FMI):   {m:.3f} s  ({m / steps * 1e6:.1f} us/step)")

@@ -125,14 +125,20 @@ def make_getter(type_name: str, convert):
 def make_setter(type_name: str):
     def set_(self, vrs, values):
         try:
-            names = self._setters[type_name]
-            try:  # one C-level pass; a bad reference raises before anything is written
-                self.__dict__.update(zip(list(map(names.__getitem__, vrs)), values))
-                self._dirty = self._refresh_on_set
-            except KeyError as e:
-                raise TypeError(
-                    f"valueReference {e.args[0]} is not a settable {type_name} variable"
-                ) from None
+            last = self._last_store[type_name]
+            if last is not None and last[0] == vrs:  # hosts set the same list every step
+                fields = last[1]
+            else:
+                names = self._setters[type_name]
+                try:  # a bad reference raises before anything is written
+                    fields = tuple(map(names.__getitem__, vrs))
+                except KeyError as e:
+                    raise TypeError(
+                        f"valueReference {e.args[0]} is not a settable {type_name} variable"
+                    ) from None
+                self._last_store[type_name] = (list(vrs), fields)
+            self.__dict__.update(zip(fields, values))
+            self._dirty = self._refresh_on_set
         except BaseException as error:
             compensate_decref(self, error)
             raise
@@ -182,6 +188,7 @@ class PortSlave(Fmi2Slave):
         self._getters = {t: self._vr_names(t, settable=False) for t in VARIABLE_CLASSES}
         self._fetchers = {}  # (type, value references) -> itemgetter over __dict__
         self._last_fetch = {t: None for t in VARIABLE_CLASSES}  # the last list asked, per type
+        self._last_store = {t: None for t in VARIABLE_CLASSES}  # the last list set, per type
         self._setters = {t: self._vr_names(t, settable=True) for t in VARIABLE_CLASSES}
         self._real_inputs = tuple(p.name for p in inputs(self.PORTS) if p.type == "Real")
         self._port_names = tuple(p.name for p in self.PORTS)
