@@ -298,7 +298,7 @@ class SampledLoop:
             # (x, signals at t_k+1) before its doStep, which adapts from that evaluation
             ev = evaluate(x5, sig, theta)
             theta = advance_theta(theta, ev, dt, v1, v2)
-            ev = evaluate(x5, sig, theta)
+            ev = evaluate(x5, sig, theta, False)   # outputs only (the FMU's step)
             k += 1
             # recorded at t_k: the plant's outputs (held inputs u over the step that
             # ended at t_k), the controller's new outputs; the plant's input columns

@@ -240,8 +240,11 @@ class InnerLoop:
         self._memo = (tuple(x), tuple(ref), prep)
         return prep
 
-    def evaluate(self, x, ref, theta) -> Evaluation:
-        """Law (3) at plant state x, reference signals ref, estimates theta."""
+    def evaluate(self, x, ref, theta, regressors: bool = True) -> Evaluation:
+        """Law (3) at plant state x, reference signals ref, estimates theta.
+
+        regressors=False leaves reg1..reg3 (what the update laws need) as None: an
+        evaluation made only for its outputs."""
         k_V, k_h, k_gamma, k_theta, k_Q = self.gains
         th1, th2, th3 = theta
         V_ref, V_ref_dot = ref[0], ref[1]
@@ -255,9 +258,12 @@ class InnerLoop:
         dc, de = dc_c, de_c
         if self.limits is not None:
             dc, de = _clip(dc_c, *self.limits[1]), _clip(de_c, *self.limits[2])
-        reg1 = tuple([p + b * phi for p, b in zip(r[0], r[1])])
-        reg2 = _surface_regressor(r[2], r[3], r[4], (dc, de))
-        reg3 = _surface_regressor(r[5], r[6], r[7], (dc, de))
+        if regressors:
+            reg1 = tuple([p + b * phi for p, b in zip(r[0], r[1])])
+            reg2 = _surface_regressor(r[2], r[3], r[4], (dc, de))
+            reg3 = _surface_regressor(r[5], r[6], r[7], (dc, de))
+        else:
+            reg1 = reg2 = reg3 = None
         return Evaluation(phi, dc, de, phi_c, dc_c, de_c, x[0] - V_ref, x[1] - ref[3], e_g,
                           x[3] - th_ref, e_q, g_cmd, q_cmd, reg1, reg2, reg3)
 
@@ -272,9 +278,10 @@ class InnerLoop:
     def advance(self, theta, ev: Evaluation, dt: float, v1=None, v2=None):
         """Estimates after dt with the plant's signals held (sampled-data update:
         forward Euler, then clipped into Theta_i so a finite step cannot leave it)."""
-        return tuple([_clip_between([a + dt * b for a, b in zip(th, rate)], lo, hi)
-                      for th, rate, (lo, hi) in zip(theta, self.rates(ev, theta, v1, v2),
-                                                    self.bounds)])
+        return tuple([tuple([lo if (v := a + dt * b) < lo else hi if v > hi else v
+                             for a, b, lo, hi in zip(th, rate, lower, upper)])
+                      for th, rate, (lower, upper) in zip(theta, self.rates(ev, theta, v1, v2),
+                                                          self.bounds)])
 
 
 # --- defaults (chosen; justified in docs/controller.md) -----------------------------

@@ -30,13 +30,14 @@ class ResultBuffer:
         self.rows = 0
         self.times = np.empty(capacity)
         self.data = {t: np.empty((capacity, len(n)), dtype=NP_TYPES[t]) for t, n in names.items()}
+        self.filled = [(t, d) for t, d in self.data.items() if d.shape[1]]  # types with columns
 
     def append(self, time: float, arrays: dict[str, np.ndarray]) -> None:
         row = self.rows
         if row == len(self.times):
             self.grow()
         self.times[row] = time
-        for kind, data in self.data.items():
+        for kind, data in self.filled:
             data[row] = arrays[kind]
         self.rows = row + 1
 
@@ -49,6 +50,7 @@ class ResultBuffer:
             bigger = np.empty((capacity, data.shape[1]), dtype=data.dtype)
             bigger[:self.rows] = data[:self.rows]
             self.data[kind] = bigger
+        self.filled = [(t, d) for t, d in self.data.items() if d.shape[1]]
 
     def frame(self, columns: list[str] | None = None, inputs: dict | None = None):
         """DataFrame of the rows; inputs: {input: (source, factor, offset)}."""

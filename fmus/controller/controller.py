@@ -147,21 +147,35 @@ class Controller(PortSlave):
     # before they are read and before a doStep, so step() starts from an
     # evaluation consistent with the inputs of this step.
 
-    def compute_outputs(self):
+    def _evaluate(self, regressors: bool):
         d = self.__dict__
         x = self._read_x(d)
         ref = self._read_ref(d)
         if not (x[0] > 0.0 and ref[0] > 0.0):
             raise FmuError(f"V = {x[0]} and V_ref = {ref[0]} must be positive")
-        ev = self.loop.evaluate(x, ref, self.estimates)
+        return self.loop.evaluate(x, ref, self.estimates, regressors)
+
+    def _write_outputs(self, ev):
+        d = self.__dict__
         self.evaluation = ev
         d.update(zip(SCALAR_OUTPUTS, ev))
         d["saturated"] = (ev.Phi != ev.Phi_cmd or ev.delta_c != ev.delta_c_cmd
                           or ev.delta_e != ev.delta_e_cmd)
 
+    def compute_outputs(self):
+        self._write_outputs(self._evaluate(True))
+
+    def prepare_step(self):
+        # the evaluation the update adapts from; step() writes the outputs
+        self.evaluation = self._evaluate(True)
+
     def step(self, t, dt):
         d = self.__dict__
-        self.estimates = self.loop.advance(self.estimates, self.evaluation, dt,
+        ev = self.evaluation
+        if ev.reg1 is None:  # no input set since the last step: adapt from its evaluation
+            ev = self._evaluate(True)
+        self.estimates = self.loop.advance(self.estimates, ev, dt,
                                            self._read_v1(d), self._read_v2(d))
         self._write_estimates()
-        self.compute_outputs()
+        # for the outputs only: the next step adapts from an evaluation at its inputs
+        self._write_outputs(self._evaluate(False))

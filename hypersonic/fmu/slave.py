@@ -222,6 +222,12 @@ class PortSlave(Fmi2Slave):
     def compute_outputs(self) -> None:
         """Make the output attributes consistent with state and inputs."""
 
+    def prepare_step(self) -> None:
+        """Before a doStep that follows a set (feedthrough FMUs): make the state the
+        step starts from consistent with the inputs just set. Default:
+        compute_outputs(); an FMU may skip writing outputs that step() rewrites."""
+        self.compute_outputs()
+
     def step(self, t: float, dt: float) -> bool | None:
         """Advance over [t, t+dt] and update outputs. Return False to discard."""
         raise NotImplementedError
@@ -281,7 +287,7 @@ class PortSlave(Fmi2Slave):
             if self._real_inputs and not self._inputs_finite():
                 self.check_inputs()
             if self._dirty:  # feedthrough: step from outputs consistent with the inputs
-                self.compute_outputs()
+                self.prepare_step()
             self._dirty = False
             return self.step(current_time, step_size) is not False
         except BaseException as error:
