@@ -4,19 +4,32 @@ Shared by the plant FMU (fmus/plant/plant.py) and the monolithic reference runs.
 Outputs are computed from the state at the end of a step and the inputs held
 over it, so none of them depends directly on the inputs of the same instant.
 
-Hot path (docs/performance.md): `step` integrates eq. (1) with classical RK4
-substeps, as integrate.advance(Vehicle.derivatives) would, but through
-`held_input_rk4`, which evaluates the same equations with the held inputs'
-terms (deflection lift, drag and moment, the thrust polynomial's Phi terms,
-the modal forcing) summed once per communication step instead of at every
-derivative evaluation, and without tuples between the RK4 stages. Same
-equations, same substeps: the results differ from the generic path by
-rounding only (tests/test_monolithic.py holds both to 1e-12 relative); the
-generic path stays available (VehicleSystem.generic_step).
+Hot path (docs/performance.md): `step` integrates eq. (1) through
+`held_input_step`, which evaluates the equations of Vehicle.derivatives with
+the held inputs' terms (deflection lift, drag and moment, the thrust
+polynomial's Phi terms, the modal forcing) summed once per communication step,
+without tuples between the stages:
+
+* the rigid body (V, h, gamma, theta, Q) by classical RK4;
+* each bending mode, e'' + 2 zeta omega e' + omega^2 e = N(x, e), by RK4 with an
+  integrating factor (Lawson's RK4) about the static deflection of the
+  substep's first stage: with N1 the forcing there and e_s = N1 / omega^2, the
+  free dynamics of (e - e_s, e') are propagated exactly by exp(L tau)
+  (modal_propagator), and RK4 integrates only the change of the forcing over
+  the substep. Exact for a free or constantly forced mode, so the substep is
+  not tied to omega_3 h (plain RK4 damps an oscillation numerically by
+  (omega h)^6 / 144 per step: at 10 ms, 0.012 for the third mode, more than
+  half its physical damping 2 zeta omega h = 0.044).
+
+The generic path (VehicleSystem.generic_step: integrate.advance of
+Vehicle.derivatives, plain RK4) stays as the reference; tests/test_monolithic.py
+holds the two to each other (rigid: rounding; flexible: against the generic
+path at 0.1 ms substeps).
 """
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 from .atmosphere import H0, HS, RHO0, mach
 from .atmosphere import qbar as dynamic_pressure
@@ -27,12 +40,14 @@ from .params import perturbed
 from .spline import phi_ch
 from .trim import Trim, trim
 
-H_MAX = 0.005  # s, largest RK4 substep (chosen): see the note below
-# RK4 is stable up to omega h = 2.8; at h = 5 ms the fastest mode (109.1 rad/s)
-# has omega h = 0.55, where RK4's numerical damping of that mode is about 4% per
-# second against its physical decay zeta omega = 2.2 1/s (89% per second), and
-# the climb's V changes by about 1e-10 ft/s between 2 ms and 10 ms
-# (docs/accuracy.md). 2 ms costs 2.5 times more per step for nothing visible.
+H_MAX = 0.01  # s, largest substep (chosen): see the note below
+# With the modes propagated exactly, the substep is set by the rigid body and the
+# modal forcing, which vary on the closed loop's time scales (1/k_Q = 0.2 s):
+# measured over 2 s of a forced, off-trim start (tests/test_monolithic.py), 10 ms
+# leaves 5e-10 ft/s in V and 1e-5 ft/s in the fastest modal rate against the
+# 0.1 ms reference, the same as plain RK4 at 5 ms, at half the derivative
+# evaluations; the climb's V changes by about 1e-10 ft/s between 2 ms and 10 ms
+# (docs/accuracy.md).
 
 # The real-valued outputs measure() gives besides the held inputs (the plant FMU's
 # output ports, in this order).
@@ -56,8 +71,8 @@ class VehicleSystem:
         return cls(vehicle, t.x, h_max), t
 
     def step(self, u, dt: float) -> None:
-        """Integrate over dt with the inputs u held (RK4 substeps <= h_max)."""
-        self.x = held_input_rk4(self.vehicle, self.x, u, dt, self.h_max)
+        """Integrate over dt with the inputs u held (substeps <= h_max, held_input_step)."""
+        self.x = held_input_step(self.vehicle, self.x, u, dt, self.h_max)
 
     def generic_step(self, u, dt: float) -> None:
         """step() through integrate.advance and Vehicle.derivatives (the reference)."""
@@ -81,8 +96,10 @@ class VehicleSystem:
         return values
 
 
-def held_input_rk4(v: Vehicle, x, u, dt: float, h_max: float) -> tuple[float, ...]:
-    """x after dt of eq. (1) with u held: RK4, substeps(dt, h_max) equal substeps.
+def held_input_step(v: Vehicle, x, u, dt: float, h_max: float) -> tuple[float, ...]:
+    """x after dt of eq. (1) with u held, substeps(dt, h_max) equal substeps: RK4
+    for the rigid body; for the bending modes RK4 with an integrating factor about
+    their static deflection (module docstring).
 
     The equations of Vehicle.forces/derivatives (model.py), regrouped: with
     u = (Phi, dc, de) fixed, CT_Phi(a) Phi + CT(a) is one cubic in a, and the
@@ -135,11 +152,12 @@ def held_input_rk4(v: Vehicle, x, u, dt: float, h_max: float) -> tuple[float, ..
     n1_a2, n1_a, n1_u, n1_e = v.N1_a2, v.N1_a, v.N1_0 + v.N1_dc * dc + v.N1_de * de, v.N1_eta
     n2_a2, n2_a, n2_u, n2_e = v.N2_a2, v.N2_a, v.N2_0 + v.N2_dc * dc + v.N2_de * de, v.N2_eta
     n3_a2, n3_a, n3_u, n3_e = v.N3_a2, v.N3_a, v.N3_0 + v.N3_dc * dc + v.N3_de * de, v.N3_eta
-    w1, w2, w3 = v.omega1, v.omega2, v.omega3
-    c1, c2, c3 = 2.0 * v.zeta1 * w1, 2.0 * v.zeta2 * w2, 2.0 * v.zeta3 * w3
-    s1, s2, s3 = w1 * w1, w2 * w2, w3 * w3
+    # exp(L h/2) and exp(L h) of each mode's free dynamics (e' = d, d' = -w^2 e - 2 z w d)
+    (p00, p01, _, p11), (q00, q01, q10, q11) = _propagators(v.omega1, v.zeta1, h)
+    (r00, r01, _, r11), (s00, s01, s10, s11) = _propagators(v.omega2, v.zeta2, h)
+    (u00, u01, _, u11), (w00, w01, w10, w11) = _propagators(v.omega3, v.zeta3, h)
 
-    def f(V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3):
+    def f(V, alt, gm, th, Q, e1, e2, e3):
         a = th - gm
         aa = a * a
         qs = half_rho * exp(-(alt - h0) / hs) * V * V * S
@@ -152,30 +170,55 @@ def held_input_rk4(v: Vehicle, x, u, dt: float, h_max: float) -> tuple[float, ..
                 (lift + thrust * sin(a)) / (m * V) - g * cos(gm) / V,
                 Q,
                 (zT * thrust + qs * cbar * cm) / iyy,
-                d1, -c1 * d1 - s1 * e1 + qs * (n1_a2 * aa + n1_a * a + n1_u + n1_e * e1),
-                d2, -c2 * d2 - s2 * e2 + qs * (n2_a2 * aa + n2_a * a + n2_u + n2_e * e2),
-                d3, -c3 * d3 - s3 * e3 + qs * (n3_a2 * aa + n3_a * a + n3_u + n3_e * e3))
+                qs * (n1_a2 * aa + n1_a * a + n1_u + n1_e * e1),
+                qs * (n2_a2 * aa + n2_a * a + n2_u + n2_e * e2),
+                qs * (n3_a2 * aa + n3_a * a + n3_u + n3_e * e3))
 
+    w1s, w2s, w3s = v.omega1 * v.omega1, v.omega2 * v.omega2, v.omega3 * v.omega3
     for _ in range(n):
-        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10 = f(V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3)
-        b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10 = f(
-            V + hh * a0, alt + hh * a1, gm + hh * a2, th + hh * a3, Q + hh * a4, e1 + hh * a5,
-            d1 + hh * a6, e2 + hh * a7, d2 + hh * a8, e3 + hh * a9, d3 + hh * a10)
-        c0, c1_, c2_, c3_, c4, c5, c6, c7, c8, c9, c10 = f(
-            V + hh * b0, alt + hh * b1, gm + hh * b2, th + hh * b3, Q + hh * b4, e1 + hh * b5,
-            d1 + hh * b6, e2 + hh * b7, d2 + hh * b8, e3 + hh * b9, d3 + hh * b10)
-        k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10 = f(
-            V + h * c0, alt + h * c1_, gm + h * c2_, th + h * c3_, Q + h * c4, e1 + h * c5,
-            d1 + h * c6, e2 + h * c7, d2 + h * c8, e3 + h * c9, d3 + h * c10)
+        a0, a1, a2, a3, a4, F1, G1, H1 = f(V, alt, gm, th, Q, e1, e2, e3)
+        # modes about their static deflection under the stage-1 forcing (exact for a
+        # constant forcing); integrating factor for the rest, whose forcing is the
+        # change of the forcing over the substep (zero at stage 1)
+        p1, p2, p3 = F1 / w1s, G1 / w2s, H1 / w3s
+        x1, x2, x3 = e1 - p1, e2 - p2, e3 - p3
+        Ae1, Ae2, Ae3 = p00 * x1 + p01 * d1 + p1, r00 * x2 + r01 * d2 + p2, u00 * x3 + u01 * d3 + p3
+        b0, b1, b2, b3, b4, F2, G2, H2 = f(
+            V + hh * a0, alt + hh * a1, gm + hh * a2, th + hh * a3, Q + hh * a4, Ae1, Ae2, Ae3)
+        c0, c1, c2, c3, c4, F3, G3, H3 = f(
+            V + hh * b0, alt + hh * b1, gm + hh * b2, th + hh * b3, Q + hh * b4, Ae1, Ae2, Ae3)
+        Be1, Be2, Be3 = q00 * x1 + q01 * d1, s00 * x2 + s01 * d2, w00 * x3 + w01 * d3
+        k0, k1, k2, k3, k4, F4, G4, H4 = f(
+            V + h * c0, alt + h * c1, gm + h * c2, th + h * c3, Q + h * c4,
+            Be1 + h * p01 * (F3 - F1) + p1, Be2 + h * r01 * (G3 - G1) + p2,
+            Be3 + h * u01 * (H3 - H1) + p3)
         V += h6 * (a0 + 2.0 * (b0 + c0) + k0)
-        alt += h6 * (a1 + 2.0 * (b1 + c1_) + k1)
-        gm += h6 * (a2 + 2.0 * (b2 + c2_) + k2)
-        th += h6 * (a3 + 2.0 * (b3 + c3_) + k3)
+        alt += h6 * (a1 + 2.0 * (b1 + c1) + k1)
+        gm += h6 * (a2 + 2.0 * (b2 + c2) + k2)
+        th += h6 * (a3 + 2.0 * (b3 + c3) + k3)
         Q += h6 * (a4 + 2.0 * (b4 + c4) + k4)
-        e1 += h6 * (a5 + 2.0 * (b5 + c5) + k5)
-        d1 += h6 * (a6 + 2.0 * (b6 + c6) + k6)
-        e2 += h6 * (a7 + 2.0 * (b7 + c7) + k7)
-        d2 += h6 * (a8 + 2.0 * (b8 + c8) + k8)
-        e3 += h6 * (a9 + 2.0 * (b9 + c9) + k9)
-        d3 += h6 * (a10 + 2.0 * (b10 + c10) + k10)
+        F23, G23, H23 = F2 + F3 - 2.0 * F1, G2 + G3 - 2.0 * G1, H2 + H3 - 2.0 * H1
+        e1, d1 = (Be1 + h6 * 2.0 * p01 * F23 + p1,
+                  q10 * x1 + q11 * d1 + h6 * (2.0 * p11 * F23 + F4 - F1))
+        e2, d2 = (Be2 + h6 * 2.0 * r01 * G23 + p2,
+                  s10 * x2 + s11 * d2 + h6 * (2.0 * r11 * G23 + G4 - G1))
+        e3, d3 = (Be3 + h6 * 2.0 * u01 * H23 + p3,
+                  w10 * x3 + w11 * d3 + h6 * (2.0 * u11 * H23 + H4 - H1))
     return (V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3)
+
+
+@lru_cache(maxsize=64)
+def _propagators(omega: float, zeta: float, h: float):
+    """(exp(L h/2), exp(L h)) as row-major 2x2 tuples, L = [[0, 1], [-w^2, -2 z w]]."""
+    return modal_propagator(omega, zeta, 0.5 * h), modal_propagator(omega, zeta, h)
+
+
+def modal_propagator(omega: float, zeta: float, tau: float) -> tuple[float, float, float, float]:
+    """exp(L tau) of a bending mode's free dynamics e' = d, d' = -omega^2 e - 2 zeta omega d
+    (underdamped: 0 <= zeta < 1), row-major."""
+    if not 0.0 <= zeta < 1.0:
+        raise ValueError(f"modal damping zeta = {zeta} must be in [0, 1)")
+    sigma, wd = zeta * omega, omega * math.sqrt(1.0 - zeta * zeta)
+    ex, c, s = math.exp(-sigma * tau), math.cos(wd * tau), math.sin(wd * tau)
+    return (ex * (c + sigma / wd * s), ex * s / wd, -ex * omega * omega / wd * s,
+            ex * (c - sigma / wd * s))

@@ -208,14 +208,18 @@ def test_starting_kappa_on_its_slow_manifold_stands_for_the_initial_layer(guided
     assert started["plant.h"] < held["plant.h"] / 5.0   # h_ref = h_c(V_ref) inherits it slowly
 
 
-# --- the plant's fast RK4 (hypersonic/plant.py) is the generic one to rounding ----------
+# --- the plant's fast path (hypersonic/plant.py) against the generic RK4 -------------
 @pytest.mark.parametrize("flexible", [True, False])
-def test_held_input_rk4_equals_the_generic_rk4_of_the_model(flexible):
+def test_held_input_step_matches_the_generic_rk4_of_the_model(flexible):
     """Random states, inputs, steps and perturbed vehicles: VehicleSystem.step
-    (regrouped equations) against integrate.advance(Vehicle.derivatives)."""
+    (regrouped equations; rigid RK4, modes by RK4 with an integrating factor)
+    against integrate.advance(Vehicle.derivatives). Rigid: the same RK4 to
+    rounding. Flexible: against the generic RK4 at 0.1 ms substeps (the exact
+    solution to about 1e-13), to the accuracy of a 10 ms substep."""
     from hypersonic.plant import VehicleSystem
 
     rng = np.random.default_rng(11)
+    worst = np.zeros(11)
     for trial in range(40):
         multipliers = {g: float(rng.uniform(0.8, 1.2)) for g in ("thrust", "lift", "drag",
                                                                   "moment", "mass", "flex")}
@@ -233,6 +237,29 @@ def test_held_input_rk4_equals_the_generic_rk4_of_the_model(flexible):
         system.step(u, dt)
         fast = system.x
         system.x = x0
+        if not flexible:
+            system.generic_step(u, dt)
+            for a, b, x in zip(fast, system.x, x0):
+                assert a == pytest.approx(b, rel=1e-12, abs=1e-12 * (abs(x) + 1e-3)), trial
+            continue
+        system.h_max = 1e-4
         system.generic_step(u, dt)
-        for a, b, x in zip(fast, system.x, x0):
-            assert a == pytest.approx(b, rel=1e-12, abs=1e-12 * (abs(x) + 1e-3)), trial
+        scale = np.abs(np.array(x0)) + np.array([1.0] * 5 + [1e-3] * 6)
+        worst = np.maximum(worst, np.abs(np.array(fast) - np.array(system.x)) / scale)
+    if flexible:
+        # Measured: rigid states <= 1.3e-11, modes <= 4.3e-3 (eta3_dot) relative; plain
+        # RK4 at the former 5 ms substep gave 1.6e-11 and 0.76 on the same draws.
+        assert worst[:5].max() < 1e-10, worst
+        assert worst[5:].max() < 1e-2, worst
+
+
+def test_modal_propagator_is_the_matrix_exponential():
+    from scipy.linalg import expm
+
+    from hypersonic.plant import modal_propagator
+    for omega, zeta, tau in ((21.17, 0.02, 0.005), (109.1, 0.02, 0.01), (53.92, 0.5, 0.3)):
+        L = np.array([[0.0, 1.0], [-omega * omega, -2.0 * zeta * omega]])
+        got = np.array(modal_propagator(omega, zeta, tau)).reshape(2, 2)
+        assert np.allclose(got, expm(L * tau), rtol=1e-12, atol=1e-14)
+    with pytest.raises(ValueError, match="zeta"):
+        modal_propagator(10.0, 1.0, 0.01)
