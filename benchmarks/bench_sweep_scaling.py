@@ -1,9 +1,9 @@
 """Sweep throughput on 2 workers over 1: the campaign's scaling efficiency.
 
-    python benchmarks/bench_sweep_scaling.py [--samples 8] [--stop 60]
+    python benchmarks/bench_sweep_scaling.py [--samples 8] [--stop 60] [--fixed-kappa]
 
-Runs the same campaign (samples 0..N-1, fixed-kappa climbs of --stop seconds
-unless the guided climb exists and --guided is given) twice in fresh folders:
+Runs the same campaign (samples 0..N-1, the sweep's guided climbs of --stop
+seconds; with --fixed-kappa, climbs at kappa = 0.005 1/s) twice in fresh folders:
 on a LocalCluster of 1 worker, then of 2. Throughput = samples / span, the span
 running from the first sample's start to the last one's end (taken from the
 rows: finished_at - wall_time_s, on this machine's clock), so that the
@@ -50,16 +50,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=8)
     parser.add_argument("--stop", type=float, default=60.0)
-    parser.add_argument("--guided", action="store_true")
+    parser.add_argument("--fixed-kappa", action="store_true",
+                        help="fixed-kappa climbs (kappa = 0.005 1/s) instead of guided ones")
     args = parser.parse_args(argv)
     load = os.getloadavg()[0]
     print(f"(machine: {os.cpu_count()} cores, 1-minute load average {load:.2f} before the "
           "benchmark: other processes share the cores)")
-    campaign = Campaign(guided=args.guided, kappa=KAPPA, stop=args.stop)
+    campaign = Campaign(guided=not args.fixed_kappa, kappa=KAPPA, stop=args.stop)
     fmus = {k: str(v) for k, v in climb.ensure_fmus(ROOT / "build").items()}
     one = campaign_throughput(args.samples, 1, campaign, fmus)
     two = campaign_throughput(args.samples, 2, campaign, fmus)
-    mode = "guided" if args.guided else f"fixed kappa = {KAPPA}"
+    mode = f"fixed kappa = {KAPPA}" if args.fixed_kappa else "guided"
     print(f"campaign of {args.samples} climbs ({mode}, {args.stop:g} s each):")
     for name, r in (("1 worker", one), ("2 workers", two)):
         print(f"  {name:9s}: {r['throughput'] * 60:6.1f} samples/min over {r['span']:.1f} s "
