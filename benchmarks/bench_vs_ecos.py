@@ -1,8 +1,9 @@
 """Our orchestrator over the `ecos` program (ecospy's C++ engine), same system.ssp, same step.
 
-    python benchmarks/bench_vs_ecos.py [--stop 100] [--step STEP] [--repeat 3]
+    python benchmarks/bench_vs_ecos.py [--stop 100] [--step STEP] [--repeat 3] [--fixed-kappa]
 
-Writes the fixed-kappa climb's system.ssp once, then runs it, alternately and
+Writes the guided climb's system.ssp once (--fixed-kappa: the climb at
+kappa = 0.005 1/s), then runs it, alternately and
 `repeat` times each, as two programs started the same way:
 
     python -m orchestrator run system.ssp --stop T --step h [--jacobi] --out DIR --quiet
@@ -47,12 +48,18 @@ def timed(command, cwd, env=None) -> float:
 
 
 def main(argv=None) -> int:
-    args = bench_args.parse(__doc__, argv, stop=100.0, step=climb.STEP, repeat=3)
+    args = bench_args.parse(__doc__, argv, stop=100.0, step=climb.STEP, repeat=3,
+                            fixed_kappa=True)
     ecos = ecos_executable()
     if ecos is None:
         print("ecos not available (needs the ecospy package and Debian's libtbb12)")
         return 1
-    values = climb.parameters(KAPPA, 9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
+    if args.fixed_kappa:
+        name = f"fixed-kappa climb (kappa = {KAPPA} 1/s)"
+        values = climb.parameters(KAPPA, 9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
+    else:
+        name = "guided climb"
+        values = climb.guided_parameters(9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
     fmus = climb.ensure_fmus(ROOT / "build")
     with tempfile.TemporaryDirectory(prefix="bench-ecos-") as work:
         work = Path(work)
@@ -64,14 +71,17 @@ def main(argv=None) -> int:
                   "--stopTime", repr(args.stop + 0.5 * args.step), "--parameterSet", "climb",
                   "--logLevel", "warn"]
         env = {**os.environ, **external_host_env()}
+        # our command runs from the checkout, installed or not
+        ours_env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+            [str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p])}
         times = {"ecos": [], "orchestrator (Jacobi)": [], "orchestrator (Gauss-Seidel)": []}
         for _ in range(args.repeat):
             times["ecos"].append(timed(theirs, work, env))
-            times["orchestrator (Jacobi)"].append(timed(ours + ["--jacobi"], work))
-            times["orchestrator (Gauss-Seidel)"].append(timed(ours, work))
+            times["orchestrator (Jacobi)"].append(timed(ours + ["--jacobi"], work, ours_env))
+            times["orchestrator (Gauss-Seidel)"].append(timed(ours, work, ours_env))
         rows = sum(1 for _ in open(work / "system.csv")) - 1
     steps = round(args.stop / args.step)
-    print(f"fixed-kappa climb system.ssp, {args.stop:g} s at step {args.step:g} s "
+    print(f"{name} system.ssp, {args.stop:g} s at step {args.step:g} s "
           f"({steps} steps; ecos wrote {rows} rows), whole programs, best of {args.repeat}:")
     best = {k: min(v) for k, v in times.items()}
     for name, wall in best.items():
