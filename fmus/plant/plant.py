@@ -3,8 +3,10 @@
 A thin adapter over hypersonic.plant.VehicleSystem. The plant starts trimmed
 (gamma = 0) at V_init, qbar_init, alpha_init; its input start values are the
 trim of the nominal vehicle at the default parameters (the trim inputs depend
-on qbar and alpha only, not on V). It integrates inside doStep with RK4
-substeps of at most `substep` seconds, whatever the communication step.
+on qbar and alpha only, not on V). It integrates inside doStep in substeps of
+at most `substep` seconds, whatever the communication step: RK4 for the rigid
+body, RK4 with an integrating factor for the bending modes
+(hypersonic.plant.held_input_step).
 """
 import math
 from operator import itemgetter
@@ -52,7 +54,8 @@ def _ports():
         Port("flexible", "parameter", type="Boolean", start=True,
              description="false removes the bending modes and their coupling"),
         Port("substep", "parameter", unit="s", start=H_MAX, min=1e-5, max=0.02,
-             description="largest RK4 substep inside doStep"),
+             description="largest integration substep inside doStep (rigid RK4, modes "
+                         "exact between forcing samples)"),
     ]
     for group in GROUPS:
         lo, hi = (0.0, 2.0) if group == "surface_drag" else (0.5, 1.5)
