@@ -12,7 +12,10 @@ so the ratio is the cost of the FMI layer and the master. Prints
 
     co-simulation / monolithic (a) wall time        (target <= 1.5)
 
-and the per-step difference. The system is the seed's guided climb
+like for like, the co-simulation recording the same variables as (a)
+(closed_loop.COLUMNS, simulate(record=...)), and with the co-simulation
+recording every output and connected input (its default), and the per-step
+differences. The system is the seed's guided climb
 (orchestrator.climb.guided_parameters), or with --fixed-kappa the climb with
 kappa fixed at 0.005 1/s (no adaptive guidance).
 """
@@ -28,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from hypersonic.closed_loop import SampledLoop  # noqa: E402
+from hypersonic.closed_loop import COLUMNS, GUIDED_COLUMNS, SampledLoop  # noqa: E402
 from orchestrator import climb  # noqa: E402
 from orchestrator.simulation import simulate  # noqa: E402
 from orchestrator.system_file import write_system  # noqa: E402
@@ -47,29 +50,39 @@ def main(argv=None) -> int:
     else:
         name = "guided climb"
         values = climb.guided_parameters(9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
+    same = list(COLUMNS) + ([] if args.fixed_kappa else list(GUIDED_COLUMNS))
     fmus = climb.ensure_fmus(ROOT / "build")
     steps = round(args.stop / args.step)
-    cosim, mono = [], []
+    cosim, cosim_all, mono = [], [], []
     with tempfile.TemporaryDirectory(prefix="bench-cosim-") as work:
         ssp = write_system(Path(work), fmus, values, (0.0, args.stop, args.step))
         simulate(ssp, stop=1.0, step=args.step)          # warm-up: imports, caches
         SampledLoop(values).run(1.0, args.step)
         for _ in range(args.repeat):
             t = time.perf_counter()
-            simulate(ssp, stop=args.stop, step=args.step)
+            simulate(ssp, stop=args.stop, step=args.step, record=same)
             cosim.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            simulate(ssp, stop=args.stop, step=args.step)
+            cosim_all.append(time.perf_counter() - t)
             t = time.perf_counter()
             SampledLoop(values).run(args.stop, args.step)
             mono.append(time.perf_counter() - t)
-    c, m = min(cosim), min(mono)
+    c, a, m = min(cosim), min(cosim_all), min(mono)
     print(f"{name}, {args.stop:g} s at step {args.step:g} s ({steps} steps), "
           f"best of {args.repeat}:")
-    print(f"  co-simulation (3 FMUs, orchestrator): {c:.3f} s  ({c / steps * 1e6:.1f} us/step)")
-    print(f"  monolithic (a) (same core, no FMI):   {m:.3f} s  ({m / steps * 1e6:.1f} us/step)")
+    print(f"  co-simulation, recording (a)'s {len(same)} variables: {c:.3f} s  "
+          f"({c / steps * 1e6:.1f} us/step)")
+    print(f"  co-simulation, recording everything:        {a:.3f} s  "
+          f"({a / steps * 1e6:.1f} us/step)")
+    print(f"  monolithic (a) (same core, no FMI):         {m:.3f} s  "
+          f"({m / steps * 1e6:.1f} us/step)")
     ratio = c / m
-    print(f"co-simulation / monolithic (a): {ratio:.2f}  (target <= 1.5: "
+    print(f"co-simulation / monolithic (a), like for like: {ratio:.2f}  (target <= 1.5: "
           f"{'met' if ratio <= 1.5 else 'MISSED'}); FMI layer + master "
           f"{(c - m) / steps * 1e6:.1f} us/step")
+    print(f"  (recording every output and connected input: {a / m:.2f}, "
+          f"{(a - m) / steps * 1e6:.1f} us/step)")
     return 0
 
 

@@ -5,7 +5,11 @@ paths, drive letters, backslashes, '..' components, and symbolic links.
 """
 from __future__ import annotations
 
+import atexit
+import hashlib
+import shutil
 import stat
+import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
 
@@ -61,3 +65,35 @@ def safe_extract(path: Path, dest: Path, component: str | None = None) -> Path:
                     "would unpack outside its folder", component)
             zf.extract(info, root)
     return dest
+
+
+# --- unpacked FMUs, once per content and process ------------------------------------
+_UNPACKED: dict[str, Path] = {}
+_CACHE_ROOT: list[Path] = []
+
+
+def digest(path: Path) -> str:
+    """sha256 of a file's bytes (hex)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def unpacked(path: Path, component: str | None = None) -> Path:
+    """The folder holding the archive at `path`, unpacked (safe_extract) once per
+    content per process: every run of a campaign or a benchmark in one process
+    unpacks the same FMU bytes once (about 11 ms per FMU saved per run). The
+    folders live in one temporary directory removed when the process exits."""
+    key = digest(path)
+    folder = _UNPACKED.get(key)
+    if folder is not None and folder.is_dir():
+        return folder
+    if not _CACHE_ROOT:
+        root = Path(tempfile.mkdtemp(prefix="orchestrator-unpacked-"))
+        atexit.register(shutil.rmtree, root, True)
+        _CACHE_ROOT.append(root)
+    folder = safe_extract(path, _CACHE_ROOT[0] / key, component)
+    _UNPACKED[key] = folder
+    return folder

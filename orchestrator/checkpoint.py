@@ -47,6 +47,7 @@ def save_checkpoint(master, path: Path) -> Path:
                        for n, s in master.slaves.items()},
         "parameters": master.plan.parameters,
         "watches": {w.variable: w.last for w in master.watches},
+        "variables": master.names,
     }
     tmp = path.with_name(path.name + ".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
@@ -85,6 +86,9 @@ def check_fits(master, meta: dict) -> None:
         if meta[key] != mine:
             raise CheckpointError(f"checkpoint {key} {meta[key]!r} differs from this run's "
                                   f"{mine!r}")
+    if "variables" in meta and meta["variables"] != master.names:
+        raise CheckpointError("checkpoint holds other variables than this run reads "
+                              "(a different record selection?)")
     multiples = {n: s.step_multiple for n, s in master.slaves.items()}
     if meta["step_multiples"] != multiples:
         raise CheckpointError(f"checkpoint step multiples {meta['step_multiples']} differ "

@@ -43,6 +43,8 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                         help="folder for results.csv and run.json (default: ./results)")
     parser.add_argument("--record-every", type=int, default=1, metavar="N",
                         help="keep every N-th communication point")
+    parser.add_argument("--record", nargs="+", metavar="INSTANCE.VARIABLE",
+                        help="record only these outputs or connected inputs (default: all)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -55,7 +57,7 @@ def simulate_options(args) -> dict:
     return dict(stop=args.stop, step=args.step, start=args.start, jacobi=args.jacobi,
                 set=dict(args.set), fmus=dict(args.fmu), parameter_set=args.parameter_set,
                 step_multiples=rates, out=args.out, quiet=args.quiet,
-                record_every=args.record_every)
+                record_every=args.record_every, record=args.record)
 
 
 def command_run(args) -> int:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -64,7 +64,8 @@ class StopRun(Exception):
 
 class Master:
     def __init__(self, plan: Plan, step: float, workdir: Path, start: float = 0.0,
-                 stop: float | None = None, jacobi: bool = False, record_every: int = 1):
+                 stop: float | None = None, jacobi: bool = False, record_every: int = 1,
+                 record: Iterable[str] | None = None):
         if not (step > 0 and math.isfinite(step)):
             raise OrchestratorError(f"communication step {step} must be positive")
         self.plan = plan
@@ -74,6 +75,7 @@ class Master:
         self.jacobi = jacobi
         self.workdir = Path(workdir)
         self.record_every = int(record_every)
+        self.record = None if record is None else list(record)
         self.k = 0
         self.slaves: dict[str, Slave] = {}
         self.events: list[Event] = []
@@ -111,8 +113,12 @@ class Master:
         self.period = len(self.schedule)
 
     def layout(self) -> None:
-        """One array per type: all outputs first (recorded), then connected inputs."""
+        """One array per type: the outputs read first (recorded), then connected inputs.
+
+        Outputs read: all, or with `record` the recorded ones, the sources of the
+        recorded inputs and of every connection (the loop needs them)."""
         fed = {c.end: c for c in self.plan.connections}
+        self.reads = self.outputs_to_read(fed)
         outputs = {name: self.ports(name, "output", fed) for name in self.plan.components}
         inputs = {name: self.ports(name, "input", fed) for name in self.plan.components}
         names = {t: [] for t in TYPES}
@@ -126,19 +132,39 @@ class Master:
         # column is its connection's value at the same time
         self.recorded = {t: self.arrays[t][:len(self.output_names[t])] for t in TYPES}
         self.input_columns = {c.end: (c.start, c.factor, c.offset)
-                              for c in self.plan.connections}
+                              for c in self.plan.connections
+                              if self.record is None or c.end in self.record}
         for name, slave in self.slaves.items():
             slave.outputs = [self.transfer(kind, name, vs) for kind, vs in outputs[name]]
             slave.inputs = [self.input_transfer(kind, name, vs, fed) for kind, vs in inputs[name]]
             slave.bind(self.arrays)
 
+    def outputs_to_read(self, fed: dict) -> set[str] | None:
+        """None (every output), or the outputs `record` and the connections need."""
+        if self.record is None:
+            return None
+        reads = {c.start for c in self.plan.connections}
+        for variable in self.record:
+            instance, v = self.plan.variable(variable)
+            if v.causality == "output":
+                reads.add(variable)
+            elif variable in fed:
+                reads.add(fed[variable].start)
+            else:
+                raise WiringError(f"cannot record {variable}: only outputs and connected "
+                                  f"inputs are recorded (it is a {v.causality} {v.type})",
+                                  instance, v.name)
+        return reads
+
     def ports(self, name: str, causality: str, fed: dict) -> list[tuple[str, list]]:
-        """(type, variables) of a component's outputs, or of its connected inputs."""
+        """(type, variables) of a component's outputs read, or of its connected inputs."""
         interface = self.plan.components[name].interface
+        reads = self.reads
         result = []
         for kind in TYPES:
             vs = [v for v in interface.of_causality(causality) if v.transport == kind
-                  and (causality == "output" or f"{name}.{v.name}" in fed)]
+                  and (f"{name}.{v.name}" in fed if causality != "output" else
+                       reads is None or f"{name}.{v.name}" in reads)]
             if vs:
                 result.append((kind, vs))
         return result
@@ -164,6 +190,9 @@ class Master:
         if v.causality != "output" or v.transport not in ("Boolean", "Integer"):
             raise WiringError(f"cannot watch {variable}: only Boolean or Integer outputs "
                               f"can be watched (it is a {v.causality} {v.type})", instance, v.name)
+        if variable not in self.index[v.transport]:
+            raise WiringError(f"cannot watch {variable}: it is not read (add it to the "
+                              "recorded variables)", instance, v.name)
         self.watches.append(Watch(variable, self.arrays[v.transport],
                                   self.index[v.transport][variable], stop))
 
@@ -265,9 +294,12 @@ class Master:
 
     # ----- results and cleanup ---------------------------------------------------------
     def columns(self) -> list[str]:
-        """Column order: per component, its outputs then its connected inputs."""
+        """Column order: per component, its outputs then its connected inputs (with
+        `record`: those recorded)."""
         order = []
         recorded = {n for t in TYPES for n in self.output_names[t]} | set(self.input_columns)
+        if self.record is not None:
+            recorded &= set(self.record)
         for name, component in self.plan.components.items():
             for v in component.interface.outputs + component.interface.inputs:
                 q = f"{name}.{v.name}"

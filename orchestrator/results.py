@@ -59,21 +59,22 @@ class ResultBuffer:
         n = self.rows
         table = {"time": self.times[:n].copy()}
         for kind, data in self.data.items():
+            by_column = np.ascontiguousarray(data[:n].T)  # one copy; rows are the columns
             for j, name in enumerate(self.names[kind]):
-                column = data[:n, j]
+                column = by_column[j]
                 if kind == "Boolean":
                     table[name] = column != 0
                 elif kind == "Integer":
                     table[name] = column.astype(np.int64)
                 else:
-                    table[name] = column.copy()
+                    table[name] = column
         for name, (source, factor, offset) in (inputs or {}).items():
             column = table[source]
             table[name] = column * factor + offset if (factor, offset) != (1.0, 0.0) \
                 else column.copy()
         if columns is not None:
             table = {"time": table["time"], **{c: table[c] for c in columns}}
-        return pd.DataFrame(table)
+        return pd.DataFrame(table, copy=False)
 
 
 def write_results(out: Path, frame, run_info: dict) -> dict[str, Path]:

@@ -21,6 +21,7 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
              set: dict[str, object] | None = None, fmus: dict[str, str | Path] | None = None,
              parameter_set: str | None = None, step_multiples: dict[str, int] | None = None,
              out: str | Path | None = None, quiet: bool = True, record_every: int = 1,
+             record: Iterable[str] | None = None,
              checkpoint_at: float | Iterable[float] | None = None,
              checkpoint_dir: str | Path | None = None,
              resume_from: str | Path | None = None,
@@ -39,6 +40,9 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
     out: folder for results.csv, results.parquet (with pyarrow) and run.json,
         written also when the run fails. quiet: no progress bar.
     record_every: keep every n-th communication point.
+    record: the variables to record ("instance.variable": outputs, or connected
+        inputs); default every output and connected input. The master then reads
+        only these, the watched outputs and the connections' sources.
     checkpoint_at: times at which to save whole-system checkpoints (into
         checkpoint_dir, default `out`); resume_from: a checkpoint to continue.
     stop_when: Boolean (or Integer) outputs; the run stops at the first time
@@ -69,7 +73,12 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
                 raise CheckpointError("cannot change parameters when resuming a checkpoint")
             plan = resolve(system, Path(workdir), fmus, parameter_set, set, step_multiples)
             info.update(describe_plan(plan, start, stop, step, jacobi, set))
-            master = Master(plan, step, Path(workdir), start, stop, jacobi, record_every)
+            if record is not None:
+                info["record"] = as_list(record)
+            wanted = None if record is None else list(dict.fromkeys(
+                [*as_list(record), *as_list(stop_when)]))
+            master = Master(plan, step, Path(workdir), start, stop, jacobi, record_every,
+                            wanted)
             master.load()
             for variable in as_list(stop_when):
                 master.watch(variable, stop=not keep_going)

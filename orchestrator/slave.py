@@ -22,7 +22,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from .archive import safe_extract
+from .archive import unpacked
 from .errors import FMUCallError, SystemFileError
 from .variables import Interface
 
@@ -112,7 +112,7 @@ class Slave:
         self.name = name
         self.interface = interface
         self.step_multiple = 1
-        unzip = safe_extract(fmu_path, Path(workdir) / "unpacked" / name, name) \
+        unzip = unpacked(Path(fmu_path), name) \
             if Path(fmu_path).is_file() else Path(fmu_path)
         check_pythonfmu_script(unzip, name, Path(fmu_path).name)
         MESSAGES.pop(name, None)  # messages of an earlier instance of that name

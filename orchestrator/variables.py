@@ -11,6 +11,7 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
+from .archive import digest
 from .errors import SystemFileError
 
 # FMI types as the master handles them: Enumeration travels as Integer.
@@ -77,11 +78,26 @@ def convert_start(type_name: str, text: str | None):
     return text
 
 
+_INTERFACES: dict[str, Interface] = {}
+
+
 def read_interface(fmu_path: str | Path, component: str | None = None) -> Interface:
-    """Read the FMI 2.0 co-simulation interface of an FMU (file or folder)."""
+    """Read the FMI 2.0 co-simulation interface of an FMU (file or folder).
+
+    An FMU file's interface is read once per content per process (the campaigns
+    and benchmarks run the same FMUs many times; treat the result as read-only)."""
     path = Path(fmu_path)
     if not path.exists():
         raise SystemFileError(f"FMU file not found: {path}", component)
+    if path.is_file():
+        key = digest(path)
+        if key not in _INTERFACES:
+            _INTERFACES[key] = _read_interface(path, component)
+        return _INTERFACES[key]
+    return _read_interface(path, component)
+
+
+def _read_interface(path: Path, component: str | None) -> Interface:
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as e:

@@ -68,6 +68,8 @@ def test_checkpoint_of_another_run_is_refused(loop_ssp, fmus, tmp_path):
     other = make_ssp(tmp_path / "o.ssp", {"integ": fmus["integrator"], "damper": fmus["damper"]})
     with pytest.raises(CheckpointError, match="components"):
         orchestrator.simulate(other, resume_from=checkpoint)
+    with pytest.raises(CheckpointError, match="record selection"):
+        orchestrator.simulate(loop_ssp, record=["integ.x"], resume_from=checkpoint)
 
 
 def test_checkpoint_needs_a_folder(loop_ssp):

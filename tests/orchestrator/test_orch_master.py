@@ -77,6 +77,28 @@ def test_record_every(loop_ssp):
     assert frame["integ.x"].tolist() == gauss_seidel_loop(100)[::10]
 
 
+def test_record_reads_only_what_is_recorded_and_what_the_loop_needs(loop_ssp):
+    full = orchestrator.simulate(loop_ssp)
+    frame = orchestrator.simulate(loop_ssp, record=["integ.x", "damper.u", "integ.u"])
+    assert list(frame.columns) == ["time", "integ.x", "integ.u", "damper.u"]
+    for c in frame.columns:  # the same run: the selection changes what is read, not the loop
+        assert np.array_equal(frame[c], full[c]), c
+    assert frame.attrs["run"]["record"] == ["integ.x", "damper.u", "integ.u"]
+
+
+def test_record_with_a_watch_reads_the_watched_output(loop_ssp):
+    frame = orchestrator.simulate(loop_ssp, record=["integ.x"], stop_when="ramp.flag")
+    assert frame["time"].iloc[-1] == pytest.approx(0.5)
+    assert "ramp.flag" in frame.columns
+
+
+@pytest.mark.parametrize("variable, message", [("integ.nope", "nope"),
+                                               ("damper.c", "only outputs and connected")])
+def test_record_refuses_what_cannot_be_recorded(loop_ssp, variable, message):
+    with pytest.raises(orchestrator.OrchestratorError, match=message):
+        orchestrator.simulate(loop_ssp, record=[variable])
+
+
 def counting(function, counter, key):
     def wrapper(*args):
         counter[key] = counter.get(key, 0) + 1
