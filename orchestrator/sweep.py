@@ -300,6 +300,35 @@ def cluster_config():
             "distributed.scheduler.worker-saturation": 1.0}
 
 
+def quiet_cancellations() -> None:
+    """On a worker of our cluster: tasks cancelled by an interrupted campaign are
+    expected, not worth a warning each."""
+    import logging
+
+    logging.getLogger("distributed.worker.state_machine").setLevel(logging.ERROR)
+
+
+def local_cluster(factory, workers: int):
+    """A LocalCluster of `workers` single-thread processes that ignore SIGINT.
+
+    Ctrl-C in a terminal reaches the whole process group: the campaign's client
+    (this process) handles it (the finished samples are kept, the cluster is
+    closed), and the workers, started with SIGINT ignored (an ignored signal
+    stays ignored in a child), do not die printing tracebacks of their own."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return factory(n_workers=workers, threads_per_worker=1, processes=True,
+                       dashboard_address=None)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        return factory(n_workers=workers, threads_per_worker=1, processes=True,
+                       dashboard_address=None)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = None,
                  campaign: Campaign | None = None, *, retry_failed: bool = False,
                  fmus: dict | None = None, build_dir: Path | None = None,
@@ -332,9 +361,9 @@ def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = No
                 if scheduler:
                     client = Client(scheduler)
                 else:
-                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                           processes=True, dashboard_address=None)
+                    cluster = local_cluster(LocalCluster, workers)
                     client = Client(cluster)
+                    client.run(quiet_cancellations)
                 tasks, futures = {}, []
                 for k in todo:
                     task = SampleTask(k, draw_multipliers(k, campaign.seed, campaign.level,

@@ -196,3 +196,31 @@ def test_guided_samples_run_the_adaptive_guidance_below_the_choke(fmus, tmp_path
     assert not frame["choked"].any()
     assert (frame["min_phi_margin"] > 0).all()
     assert (frame["final_V"] > 9000.0).all()  # the reference moved: the guidance let it
+
+
+def test_ctrl_c_keeps_the_finished_samples_and_prints_one_line(tmp_path):
+    """Ctrl-C in a terminal sends SIGINT to the whole process group, workers too:
+    the command exits 130 with one line (the workers ignore SIGINT and are closed
+    by the client), and a rerun finishes the campaign."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "campaign"
+    command = [sys.executable, "-m", "orchestrator", "sweep", "--samples", "40",
+               "--workers", "2", "--no-guidance", "--kappa", "0.005", "--stop", "20",
+               "--out", str(out), "--quiet"]
+    p = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not list((out / "samples").glob("*")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    text, _ = p.communicate(timeout=120)
+    assert p.returncode == 130, text
+    assert "interrupted: the finished samples are in" in text
+    assert "Traceback" not in text and "WARNING" not in text, text
+    kept = read_table(out)
+    assert 0 < len(kept) < 40
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert sorted(read_table(out)["sample"]) == list(range(40))
