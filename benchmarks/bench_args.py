@@ -2,7 +2,12 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
+
+# 1/s: the fixed prefilter gain that does not choke (orchestrator/accuracy.py), for
+# --fixed-kappa
+FIXED_KAPPA = 0.005
 
 
 def parse(doc: str, argv, stop: float, step: float, repeat: int,
@@ -22,3 +27,15 @@ def parse(doc: str, argv, stop: float, step: float, repeat: int,
     print(f"(machine: {os.cpu_count()} cores, 1-minute load average {load:.2f} before the "
           "benchmark: other processes share the cores)")
     return args
+
+
+def climb_case(fixed_kappa: bool) -> tuple[str, dict[str, object]]:
+    """(name, system parameters) of the climb a benchmark runs: the seed's guided
+    climb, or with fixed_kappa the climb at kappa = FIXED_KAPPA."""
+    from orchestrator import climb
+
+    alpha = 2.0 * math.pi / 180.0
+    if fixed_kappa:
+        return (f"fixed-kappa climb (kappa = {FIXED_KAPPA} 1/s)",
+                climb.parameters(FIXED_KAPPA, 9000.0, 10500.0, 1800.0, alpha, True, None))
+    return "guided climb", climb.guided_parameters(9000.0, 10500.0, 1800.0, alpha, True, None)

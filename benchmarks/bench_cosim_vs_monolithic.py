@@ -21,7 +21,6 @@ kappa fixed at 0.005 1/s (no adaptive guidance).
 """
 from __future__ import annotations
 
-import math
 import sys
 import tempfile
 import time
@@ -37,19 +36,12 @@ from orchestrator.simulation import simulate  # noqa: E402
 from orchestrator.system_file import write_system  # noqa: E402
 import bench_args  # noqa: E402 (benchmarks/ is the script's folder)
 
-DEG = math.pi / 180.0
-KAPPA = 0.005  # 1/s: the fixed gain that does not choke (orchestrator/accuracy.py)
 
 
 def main(argv=None) -> int:
     args = bench_args.parse(__doc__, argv, stop=300.0, step=climb.STEP, repeat=3,
                             fixed_kappa=True)
-    if args.fixed_kappa:
-        name = f"fixed-kappa climb (kappa = {KAPPA} 1/s)"
-        values = climb.parameters(KAPPA, 9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
-    else:
-        name = "guided climb"
-        values = climb.guided_parameters(9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
+    name, values = bench_args.climb_case(args.fixed_kappa)
     same = list(COLUMNS) + ([] if args.fixed_kappa else list(GUIDED_COLUMNS))
     fmus = climb.ensure_fmus(ROOT / "build")
     steps = round(args.stop / args.step)

@@ -16,7 +16,6 @@ and  orchestrator / ecos  (target <= 1.0). Needs ecos (ecospy + libtbb12).
 """
 from __future__ import annotations
 
-import math
 import os
 import subprocess
 import sys
@@ -33,8 +32,6 @@ from orchestrator import climb  # noqa: E402
 from orchestrator.system_file import write_system  # noqa: E402
 import bench_args  # noqa: E402 (benchmarks/ is the script's folder)
 
-DEG = math.pi / 180.0
-KAPPA = 0.005  # 1/s: the fixed gain that does not choke (orchestrator/accuracy.py)
 
 
 def timed(command, cwd, env=None) -> float:
@@ -54,12 +51,7 @@ def main(argv=None) -> int:
     if ecos is None:
         print("ecos not available (needs the ecospy package and Debian's libtbb12)")
         return 1
-    if args.fixed_kappa:
-        name = f"fixed-kappa climb (kappa = {KAPPA} 1/s)"
-        values = climb.parameters(KAPPA, 9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
-    else:
-        name = "guided climb"
-        values = climb.guided_parameters(9000.0, 10500.0, 1800.0, 2.0 * DEG, True, None)
+    name, values = bench_args.climb_case(args.fixed_kappa)
     fmus = climb.ensure_fmus(ROOT / "build")
     with tempfile.TemporaryDirectory(prefix="bench-ecos-") as work:
         work = Path(work)

@@ -27,7 +27,6 @@ FILE.png`` draws Phi_ch against Mach for several alpha at qbar = 1800 psf
 from __future__ import annotations
 
 import argparse
-import math
 
 from hypersonic import atmosphere as atm
 from hypersonic import gasdynamics as gd

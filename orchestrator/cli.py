@@ -53,7 +53,7 @@ def simulate_options(args) -> dict:
     try:
         rates = {k: int(v) for k, v in args.rate}
     except ValueError:
-        raise SystemExit(f"error: --rate takes INSTANCE=M with an integer M") from None
+        raise SystemExit("error: --rate takes INSTANCE=M with an integer M") from None
     return dict(stop=args.stop, step=args.step, start=args.start, jacobi=args.jacobi,
                 set=dict(args.set), fmus=dict(args.fmu), parameter_set=args.parameter_set,
                 step_multiples=rates, out=args.out, quiet=args.quiet,

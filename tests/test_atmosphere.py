@@ -1,6 +1,5 @@
 """Tests of hypersonic.atmosphere: USSA 1976 against `ambiance`, and the
 exponential dynamic-pressure law (inverse, derivatives)."""
-import math
 
 import pytest
 from hypothesis import given, strategies as st

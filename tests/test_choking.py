@@ -1,6 +1,5 @@
 """Tests of hypersonic.choking: the first-principles thermal-choking limit."""
 import itertools
-import math
 
 import pytest
 

@@ -17,7 +17,7 @@ import pytest
 
 from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
-from hypersonic.design_model import THETA1, THETA2
+from hypersonic.design_model import THETA1
 from hypersonic.guidance import GuidanceParams, sensitivities, steady_state_phi_range
 from hypersonic.model import Vehicle
 from hypersonic.params import PHI_0, perturbed

@@ -266,7 +266,7 @@ def test_update_laws_give_the_lyapunov_rate_of_the_cost(**kw):
     p = GuidanceParams()
     kw["rho"] = max(kw["rho"], 0.05)
     loop, z0 = random_closed_loop(**kw)
-    x, V_ref, kappa, rho, th1_hat = z0[:5], z0[5], z0[6], z0[7], z0[8:]
+    kappa, rho, th1_hat = z0[6], z0[7], z0[8:]
     th2_hat = theta_of({g: 1.03 for g in GROUPS})[1]
     s, phi = loop.sens(z0)
     l0 = s.l0(loop.theta1_hat_dot(z0, s, phi))
