@@ -33,7 +33,7 @@ def test_design_point_calibration():
     assert lo < mid < hi
 
 
-@pytest.mark.parametrize("a, q, v", itertools.product(ALPHAS, QBARS, SPEEDS))
+@pytest.mark.parametrize("a, q, v", list(itertools.product(ALPHAS, QBARS, SPEEDS)))
 def test_started_and_positive_over_table_one(a, q, v):
     s = C.station_states(a, q, v)
     assert s["M2"] > 1.0  # supersonic combustor entry
