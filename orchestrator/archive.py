@@ -10,6 +10,7 @@ import hashlib
 import shutil
 import stat
 import tempfile
+import threading
 import zipfile
 from pathlib import Path, PurePosixPath
 
@@ -69,6 +70,7 @@ def safe_extract(path: Path, dest: Path, component: str | None = None) -> Path:
 
 # --- unpacked FMUs, once per content and process ------------------------------------
 _UNPACKED: dict[str, Path] = {}
+_LOCK = threading.Lock()
 _CACHE_ROOT: list[Path] = []
 
 
@@ -87,13 +89,14 @@ def unpacked(path: Path, component: str | None = None) -> Path:
     unpacks the same FMU bytes once (about 11 ms per FMU saved per run). The
     folders live in one temporary directory removed when the process exits."""
     key = digest(path)
-    folder = _UNPACKED.get(key)
-    if folder is not None and folder.is_dir():
+    with _LOCK:  # threads of one worker process may load the same FMU at once
+        folder = _UNPACKED.get(key)
+        if folder is not None and folder.is_dir():
+            return folder
+        if not _CACHE_ROOT:
+            root = Path(tempfile.mkdtemp(prefix="orchestrator-unpacked-"))
+            atexit.register(shutil.rmtree, root, True)
+            _CACHE_ROOT.append(root)
+        folder = safe_extract(path, _CACHE_ROOT[0] / key, component)
+        _UNPACKED[key] = folder
         return folder
-    if not _CACHE_ROOT:
-        root = Path(tempfile.mkdtemp(prefix="orchestrator-unpacked-"))
-        atexit.register(shutil.rmtree, root, True)
-        _CACHE_ROOT.append(root)
-    folder = safe_extract(path, _CACHE_ROOT[0] / key, component)
-    _UNPACKED[key] = folder
-    return folder
