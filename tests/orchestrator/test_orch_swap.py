@@ -76,3 +76,23 @@ def test_two_different_pythonfmu_scripts_of_one_name_are_refused(loop_ssp, tmp_p
         orchestrator.simulate(loop_ssp, stop=0.1, fmus={"damper": twins[1]})
     again = orchestrator.simulate(loop_ssp, stop=0.1, fmus={"damper": twins[0]})
     assert again["damper.u"].tolist() == first["damper.u"].tolist()
+
+
+def test_an_fmu_is_unpacked_once_per_content(fmus, tmp_path):
+    """orchestrator.archive.unpacked: the same bytes give the same folder (a
+    campaign's runs in one process unpack each FMU once); other bytes another."""
+    import shutil
+    import zipfile
+
+    from orchestrator.archive import unpacked
+
+    copy = tmp_path / "copy.fmu"
+    shutil.copyfile(fmus["damper"], copy)
+    first = unpacked(fmus["damper"])
+    assert unpacked(copy) == first and (first / "modelDescription.xml").is_file()
+    changed = tmp_path / "changed.fmu"
+    shutil.copyfile(fmus["damper"], changed)
+    with zipfile.ZipFile(changed, "a") as zf:
+        zf.writestr("documentation/note.txt", "other bytes")
+    other = unpacked(changed)
+    assert other != first and (other / "documentation" / "note.txt").is_file()
