@@ -308,6 +308,14 @@ def quiet_cancellations() -> None:
     logging.getLogger("distributed.worker.state_machine").setLevel(logging.ERROR)
 
 
+def quiet_shutdown() -> None:
+    """On a worker of our cluster, when the campaign was interrupted: the errors of
+    its closing (heartbeats to a scheduler already gone) are expected."""
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+
+
 def local_cluster(factory, workers: int):
     """A LocalCluster of `workers` single-thread processes that ignore SIGINT.
 
@@ -390,6 +398,11 @@ def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = No
             import logging
 
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
+            if cluster is not None and client is not None:
+                try:  # our workers too (a heartbeat may meet the closing scheduler)
+                    client.run(quiet_shutdown)
+                except Exception:  # noqa: BLE001 - best effort while shutting down
+                    pass
         if client is not None:
             client.close()
         if cluster is not None:

@@ -212,8 +212,8 @@ def test_ctrl_c_keeps_the_finished_samples_and_prints_one_line(tmp_path):
     p = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          start_new_session=True)
     deadline = time.monotonic() + 120
-    while not list((out / "samples").glob("*")) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    while not list((out / "samples").glob("part-*")) and time.monotonic() < deadline:
+        time.sleep(0.05)   # a finished sample's part (written under .tmp-*, then renamed)
     os.killpg(p.pid, signal.SIGINT)
     text, _ = p.communicate(timeout=120)
     assert p.returncode == 130, text
