@@ -173,6 +173,11 @@ class ClosedLoop:
     def rate(self, f, z0):
         """d/dt f(z(t)) at t = 0: central differences at h and h/2, Richardson-extrapolated,
         with h such that Phi moves by at most 0.2% of its distance to the barrier's ends."""
+        return self.rate_and_error(f, z0)[0]
+
+    def rate_and_error(self, f, z0):
+        """rate() and |d_h - d_h/2|, the size of the central differences' own error
+        (where Phi moves fast, e.g. a large V~ at high kappa, it is not negligible)."""
         e, phi_dot = 1e-7, math.nan
         while not math.isfinite(phi_dot):
             phi_dot = (self.phi(self.integrate(z0, e, 1)) - self.phi(self.integrate(z0, -e, 1))) / (2 * e)
@@ -183,7 +188,7 @@ class ClosedLoop:
         h = min(1e-4, 2e-3 * margin / (abs(phi_dot) + 1e-30))
         d1 = (f(self.integrate(z0, h)) - f(self.integrate(z0, -h))) / (2 * h)
         d2 = (f(self.integrate(z0, h / 2)) - f(self.integrate(z0, -h / 2))) / h
-        return (4 * d2 - d1) / 3
+        return (4 * d2 - d1) / 3, abs(d1 - d2)
 
     def b(self, z):
         x = z[:5]
@@ -224,10 +229,10 @@ def test_barrier_rate_split_equals_actual_rate(**kw):
     predicted, s = loop.b_dot_predicted(z0)
     assert s.inside
     # actual rate: central difference of b along a short RK4 integration of the loop
-    actual = loop.rate(loop.b, z0)
+    actual, err = loop.rate_and_error(loop.b, z0)
     scale = (abs(s.l0_base) + abs(dot(s.l1, loop.theta[0])) + abs(dot(s.l2, loop.theta[1]))
              + abs(s.l_kappa * kw["kappa_dot"]))
-    assert predicted == pytest.approx(actual, rel=1e-4, abs=1e-5 * scale + 1e-9)
+    assert predicted == pytest.approx(actual, rel=1e-4, abs=1e-5 * scale + 1e-9 + 0.1 * err)
 
 
 @settings(max_examples=60, deadline=None)
@@ -241,19 +246,25 @@ def test_each_l_against_its_own_perturbation(**kw):
 
     def rate(theta, kappa_dot):
         loop.theta, loop.kappa_dot = theta, kappa_dot
-        return loop.rate(loop.b, z0)
+        return loop.rate_and_error(loop.b, z0)
 
     theta = loop.theta
-    base = rate(theta, kw["kappa_dot"])
+    base, base_err = rate(theta, kw["kappa_dot"])
+    # the differences' own error enters the tolerance (a tenth of |d_h - d_h/2|,
+    # measured to cover the Richardson value's error where Phi moves fastest)
     for i in (0, 1):
         d = tuple(0.05 * t * rng.uniform(-1, 1) for t in theta[i])
         pert = tuple(a + b for a, b in zip(theta[i], d))
         th = (pert, theta[1], theta[2]) if i == 0 else (theta[0], pert, theta[2])
         want = dot(s.l1 if i == 0 else s.l2, d)
-        got = rate(th, kw["kappa_dot"]) - base
-        assert got == pytest.approx(want, rel=2e-3, abs=1e-4 * (abs(base) + abs(want)) + 1e-8), i
-    got = rate(theta, kw["kappa_dot"] + 1.0) - base
-    assert got == pytest.approx(s.l_kappa, rel=2e-3, abs=1e-4 * abs(base) + 1e-8)
+        value, err = rate(th, kw["kappa_dot"])
+        got = value - base
+        assert got == pytest.approx(want, rel=2e-3, abs=1e-4 * (abs(base) + abs(want)) + 1e-8
+                                    + 0.1 * (err + base_err)), i
+    value, err = rate(theta, kw["kappa_dot"] + 1.0)
+    got = value - base
+    assert got == pytest.approx(s.l_kappa, rel=2e-3, abs=1e-4 * abs(base) + 1e-8
+                                + 0.1 * (err + base_err))
 
 
 @settings(max_examples=60, deadline=None)
