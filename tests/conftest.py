@@ -1,17 +1,26 @@
 """Shared fixtures: the toy FMUs of tests/fmus/, built once per session."""
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from hypersonic.fmu.build import PACKAGE_DIR, build_fmu  # noqa: E402
+
+# Property tests draw the same examples on every run (a CI run is reproducible);
+# HYPOTHESIS_PROFILE=explore draws fresh random examples each run, to look for
+# new counterexamples.
+settings.register_profile("reproducible", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "reproducible"))
 
 TOY_DIR = Path(__file__).resolve().parent / "fmus"
 TOYS = ("toy_source", "toy_gain", "toy_integrator", "toy_faulty")
