@@ -232,7 +232,7 @@ def test_barrier_rate_split_equals_actual_rate(**kw):
     actual, err = loop.rate_and_error(loop.b, z0)
     scale = (abs(s.l0_base) + abs(dot(s.l1, loop.theta[0])) + abs(dot(s.l2, loop.theta[1]))
              + abs(s.l_kappa * kw["kappa_dot"]))
-    assert predicted == pytest.approx(actual, rel=1e-4, abs=1e-5 * scale + 1e-9 + 0.1 * err)
+    assert predicted == pytest.approx(actual, rel=1e-4, abs=1e-5 * scale + 1e-9 + 0.5 * err)
 
 
 @settings(max_examples=60, deadline=None)
@@ -250,8 +250,8 @@ def test_each_l_against_its_own_perturbation(**kw):
 
     theta = loop.theta
     base, base_err = rate(theta, kw["kappa_dot"])
-    # the differences' own error enters the tolerance (a tenth of |d_h - d_h/2|,
-    # measured to cover the Richardson value's error where Phi moves fastest)
+    # the differences' own error enters the tolerance: half of |d_h - d_h/2| (after
+    # Richardson extrapolation the h^4 term is up to a third of it when h is not small)
     for i in (0, 1):
         d = tuple(0.05 * t * rng.uniform(-1, 1) for t in theta[i])
         pert = tuple(a + b for a, b in zip(theta[i], d))
@@ -260,11 +260,11 @@ def test_each_l_against_its_own_perturbation(**kw):
         value, err = rate(th, kw["kappa_dot"])
         got = value - base
         assert got == pytest.approx(want, rel=2e-3, abs=1e-4 * (abs(base) + abs(want)) + 1e-8
-                                    + 0.1 * (err + base_err)), i
+                                    + 0.5 * (err + base_err)), i
     value, err = rate(theta, kw["kappa_dot"] + 1.0)
     got = value - base
     assert got == pytest.approx(s.l_kappa, rel=2e-3, abs=1e-4 * abs(base) + 1e-8
-                                + 0.1 * (err + base_err))
+                                + 0.5 * (err + base_err))
 
 
 @settings(max_examples=60, deadline=None)
@@ -429,7 +429,13 @@ def test_one_step_ends_on_the_backward_euler_solution_inside_the_barrier(dV, dga
     # V_ref moved by (6) with the old kappa; the end state satisfies the backward
     # Euler equation of (10): kappa_dot (the law at the end state) = the step's rate
     assert s[0] == pytest.approx(10500.0 - (10500.0 - V_ref) * math.exp(-kappa * dt), rel=1e-9)
-    assert ev.kappa_dot == pytest.approx((k - kappa) / dt, rel=1e-6, abs=1e-9 * (1 + abs(k) / dt))
+    # (to the root's tolerance 1e-13 |k| times |d kappa_dot / d kappa| = eps1 (1 + rho
+    # dPhi/dkappa^2 b_PhiPhi), up to 4e4 here: the law is stiff)
+    end = g.sensitivity(s, k, x, th1, delta)
+    stiffness = g.p.eps1 * (1.0 + r * end.dphi_dkappa ** 2 * end.b_phiphi)
+    tol_k = 1e-13 * max(1.0, abs(k))
+    assert ev.kappa_dot == pytest.approx((k - kappa) / dt, rel=1e-6,
+                                         abs=2.0 * (stiffness + 1.0 / dt) * tol_k + 1e-12)
     # rho by the exponential step of its law at (new s, old kappa)
     assert r == pytest.approx(rho * math.exp(dt * mid.rho_dot / rho), rel=1e-12)
     # the outputs are the laws at the end state
