@@ -53,9 +53,9 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from .atmosphere import altitude, dqbar_dh, dqbar_dV, qbar as dynamic_pressure
+from .atmosphere import altitude, dqbar_dh, dqbar_dV
 from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate
-from .design_model import dot, regressors
+from .design_model import dot, regressor_parts, regressors, with_phi
 from .params import DEG, PHI_0, PHI_1
 from .spline import phi_ch, phi_ch_with_gradient
 
@@ -246,7 +246,7 @@ class HeldPoint(NamedTuple):
     b1: tuple
     th_psi1: float          # theta1_hat^T Psi1, theta1_hat^T B1 (as law 3 forms them)
     th_b1: float
-    w2_parts: tuple         # Psi2 + B2 delta = w2_parts[0] + Phi w2_parts[1], see w2()
+    w2_parts: tuple         # (Psi2(x, 0) + B2 delta, (qvs, alpha^3, alpha^2, alpha)): see w2()
     ch: float               # Phi_ch and its gradient (alpha, qbar, V)
     ch_a: float
     ch_q: float
@@ -261,16 +261,16 @@ def held_point(x, theta1_hat, delta) -> HeldPoint:
     """HeldPoint at state x, estimate theta1_hat and deflections delta = (delta_c, delta_e)."""
     V, h, gamma, theta, Q = x[0], x[1], x[2], x[3], x[4]
     alpha = theta - gamma
-    q = dynamic_pressure(h, V)
-    psi1, b1, psi2, b2c, b2e, _, _, _ = regressors(x, 0.0)
+    parts = regressor_parts(x)
+    psi1, b1, psi2, b2c, b2e, _, _, _ = with_phi(parts, 0.0)
+    q = parts[9]
     dc, de = delta[0], delta[1]
     w2_0 = tuple([p + dc * c + de * e for p, c, e in zip(psi2, b2c, b2e)])
-    # Psi2(x, Phi) is affine in Phi: entries 4..7 are (q / V) sin(alpha) Phi alpha^(3..0)
-    a2 = alpha * alpha
-    thrust = (q / V * math.sin(alpha), a2 * alpha, a2, alpha)
+    # Psi2(x, Phi) is affine in Phi: entries 4..7 are qvs Phi alpha^(3..0)
+    # (design_model.with_phi); its factors are the parts' last four
     ch, ch_a, ch_q, ch_V = phi_ch_with_gradient(alpha, q, V)
     return HeldPoint(V, gamma, Q, psi1, b1, dot(theta1_hat, psi1), dot(theta1_hat, b1),
-                     (w2_0, thrust), ch, ch_a, ch_q, ch_V, dqbar_dV(h, V), dqbar_dh(h, V),
+                     (w2_0, parts[10:]), ch, ch_a, ch_q, ch_V, dqbar_dV(h, V), dqbar_dh(h, V),
                      math.sin(gamma),
                      _phi_partial_parts(theta1_hat, alpha, gamma, q))
 
@@ -278,7 +278,7 @@ def held_point(x, theta1_hat, delta) -> HeldPoint:
 def w2(pt: HeldPoint, phi: float) -> tuple:
     """Psi2(x, Phi) + B2 delta at Phi = phi (the regressor of gamma_dot)."""
     w, (qvs, a3, a2, a1) = pt.w2_parts
-    qvsp = qvs * phi   # the same products as design_model.regressors
+    qvsp = qvs * phi   # the same products as design_model.with_phi
     return w[:4] + (qvsp * a3, qvsp * a2, qvsp * a1, qvsp * 1.0) + w[8:]
 
 
@@ -391,9 +391,10 @@ def kappa_backward_euler(kappa_n: float, h: float, rho: float, s: Sensitivity, e
 
 def _kappa_root(kappa_n, h, rho, s, eps1, kappa_star, phi_0, tol, max_iter):
     d = s.dphi_dkappa
-    he = h * eps1
+    # F divided by h eps1, so that h = inf (inv_he = 0) is the slow manifold itself
+    inv_he = 1.0 / (h * eps1)
     if rho <= 0.0 or abs(d) < 1e-300:
-        return kappa_star if he == math.inf else (kappa_n + he * kappa_star) / (1.0 + he)
+        return (kappa_n * inv_he + kappa_star) / (inv_he + 1.0)
     ch, phi_n = s.phi_ch, s.phi
     # bracket in k where Phi(k) is inside
     k_a = kappa_n + (phi_0 - phi_n) / d
@@ -402,20 +403,11 @@ def _kappa_root(kappa_n, h, rho, s, eps1, kappa_star, phi_0, tol, max_iter):
     if not hi > lo:
         raise ValueError(f"barrier domain empty: Phi_0 = {phi_0}, Phi_ch = {ch}")
 
-    if he == math.inf:  # the slow manifold itself: k - kappa_star + rho l_kappa(k) = 0
-        def F(k):
-            phi = phi_n + d * (k - kappa_n)
-            r_lo, r_hi = 1.0 / (phi - phi_0), 1.0 / (ch - phi)
-            return (k - kappa_star + rho * (r_hi - r_lo) * d,
-                    1.0 + rho * d * d * (r_lo * r_lo + r_hi * r_hi))
-    else:
-        def F(k):
-            phi = phi_n + d * (k - kappa_n)
-            r_lo, r_hi = 1.0 / (phi - phi_0), 1.0 / (ch - phi)
-            b_p = r_hi - r_lo
-            f = k - kappa_n + he * (k - kappa_star + rho * b_p * d)
-            df = 1.0 + he * (1.0 + rho * d * d * (r_lo * r_lo + r_hi * r_hi))
-            return f, df
+    def F(k):
+        phi = phi_n + d * (k - kappa_n)
+        r_lo, r_hi = 1.0 / (phi - phi_0), 1.0 / (ch - phi)
+        return ((k - kappa_n) * inv_he + k - kappa_star + rho * (r_hi - r_lo) * d,
+                inv_he + 1.0 + rho * d * d * (r_lo * r_lo + r_hi * r_hi))
 
     k = min(max(kappa_n, lo), hi)
     if not lo < k < hi:
@@ -565,12 +557,15 @@ class AdaptiveGuidance:
         With settle_kappa0 (chosen, the default) kappa starts on its slow
         manifold, the root of kappa - kappa_star + rho l_kappa(kappa) = 0
         (kappa_backward_euler with an infinite step), instead of at kappa0. The
-        law (10) takes it there in an initial layer of time constant
-        1 / (eps_1 (1 + rho c^2 b_PhiPhi)), about 5 microseconds at the seed's
-        start (c^2 b_PhiPhi ~ 2e6), so the continuous closed loop is on the
-        manifold at t = 0+ whatever kappa0 is, and a sampled guidance that held
-        kappa0 over its first step would leave V_ref (and V with it) behind by
-        kappa(0+) (V_inf - V0) dt for the rest of the climb (docs/accuracy.md).
+        law (10) takes it there in an initial layer: its time constant on the
+        manifold is 1 / (eps_1 (1 + rho c^2 b_PhiPhi)), about 5 microseconds at
+        the seed's start (c^2 b_PhiPhi ~ 2e6), and from kappa0 = 0, where b_PhiPhi
+        is smaller, the layer shifts V_ref as 70 microseconds of kappa(0+) would
+        (measured on the continuous loop, docs/guidance.md). So the continuous
+        closed loop is on the manifold at t = 0+ whatever kappa0 is, and a sampled
+        guidance that held kappa0 over its first step would leave V_ref (and V
+        with it) behind by kappa(0+) (V_inf - V0) dt for the rest of the climb
+        (docs/accuracy.md).
         Without it, or when rho = 0 or Phi is outside the barrier's domain
         (no manifold), kappa starts at kappa0.
         """
@@ -628,7 +623,7 @@ class AdaptiveGuidance:
                 dt: float):
         """(s, kappa, rho, evaluation at the end) after one step dt, inputs held.
 
-        1. s by the reference's RK4 with kappa held (V_ref: eq. 6);
+        1. s by Reference.advance with kappa held (V_ref by the exact solution of (6));
         2. rho by the exponential Euler step rho exp(dt rho_dot / rho), rho_dot at
            (new s, old kappa): rho stays positive, as the law's flow does;
         3. kappa by backward Euler at (new s, new rho) (kappa_backward_euler).

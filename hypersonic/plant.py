@@ -17,9 +17,9 @@ without tuples between the stages:
   free dynamics of (e - e_s, e') are propagated exactly by exp(L tau)
   (modal_propagator), and RK4 integrates only the change of the forcing over
   the substep. Exact for a free or constantly forced mode, so the substep is
-  not tied to omega_3 h (plain RK4 damps an oscillation numerically by
-  (omega h)^6 / 144 per step: at 10 ms, 0.012 for the third mode, more than
-  half its physical damping 2 zeta omega h = 0.044).
+  not tied to omega_3 h (plain RK4 shrinks an oscillation's amplitude
+  numerically by (omega h)^6 / 144 per step: at 10 ms, 0.012 for the third
+  mode, more than half its physical decay zeta omega h = 0.022 per step).
 
 The generic path (VehicleSystem.generic_step: integrate.advance of
 Vehicle.derivatives, plain RK4) stays as the reference; tests/test_monolithic.py
@@ -43,11 +43,12 @@ from .trim import Trim, trim
 H_MAX = 0.01  # s, largest substep (chosen): see the note below
 # With the modes propagated exactly, the substep is set by the rigid body and the
 # modal forcing, which vary on the closed loop's time scales (1/k_Q = 0.2 s):
-# measured over 2 s of a forced, off-trim start (tests/test_monolithic.py), 10 ms
-# leaves 5e-10 ft/s in V and 1e-5 ft/s in the fastest modal rate against the
-# 0.1 ms reference, the same as plain RK4 at 5 ms, at half the derivative
-# evaluations; the climb's V changes by about 1e-10 ft/s between 2 ms and 10 ms
-# (docs/accuracy.md).
+# measured over 2 s of a forced, off-trim start against the 0.1 ms reference,
+# 10 ms leaves 1e-5 in the fastest modal rate eta3_dot (plain RK4 at 5 ms:
+# 9e-6) and 5e-10 ft/s in V (RK4 at 5 ms: 3e-11), at half the derivative
+# evaluations; on random disturbed draws the modes are far more accurate than
+# plain RK4 (tests/test_monolithic.py), and the climb's V changes by about
+# 1e-10 ft/s between 2 ms and 10 ms (docs/accuracy.md).
 
 # The real-valued outputs measure() gives besides the held inputs (the plant FMU's
 # output ports, in this order).

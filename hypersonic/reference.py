@@ -55,6 +55,18 @@ N_STATE = len(STATE)
 H_DDOT_TOL = 1e-9  # ft/s^2
 
 
+def _jerk(w3: float, w2_3: float, w_3: float, h_c: float, h: float, h1: float,
+          h2: float) -> float:
+    """d3 h_ref/dt3 = omega_h^3 (h_c - h_ref) - 3 omega_h^2 h_ref' - 3 omega_h h_ref''
+    (w3, w2_3, w_3 = omega_h^3, 3 omega_h^2, 3 omega_h)."""
+    return w3 * (h_c - h) - w2_3 * h1 - w_3 * h2
+
+
+def _accel(wa2: float, wa_2z: float, a_star: float, a: float, a1: float) -> float:
+    """d2 alpha_ref/dt2 = omega_a^2 (alpha* - alpha_ref) - 2 zeta_a omega_a alpha_ref'."""
+    return wa2 * (a_star - a) - wa_2z * a1
+
+
 class Reference:
     """Reference generator with fixed filter parameters (see the module doc).
 
@@ -81,11 +93,11 @@ class Reference:
 
     def _h_jerk(self, s) -> float:
         w = self.omega_h
-        return w * w * w * (self.h_command(s[0]) - s[1]) - 3.0 * w * w * s[2] - 3.0 * w * s[3]
+        return _jerk(w * w * w, 3.0 * w * w, 3.0 * w, self.h_command(s[0]), s[1], s[2], s[3])
 
     def _alpha_accel(self, s) -> float:
         w = self.omega_a
-        return w * w * (self.alpha_star - s[4]) - 2.0 * self.zeta_a * w * s[5]
+        return _accel(w * w, 2.0 * self.zeta_a * w, self.alpha_star, s[4], s[5])
 
     def rates(self, s, kappa: float) -> tuple[float, ...]:
         """ds/dt of STATE at gain kappa."""
@@ -104,9 +116,9 @@ class Reference:
 
         V_ref is the exact solution of (6), V_inf + (V_ref - V_inf) exp(-kappa t).
         The h_ref and alpha_ref filters take equal RK4 substeps of at most h_max
-        (fewer if H_DDOT_TOL asks), with h_c(V_ref(t)) evaluated at the exact
-        V_ref of each stage time (RK4 for a time-varying input). Written out:
-        this runs every communication step.
+        (more if H_DDOT_TOL asks), with h_c(V_ref(t)) evaluated at the exact
+        V_ref of each stage time (RK4 for a time-varying input). The stages are
+        written out: this runs every communication step.
         """
         V_inf, qbar_star = self.V_inf, self.qbar_star
         w = self.omega_h
@@ -132,25 +144,25 @@ class Reference:
             e = e_mid * half
             hc_m = altitude(qbar_star, V_inf + e_mid)
             hc_b = altitude(qbar_star, V_inf + e)
-            # h_ref filter (states hr, hr1, hr2; jerk = w^3 (h_c - hr) - 3 w^2 hr1 - 3 w hr2)
-            k1 = (hr1, hr2, w3 * (hc_a - hr) - w2_3 * hr1 - w_3 * hr2)
+            # h_ref filter (states hr, hr1, hr2)
+            k1 = (hr1, hr2, _jerk(w3, w2_3, w_3, hc_a, hr, hr1, hr2))
             y = (hr + hh * k1[0], hr1 + hh * k1[1], hr2 + hh * k1[2])
-            k2 = (y[1], y[2], w3 * (hc_m - y[0]) - w2_3 * y[1] - w_3 * y[2])
+            k2 = (y[1], y[2], _jerk(w3, w2_3, w_3, hc_m, *y))
             y = (hr + hh * k2[0], hr1 + hh * k2[1], hr2 + hh * k2[2])
-            k3 = (y[1], y[2], w3 * (hc_m - y[0]) - w2_3 * y[1] - w_3 * y[2])
+            k3 = (y[1], y[2], _jerk(w3, w2_3, w_3, hc_m, *y))
             y = (hr + h * k3[0], hr1 + h * k3[1], hr2 + h * k3[2])
-            k4 = (y[1], y[2], w3 * (hc_b - y[0]) - w2_3 * y[1] - w_3 * y[2])
+            k4 = (y[1], y[2], _jerk(w3, w2_3, w_3, hc_b, *y))
             hr = hr + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
             hr1 = hr1 + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
             hr2 = hr2 + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
             # alpha_ref filter (linear, time-invariant)
-            j1 = wa2 * (a_star - ar) - wa_2z * ar1
+            j1 = _accel(wa2, wa_2z, a_star, ar, ar1)
             a2, b2 = ar + hh * ar1, ar1 + hh * j1
-            j2 = wa2 * (a_star - a2) - wa_2z * b2
+            j2 = _accel(wa2, wa_2z, a_star, a2, b2)
             a3, b3 = ar + hh * b2, ar1 + hh * j2
-            j3 = wa2 * (a_star - a3) - wa_2z * b3
+            j3 = _accel(wa2, wa_2z, a_star, a3, b3)
             a4, b4 = ar + h * b3, ar1 + h * j3
-            j4 = wa2 * (a_star - a4) - wa_2z * b4
+            j4 = _accel(wa2, wa_2z, a_star, a4, b4)
             ar = ar + h6 * (ar1 + 2.0 * (b2 + b3) + b4)
             ar1 = ar1 + h6 * (j1 + 2.0 * (j2 + j3) + j4)
             hc_a = hc_b

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import os
 import shutil
 import stat
 import tempfile
@@ -74,13 +75,21 @@ _LOCK = threading.Lock()
 _CACHE_ROOT: list[Path] = []
 
 
+_DIGESTS: dict[tuple, str] = {}
+
+
 def digest(path: Path) -> str:
-    """sha256 of a file's bytes (hex)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    """sha256 of a file's bytes (hex), remembered per (path, size, mtime): a run
+    asks it of each FMU twice (its interface, its unpacked folder)."""
+    st = os.stat(path)
+    key = (str(Path(path).resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _DIGESTS:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        _DIGESTS[key] = h.hexdigest()
+    return _DIGESTS[key]
 
 
 def unpacked(path: Path, component: str | None = None) -> Path:

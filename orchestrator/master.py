@@ -75,7 +75,7 @@ class Master:
         self.jacobi = jacobi
         self.workdir = Path(workdir)
         self.record_every = int(record_every)
-        self.record = None if record is None else list(record)
+        self.record = None if record is None else set(record)
         self.k = 0
         self.slaves: dict[str, Slave] = {}
         self.events: list[Event] = []
@@ -144,7 +144,7 @@ class Master:
         if self.record is None:
             return None
         reads = {c.start for c in self.plan.connections}
-        for variable in self.record:
+        for variable in sorted(self.record):
             instance, v = self.plan.variable(variable)
             if v.causality == "output":
                 reads.add(variable)
@@ -299,7 +299,7 @@ class Master:
         order = []
         recorded = {n for t in TYPES for n in self.output_names[t]} | set(self.input_columns)
         if self.record is not None:
-            recorded &= set(self.record)
+            recorded &= self.record
         for name, component in self.plan.components.items():
             for v in component.interface.outputs + component.interface.inputs:
                 q = f"{name}.{v.name}"

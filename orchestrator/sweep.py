@@ -49,6 +49,7 @@ Python API: run_campaign(out, samples, workers=2, ...) -> DataFrame of the table
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import socket
@@ -300,20 +301,11 @@ def cluster_config():
             "distributed.scheduler.worker-saturation": 1.0}
 
 
-def quiet_cancellations() -> None:
-    """On a worker of our cluster: tasks cancelled by an interrupted campaign are
-    expected, not worth a warning each."""
-    import logging
-
-    logging.getLogger("distributed.worker.state_machine").setLevel(logging.ERROR)
-
-
-def quiet_shutdown() -> None:
-    """On a worker of our cluster, when the campaign was interrupted: the errors of
-    its closing (heartbeats to a scheduler already gone) are expected."""
-    import logging
-
-    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+def quiet_logger(name: str, level: int) -> None:
+    """On a worker of our cluster (client.run): raise a logger's level. Tasks that
+    an interrupted campaign cancels, and the errors of the cluster's closing
+    (heartbeats to a scheduler already gone), are expected."""
+    logging.getLogger(name).setLevel(level)
 
 
 def local_cluster(factory, workers: int):
@@ -326,15 +318,14 @@ def local_cluster(factory, workers: int):
     import signal
     import threading
 
-    if threading.current_thread() is not threading.main_thread():
-        return factory(n_workers=workers, threads_per_worker=1, processes=True,
-                       dashboard_address=None)
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    main = threading.current_thread() is threading.main_thread()  # signals: main thread only
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
         return factory(n_workers=workers, threads_per_worker=1, processes=True,
                        dashboard_address=None)
     finally:
-        signal.signal(signal.SIGINT, previous)
+        if main:
+            signal.signal(signal.SIGINT, previous)
 
 
 def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = None,
@@ -371,7 +362,7 @@ def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = No
                 else:
                     cluster = local_cluster(LocalCluster, workers)
                     client = Client(cluster)
-                    client.run(quiet_cancellations)
+                    client.run(quiet_logger, "distributed.worker.state_machine", logging.ERROR)
                 tasks, futures = {}, []
                 for k in todo:
                     task = SampleTask(k, draw_multipliers(k, campaign.seed, campaign.level,
@@ -395,12 +386,10 @@ def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = No
     finally:
         progress.close()
         if interrupted:  # the cluster's shutdown of cancelled tasks is expected: no tracebacks
-            import logging
-
-            logging.getLogger("distributed").setLevel(logging.CRITICAL)
+            quiet_logger("distributed", logging.CRITICAL)
             if cluster is not None and client is not None:
                 try:  # our workers too (a heartbeat may meet the closing scheduler)
-                    client.run(quiet_shutdown)
+                    client.run(quiet_logger, "distributed", logging.CRITICAL)
                 except Exception:  # noqa: BLE001 - best effort while shutting down
                     pass
         if client is not None:

@@ -179,13 +179,12 @@ class Guidance(PortSlave):
                              self.omega_h, self.omega_alpha, self.zeta_alpha)
         self.state = self.ref.initial_state(self.V0_star, self.alpha0_star)
         self.evaluation = None
-        self._v_names = tuple(f"v1_{n}" for n in THETA1), tuple(f"v2_{n}" for n in THETA2)
         # C-level readers of the input groups (hot path: every communication step)
         self._read_x = itemgetter(*MEASURED)
         self._read_th1 = itemgetter(*(f"theta1_{n}" for n in THETA1))
         self._read_th2 = itemgetter(*(f"theta2_{n}" for n in THETA2))
         self._read_delta = itemgetter("delta_c", "delta_e")
-        self._v_outputs = self._v_names[0] + self._v_names[1]
+        self._v_outputs = tuple(f"v1_{n}" for n in THETA1) + tuple(f"v2_{n}" for n in THETA2)
         if self.fixed_kappa:
             self.guide = None
             self.kappa = self.kappa_star
