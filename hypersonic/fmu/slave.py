@@ -111,6 +111,8 @@ def make_getter(type_name: str, convert):
                     fetch = self._fetcher(type_name, key[1])
                 self._last_fetch[type_name] = (list(vrs), fetch)
             values = fetch(self.__dict__)
+            if self._read_held is not None:   # see PortSlave.held_by_consumers
+                self.last_read = self._read_held(self.__dict__)
             if convert is float:  # Reals are floats already (or ints, which the C layer takes)
                 return list(values)
             return [convert(v) for v in values]
@@ -139,6 +141,8 @@ def make_setter(type_name: str):
                 self._last_store[type_name] = (list(vrs), fields)
             self.__dict__.update(zip(fields, values))
             self._dirty = self._refresh_on_set
+            if self._read_held is not None:   # see PortSlave.held_by_consumers
+                self.held = self.last_read
         except BaseException as error:
             compensate_decref(self, error)
             raise
@@ -165,6 +169,15 @@ class PortSlave(Fmi2Slave):
 
     PORTS: tuple[Port, ...] = ()
     state_names: tuple[str, ...] = ()
+    # Outputs whose values a consumer holds over the next step (the controller's
+    # commands, which the plant holds). A host reads them, then sets this FMU's
+    # inputs for its next doStep: the values returned by the last read before the
+    # last set are what the consumer holds, `self.held`, whichever host runs us
+    # (Jacobi hosts read before their transfer, and ecos reads again for its log
+    # after it; a container reads after setting inputs once more). `last_read` is
+    # the last values read. Both start as the outputs after initialisation.
+    held_by_consumers: tuple[str, ...] = ()
+    _read_held = None
     description: str | None = None  # becomes modelDescription.xml's description
     # Output freshness (see "Outputs and inputs" in the module docstring).
     _initializing = False
@@ -192,6 +205,9 @@ class PortSlave(Fmi2Slave):
         self._setters = {t: self._vr_names(t, settable=True) for t in VARIABLE_CLASSES}
         self._real_inputs = tuple(p.name for p in inputs(self.PORTS) if p.type == "Real")
         self._port_names = tuple(p.name for p in self.PORTS)
+        if self.held_by_consumers:
+            self._read_held = operator.itemgetter(*self.held_by_consumers)
+        self.held = self.last_read = None
         self._feedthrough = any(p.depends_on is None or p.depends_on
                                 for p in outputs(self.PORTS)) and bool(inputs(self.PORTS))
 
@@ -251,6 +267,8 @@ class PortSlave(Fmi2Slave):
         self._initializing = False
         self._refresh_on_set = self._feedthrough
         self._dirty = False
+        if self._read_held is not None:
+            self.held = self.last_read = self._read_held(self.__dict__)
 
     def _initialize(self) -> None:
         """Parameters and inputs as set so far -> setup() and outputs.
