@@ -57,6 +57,7 @@ from .atmosphere import altitude, dqbar_dh, dqbar_dV
 from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate
 from .design_model import dot, regressor_parts, regressors, with_phi
 from .params import DEG, PHI_0, PHI_1
+from .sampling import predict_measured
 from .spline import phi_ch, phi_ch_with_gradient
 
 # b_0 (chosen): the seed asks only for b_0 > 0 with b >= b0_bar > 0 on the domain.
@@ -620,8 +621,15 @@ class AdaptiveGuidance:
         return v1, l0, rho_rate(rho, s_.b, l0, s_.l1, s_.l2, theta1_hat, theta2_hat, self.p.eps2)
 
     def advance(self, s, kappa: float, rho: float, x, theta1_hat, theta2_hat, delta,
-                dt: float):
+                dt: float, age: float = 0.0, u=None):
         """(s, kappa, rho, evaluation at the end) after one step dt, inputs held.
+
+        age: how long before the end of the step x was sampled (0: x is the
+        plant's state at the end of the step, as in the Gauss-Seidel order plant,
+        guidance, controller; dt: at its start, as under Jacobi). With age > 0, x
+        is first advanced to the end of the step by predict_measured with the
+        plant's held inputs u = (Phi, delta_c, delta_e), so that every schedule
+        evaluates the laws where the controller will evaluate law (3).
 
         1. s by Reference.advance with kappa held (V_ref by the exact solution of (6));
         2. rho by the exponential Euler step rho exp(dt rho_dot / rho), rho_dot at
@@ -637,6 +645,8 @@ class AdaptiveGuidance:
         the end of the step, and substeps with them held were measured to be
         less accurate than one step (docs/guidance.md)."""
         p = self.p
+        if age > 0.0:
+            x = predict_measured(x, theta1_hat, theta2_hat, u, age)
         s = self.ref.advance(s, kappa, dt, self.ref_substep)
         pt = held_point(x, theta1_hat, delta)
         sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)

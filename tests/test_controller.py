@@ -12,7 +12,7 @@ from hypothesis import given, settings, strategies as st
 
 from hypersonic import controller as ctl, params
 from hypersonic.atmosphere import altitude
-from hypersonic.design_model import P1, P2, P3, theta_true
+from hypersonic.design_model import P1, P2, P3, THETA1, THETA2, THETA3, theta_true
 from hypersonic.fmu.build import validate
 from hypersonic.integrate import advance
 from hypersonic.model import Vehicle
@@ -362,3 +362,65 @@ def table(V):
 if __name__ == "__main__":
     for V in CLIMB_ENDS:
         print(table(V))
+
+
+def test_controller_fmu_holds_the_trim_on_zero_inputs_before_any_real_value(project_fmus):
+    """fmpy.ssp and container FMUs set every connected input to 0 before the first
+    doStep (the container already in initialisation). Until a valid input reaches
+    a doStep, law (3) is evaluated at the inputs' start values (the initial trim)
+    with a warning; a zero V afterwards is an error that names V."""
+    from fmpy.fmi1 import FMICallException
+    from fmi_run import SingleFmu
+    log = []
+    fmu = SingleFmu(project_fmus["controller"], log=log)
+    ref = SingleFmu(project_fmus["controller"])
+    outputs = ("Phi", "delta_c", "delta_e", "theta1_CT_Phi_0", "theta2_CL_a")
+    try:
+        zeros = {n: 0.0 for n in ("V", "h", "gamma", "theta", "Q") + SIGNALS + ("t_x", "t_ref")}
+        fmu.set(zeros)
+        assert fmu.get(*outputs) == ref.get(*outputs)      # feedthrough read: the trim
+        ref.set({"t_x": 0.0, "t_ref": 0.0})
+        fmu.step(0.02)
+        ref.step(0.02)
+        assert fmu.get(*outputs) == ref.get(*outputs)
+        fmu.set({**_operating_point(), "t_x": 0.04, "t_ref": 0.04})
+        fmu.step(0.02)                                     # a valid input has arrived
+        fmu.set({"V": 0.0})
+        with pytest.raises(FMICallException):
+            fmu.step(0.02)
+    finally:
+        fmu.close()
+        ref.close()
+
+
+def test_controller_fmu_predicts_inputs_a_step_old(project_fmus):
+    """With t_x, t_ref at the step's start (Jacobi), the outputs after doStep are law
+    (3) at the inputs predicted to the step's end (hypersonic.sampling) with the
+    new estimates; with them at the step's end, at the inputs as held."""
+    from fmi_run import SingleFmu
+    from hypersonic.sampling import predict_measured, predict_reference
+    point = _operating_point()
+    x = tuple(point[n] for n in ("V", "h", "gamma", "theta", "Q"))
+    r = tuple(point[n] for n in SIGNALS)
+    fresh, stale = SingleFmu(project_fmus["controller"]), SingleFmu(project_fmus["controller"])
+    try:
+        u = tuple(stale.get("Phi", "delta_c", "delta_e"))
+        est = [tuple(stale.get(*(f"theta{i + 1}_{n}" for n in names)))
+               for i, names in enumerate((THETA1, THETA2))]
+        fresh.set({**point, "t_x": 0.02, "t_ref": 0.02})
+        stale.set({**point, "t_x": 0.0, "t_ref": 0.0})
+        fresh.step(0.02)
+        stale.step(0.02)
+        names = [f"theta{i + 1}_{n}" for i, g in enumerate((THETA1, THETA2, THETA3)) for n in g]
+        assert fresh.get(*names) == stale.get(*names)      # the same adaptation
+        assert fresh.get("Phi_cmd") != stale.get("Phi_cmd")
+        predicted = {**dict(zip(("V", "h", "gamma", "theta", "Q"),
+                                predict_measured(x, est[0], est[1], u, 0.02))),
+                     **dict(zip(SIGNALS, predict_reference(r, 0.02))), "t_x": 0.02, "t_ref": 0.02}
+        # the fresh FMU, read with the predicted inputs (feedthrough): the stale one's output
+        fresh.set(predicted)
+        assert fresh.get("Phi_cmd", "delta_e_cmd") == pytest.approx(
+            stale.get("Phi_cmd", "delta_e_cmd"), rel=1e-12)
+    finally:
+        fresh.close()
+        stale.close()

@@ -59,11 +59,17 @@ def held_inputs():
     return x, law.NOMINAL[0], law.NOMINAL[1], (trim.delta_c, trim.delta_e)
 
 
-def test_adaptive_fmu_equals_the_core_step_by_step(project_fmus):
+@pytest.mark.parametrize("schedule", ["plant first", "plant after"])
+def test_adaptive_fmu_equals_the_core_step_by_step(project_fmus, schedule):
+    """t_x = the step's end (the plant stepped first): the core with the inputs as
+    held; t_x = the step's start (Jacobi, or the plant stepped after): the core
+    predicting them over the step with the applied Phi and deflections."""
     fmu = SingleFmu(project_fmus["guidance"], ADAPTIVE)
     try:
         g = core_guidance()
         x, th1, th2, delta = held_inputs()
+        u = (fmu.get("Phi")[0],) + delta
+        age = 0.0 if schedule == "plant first" else 0.02
         s, kappa, rho = g.initial_state(2 * DEG)
         assert (kappa, rho) == (0.0, 1.0)               # kappa0, rho0 (seed Sec. V)
         kappa, ev = g.start(s, kappa, rho, x, th1, th2, delta)
@@ -71,8 +77,12 @@ def test_adaptive_fmu_equals_the_core_step_by_step(project_fmus):
         assert fmu.get("kappa", "rho", "b", "kappa_dot") == [kappa, 1.0, ev.b, ev.kappa_dot]
         assert 0.003 < kappa < 0.005
         for k in range(40):
+            t = fmu.t
+            t_x = t + 0.02 - age
+            fmu.set({"t_x": t_x})
             fmu.step(0.02)
-            s, kappa, rho, ev = g.advance(s, kappa, rho, x, th1, th2, delta, 0.02)
+            age_k = 0.0 if age == 0.0 else (t + 0.02) - t_x   # the FMU's age, to the bit
+            s, kappa, rho, ev = g.advance(s, kappa, rho, x, th1, th2, delta, 0.02, age_k, u)
             sig = g.signals(s, kappa, ev.kappa_dot)
             assert fmu.get(*SIGNALS) == list(sig)
             assert fmu.get(*GUIDANCE_OUT) == [kappa, rho, ev.b, ev.J, ev.phi, ev.kappa_dot,
@@ -139,3 +149,39 @@ def test_bad_set_points_are_refused_at_initialisation(project_fmus, parameters):
     with pytest.raises(FMICallException):
         SingleFmu(project_fmus["guidance"], {**ADAPTIVE, **parameters})
     SingleFmu(project_fmus["guidance"], parameters).close()   # the fixed mode does not check
+
+
+def test_zero_inputs_before_any_real_value_hold_the_start_values(project_fmus):
+    """fmpy.ssp and container FMUs start every connected input at 0: until a valid
+    input reaches a doStep the guidance uses its inputs' start values (warning
+    logged); a zero V after that is an error that names V."""
+    zeros = {n: 0.0 for n in ("V", "h", "gamma", "theta", "Q", "delta_c", "delta_e", "Phi", "t_x")}
+    zeros.update({f"theta1_{n}": 0.0 for n in THETA1})
+    log = []
+    fmu = SingleFmu(project_fmus["guidance"], ADAPTIVE, log=log)
+    ref = SingleFmu(project_fmus["guidance"], ADAPTIVE)
+    try:
+        fmu.set(zeros)
+        ref.set({"t_x": 0.0})
+        fmu.step(0.02)
+        ref.step(0.02)
+        assert fmu.get(*SIGNALS, "rho", "kappa") == ref.get(*SIGNALS, "rho", "kappa")
+        starts = {n: ref.get(n)[0] for n in zeros if n != "t_x"}
+        fmu.set({**starts, "t_x": 0.02})
+        fmu.step(0.02)                 # a valid input: from now on zeros are errors
+        fmu.set({"V": 0.0})
+        with pytest.raises(FMICallException):
+            fmu.step(0.02)
+    finally:
+        fmu.close()
+        ref.close()
+
+
+def test_a_sample_time_after_the_step_is_refused(project_fmus):
+    fmu = SingleFmu(project_fmus["guidance"], ADAPTIVE)
+    try:
+        fmu.set({"t_x": 0.5})
+        with pytest.raises(FMICallException):
+            fmu.step(0.02)
+    finally:
+        fmu.close()

@@ -27,7 +27,11 @@ def test_system_has_the_three_components_every_connection_and_both_runs(system_s
     for link in (("controller", "Phi", "plant", "Phi"), ("plant", "V", "controller", "V"),
                  ("guidance", "V_ref", "controller", "V_ref"),
                  ("controller", "theta1_CT_Phi_0", "guidance", "theta1_CT_Phi_0"),
-                 ("plant", "gamma", "guidance", "gamma")):
+                 ("plant", "gamma", "guidance", "gamma"),
+                 # the sample times and the applied Phi (docs/guidance.md, section 4b)
+                 ("plant", "t_x", "guidance", "t_x"), ("plant", "t_x", "controller", "t_x"),
+                 ("guidance", "t_ref", "controller", "t_ref"),
+                 ("controller", "Phi", "guidance", "Phi")):
         assert link in ends, link
     system = orchestrator.ssp.read_ssp(system_ssp)
     assert {"guided", "unguided"} <= set(system.parameter_sets)

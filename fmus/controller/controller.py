@@ -1,13 +1,16 @@
 """Controller FMU: the robust adaptive inner loop of the seed, eqs. (3)-(4).
 
-A thin adapter over hypersonic.controller.InnerLoop. Sampled data: at every
-communication point the law (3) is evaluated from the inputs just set (in a
-Gauss-Seidel master, the plant's and the reference's newest outputs), and the
-inputs it returns are held by the plant over the next step; doStep first
-advances the estimates over [t, t + dt] with the rates of the evaluation at t
-(forward Euler, clipped into Theta_i), then evaluates the law at t + dt.
-Outputs read after inputs are set without a doStep are recomputed from them
-(direct feedthrough); that evaluation is then the one the next doStep uses.
+A thin adapter over hypersonic.controller.InnerLoop. Sampled data
+(docs/guidance.md, section 4b): doStep advances the estimates over
+[t, t + dt] with the rates of law (3) evaluated at the inputs held (forward
+Euler, clipped into Theta_i), then evaluates the law for t + dt with the new
+estimates, at the inputs as held when they are of t + dt (inputs t_x, t_ref:
+their sample times) and at the inputs predicted to t + dt otherwise (Jacobi:
+hypersonic.sampling). Outputs read after inputs are set without a doStep are
+recomputed from them (direct feedthrough); that evaluation is then the one the
+next doStep adapts from. Until a valid input has reached a doStep, a zero V or
+V_ref (hosts that start every input at 0) is replaced by the inputs' start
+values, with a warning; after that it is an error.
 
 Port names: the measured inputs are the plant's outputs (V, h, gamma, theta, Q),
 the references are the guidance's outputs (reference.SIGNALS), the tuning
@@ -19,14 +22,18 @@ import math
 from itertools import chain
 from operator import itemgetter
 
+from pythonfmu.enums import Fmi2Status
+
 from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
 from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
 from hypersonic.fmu.ports import Port
 from hypersonic.fmu.slave import FmuError, PortSlave
 from hypersonic.reference import SIGNALS
+from hypersonic.sampling import StaleInput, input_age, predict_measured, predict_reference
 
 THETAS = (THETA1, THETA2, THETA3)
+T_UNKNOWN = -1.0   # start value of t_x, t_ref: "unknown" (any time before the start)
 SCALAR_OUTPUTS = law.Evaluation._fields[:13]  # Phi .. Q_cmd, in Evaluation's order
 MEASURED = RIGID_STATE
 UNITS = {"V": "ft/s", "h": "ft", "gamma": "rad", "theta": "rad", "Q": "rad/s",
@@ -72,6 +79,11 @@ def _inputs():
     starts = _input_starts()
     ports = [Port(n, "input", unit=UNITS[n], start=starts.get(n, 0.0))
              for n in MEASURED + SIGNALS]
+    ports += [Port(n, "input", unit="s", start=T_UNKNOWN,
+                   description=f"time at which the {what} inputs were sampled (the {src}'s "
+                               f"{n}); before the start time (unconnected): taken as the "
+                               f"step's start, as FMI's doStep defines")
+              for n, what, src in (("t_x", "measured", "plant"), ("t_ref", "reference", "guidance"))]
     for i in (0, 1):
         ports += [Port(f"v{i + 1}_{n}", "input", unit="ft/s3" if n == "g" else V_UNITS[i],
                        start=0.0, description=f"guidance tuning input v{i + 1} (eq. 11)")
@@ -122,7 +134,9 @@ class Controller(PortSlave):
     author = "hypersonic-guidance"
     description = "Robust adaptive inner-loop controller (Serrani et al., eqs. 3-4)"
     PORTS = tuple(_inputs() + _outputs() + _parameters())
-    state_names = ("estimates", "evaluation")
+    state_names = ("estimates", "evaluation", "held", "last_read", "_inputs_arrived")
+    # the commands the plant holds over a step (PortSlave.held_by_consumers)
+    held_by_consumers = ("Phi", "delta_c", "delta_e")
 
     def setup(self):
         d = self.__dict__
@@ -138,6 +152,10 @@ class Controller(PortSlave):
         self._read_v1 = itemgetter(*(f"v1_{n}" for n in THETA1))
         self._read_v2 = itemgetter(*(f"v2_{n}" for n in THETA2))
         self._theta_names = tuple(n for i in range(3) for n in theta_names(i))
+        self._inputs_arrived = False   # a valid input reached a doStep (see _evaluate)
+        self._in_step = False
+        starts = {p.name: p.start for p in self.PORTS if p.causality == "input"}
+        self._start_x, self._start_ref = self._read_x(starts), self._read_ref(starts)
         self._write_estimates()
 
     def _write_estimates(self):
@@ -147,13 +165,55 @@ class Controller(PortSlave):
     # before they are read and before a doStep, so step() starts from an
     # evaluation consistent with the inputs of this step.
 
-    def _evaluate(self, regressors: bool):
+    def _inputs(self):
+        """(x, ref) as held, or the start values while no valid input has arrived."""
         d = self.__dict__
         x = self._read_x(d)
         ref = self._read_ref(d)
-        if not (x[0] > 0.0 and ref[0] > 0.0):
-            raise FmuError(f"V = {x[0]} and V_ref = {ref[0]} must be positive")
+        if x[0] > 0.0 and ref[0] > 0.0:
+            if self._in_step:
+                self._inputs_arrived = True
+            return x, ref
+        return self._placeholder_inputs(x[0], ref[0])
+
+    def _evaluate(self, regressors: bool):
+        x, ref = self._inputs()
         return self.loop.evaluate(x, ref, self.estimates, regressors)
+
+    def _evaluate_at_end(self, t: float, dt: float, estimates):
+        """Law (3) for t + dt with the new estimates. Inputs sampled before t + dt
+        (Jacobi, or t_x/t_ref unconnected) are first predicted to t + dt
+        (hypersonic.sampling), with the estimates of the step and the commands
+        the plant held over it, as the guidance predicts them."""
+        x, ref = self._inputs()
+        age_x, age_r = self._age(t, dt, "t_x"), self._age(t, dt, "t_ref")
+        if age_x > 0.0:
+            x = predict_measured(x, estimates[0], estimates[1], self.held, age_x)
+        if age_r > 0.0:
+            ref = predict_reference(ref, age_r)
+        return self.loop.evaluate(x, ref, self.estimates, False)
+
+    def _age(self, t: float, dt: float, name: str) -> float:
+        try:
+            return input_age(t, dt, self.__dict__[name], self.start_time)
+        except StaleInput as e:
+            raise FmuError(f"input {name}: {e}") from None
+
+    def _placeholder_inputs(self, V: float, V_ref: float):
+        """Law (3) divides by V (Psi2) and needs V_ref > 0. Hosts that start every
+        connected input at 0 (fmpy.ssp, container FMUs) reach initialisation or
+        the first doStep with V = V_ref = 0 before any real value has arrived.
+        Until a valid input has reached a doStep, the law is evaluated at the
+        inputs' start values (the initial trim: the outputs hold the trim
+        commands) and a warning is logged; after that it is an error naming the
+        input."""
+        name, value = ("V", V) if not V > 0.0 else ("V_ref", V_ref)
+        when = "doStep" if self._in_step else "initialisation"
+        if self._inputs_arrived:
+            raise FmuError(f"input {name} = {value} must be positive")
+        self.log(f"input {name} = {value} at {when}, before any valid input: law (3) is "
+                 f"evaluated at the inputs' start values (the initial trim)", Fmi2Status.warning)
+        return self._start_x, self._start_ref
 
     def _write_outputs(self, ev):
         d = self.__dict__
@@ -169,13 +229,20 @@ class Controller(PortSlave):
         # the evaluation the update adapts from; step() writes the outputs
         self.evaluation = self._evaluate(True)
 
+    def do_step(self, current_time, step_size):
+        self._in_step = True   # prepare_step() and step() evaluate inside a doStep
+        try:
+            return super().do_step(current_time, step_size)
+        finally:
+            self._in_step = False
+
     def step(self, t, dt):
         d = self.__dict__
         ev = self.evaluation
         if ev.reg1 is None:  # no input set since the last step: adapt from its evaluation
             ev = self._evaluate(True)
-        self.estimates = self.loop.advance(self.estimates, ev, dt,
-                                           self._read_v1(d), self._read_v2(d))
+        held = self.estimates
+        self.estimates = self.loop.advance(held, ev, dt, self._read_v1(d), self._read_v2(d))
         self._write_estimates()
         # for the outputs only: the next step adapts from an evaluation at its inputs
-        self._write_outputs(self._evaluate(False))
+        self._write_outputs(self._evaluate_at_end(t, dt, held))

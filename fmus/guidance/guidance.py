@@ -21,15 +21,21 @@ controller's (orchestrator.climb sets both from one value). Infeasible
 set-points (steady-state Phi not inside (Phi_0, Phi_ch) for every theta1_hat in
 Theta1, at V0_star or Vinf_star) are refused at initialisation with the numbers.
 
-Outputs at t_k+1 are computed from the state there and the inputs held over
-[t_k, t_k+1] (the inputs set before the doStep), as the plant does: no output
-depends directly on the inputs of the same instant, so a Gauss-Seidel master
-steps plant, guidance, controller, and the guidance integrates with the plant's
-newest state. At initialisation the outputs use the inputs as set then.
+Outputs at t_k+1 are for t_k+1 (docs/guidance.md, section 4b): the laws are
+evaluated at the plant's state of t_k+1, given when the plant stepped first
+(input t_x = t_k+1) and predicted by the design model (2) from the state of
+t_k and the applied Phi, delta_c, delta_e otherwise (Jacobi, or the guidance
+stepped before the plant; hypersonic.sampling). No output depends directly on
+the inputs of the same instant. Until a valid input has reached a doStep,
+invalid inputs (hosts that start every input at 0) are replaced by the
+inputs' start values with a warning; after that they are an error.
 """
 import math
+import operator
 from itertools import chain
 from operator import itemgetter
+
+from pythonfmu.enums import Fmi2Status
 
 from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
@@ -41,6 +47,7 @@ from hypersonic.guidance import (B0, KAPPA_MAX_FACTOR, SIGMA2, AdaptiveGuidance,
 from hypersonic.params import ENVELOPE
 from hypersonic.plant import VehicleSystem
 from hypersonic.reference import SIGNALS, Reference
+from hypersonic.sampling import StaleInput, input_age
 
 DEG = math.pi / 180.0
 UNITS = {"V_ref": "ft/s", "V_ref_dot": "ft/s2", "V_ref_ddot": "ft/s3",
@@ -58,6 +65,8 @@ MEASURED_UNITS = {"V": "ft/s", "h": "ft", "gamma": "rad", "theta": "rad", "Q": "
 # so these only shape other scenarios).
 V0, V_INF, QBAR, ALPHA = 9000.0, 10500.0, 1800.0, 2.0 * DEG
 OMEGA_H, OMEGA_A, ZETA_A, SUBSTEP = 0.5, 1.0, 0.9, 0.05
+# t_x start value: "unknown" (any time before the start time means unknown).
+T_X_UNKNOWN = -1.0
 GUIDED = GuidanceParams()   # the seed's guidance parameters (Sec. V) and the chosen ones
 _TRIM = VehicleSystem.trimmed(V0, QBAR, ALPHA)[1]   # input start values: the initial trim
 
@@ -82,7 +91,14 @@ def _inputs():
     ports += [Port("delta_c", "input", unit="rad", start=_TRIM.delta_c,
                    description="applied canard deflection (adaptive mode)"),
               Port("delta_e", "input", unit="rad", start=_TRIM.delta_e,
-                   description="applied elevator deflection (adaptive mode)")]
+                   description="applied elevator deflection (adaptive mode)"),
+              Port("Phi", "input", unit="1", start=_TRIM.Phi,
+                   description="applied fuel ratio, held by the plant over the step "
+                               "(adaptive mode: predicts a stale state)"),
+              Port("t_x", "input", unit="s", start=T_X_UNKNOWN,
+                   description="time at which V, h, gamma, theta, Q were sampled (the "
+                               "plant's t_x); before the start time (unconnected): "
+                               "taken as the step's start, as FMI's doStep defines")]
     return ports
 
 
@@ -90,6 +106,9 @@ def _outputs():
     ports = [Port(n, "output", unit=UNITS[n], depends_on=()) for n in SIGNALS]
     ports.append(Port("h_ref_law", "output", unit="ft", depends_on=(),
                       description="the seed's constant-qbar altitude at V_ref (filter input)"))
+    ports.append(Port("t_ref", "output", unit="s", depends_on=(),
+                      description="time for which the reference outputs hold (the end of "
+                                  "the last step; the start time before the first)"))
     ports.append(Port("kappa", "output", unit="1/s", depends_on=(),
                       description="prefilter gain of eq. (6)"))
     for i, names in enumerate((THETA1, THETA2)):
@@ -172,9 +191,10 @@ class Guidance(PortSlave):
     description = ("Reference generator and adaptive guidance (Serrani et al., eqs. 6-11; "
                    "fixed-kappa mode for the first simulation)")
     PORTS = tuple(_inputs() + _outputs() + _parameters())
-    state_names = ("state", "evaluation")
+    state_names = ("state", "evaluation", "_inputs_arrived", "_warned_t_x")
 
     def setup(self):
+        self.t_ref = self.start_time
         self.ref = Reference(self.Vinf_star, self.qbar_star, self.alpha_star,
                              self.omega_h, self.omega_alpha, self.zeta_alpha)
         self.state = self.ref.initial_state(self.V0_star, self.alpha0_star)
@@ -184,6 +204,9 @@ class Guidance(PortSlave):
         self._read_th1 = itemgetter(*(f"theta1_{n}" for n in THETA1))
         self._read_th2 = itemgetter(*(f"theta2_{n}" for n in THETA2))
         self._read_delta = itemgetter("delta_c", "delta_e")
+        self._read_u = itemgetter("Phi", "delta_c", "delta_e")
+        self._inputs_arrived = False   # a valid input reached a doStep (see _inputs)
+        self._warned_t_x = False
         self._v_outputs = tuple(f"v1_{n}" for n in THETA1) + tuple(f"v2_{n}" for n in THETA2)
         if self.fixed_kappa:
             self.guide = None
@@ -211,10 +234,63 @@ class Guidance(PortSlave):
                                       law.normalized_gamma(self.Gamma2, law.NOMINAL[1]),
                                       box1, self.substep)
         self.state, self.kappa, self.rho = self.guide.initial_state(self.alpha0_star)
+        self._theta1_bounds = law.box_bounds(box1)
+        starts = {p.name: p.start for p in self.PORTS if p.causality == "input"}
+        self._start_values = dict(starts)
 
     def _held_inputs(self):
         d = self.__dict__
         return self._read_x(d), self._read_th1(d), self._read_th2(d), self._read_delta(d)
+
+    def _invalid_input(self, x, th1) -> str | None:
+        """What is outside the laws' domain among the inputs, or None: V must be
+        positive and theta1_hat inside the controller's Theta1 (law 3 divides by
+        theta1_hat^T B1, which Theta1 keeps positive)."""
+        if not x[0] > 0.0:
+            return f"input V = {x[0]} must be positive"
+        lo, hi = self._theta1_bounds
+        if all(map(operator.le, lo, th1)) and all(map(operator.le, th1, hi)):
+            return None
+        i = next(i for i, v in enumerate(th1) if not lo[i] <= v <= hi[i])
+        return (f"input theta1_{THETA1[i]} = {th1[i]} is outside the controller's Theta1 "
+                f"[{lo[i]:.6g}, {hi[i]:.6g}]")
+
+    def _inputs(self, t: float, when: str):
+        """The held inputs (x, theta1_hat, theta2_hat, delta), checked.
+
+        Hosts that start every connected input at 0 (fmpy.ssp, container FMUs)
+        reach the first doStep, or initialisation, with zeros where no real value
+        has arrived yet. Until a valid input has reached a doStep, invalid inputs
+        are replaced by the inputs' start values (the initial trim and the
+        nominal estimates) and a warning is logged; after that an invalid input
+        is an error that names it."""
+        x, th1, th2, delta = self._held_inputs()
+        problem = self._invalid_input(x, th1)
+        if problem is None:
+            if when == "doStep":
+                self._inputs_arrived = True
+            return x, th1, th2, delta
+        if self._inputs_arrived:
+            raise FmuError(f"{problem} (t = {t:.6g} s)")
+        self.log(f"{problem} at {when} (t = {t:.6g} s), before any valid input: "
+                 f"the inputs' start values are used instead", Fmi2Status.warning)
+        self.__dict__.update((k, v) for k, v in self._start_values.items() if k != "t_x")
+        return self._held_inputs()
+
+    def _input_age(self, t: float, dt: float) -> float:
+        """How long before the end of this step the measured inputs were sampled
+        (hypersonic.sampling.input_age: 0 when the plant stepped first, dt under
+        Jacobi or with t_x unconnected; then warned once)."""
+        try:
+            age = input_age(t, dt, self.t_x, self.start_time)
+        except StaleInput as e:
+            raise FmuError(f"input t_x: {e}") from None
+        if self.t_x < self.start_time and not self._warned_t_x:
+            self._warned_t_x = True
+            self.log(f"input t_x = {self.t_x} is before the start time (not connected?): "
+                     f"the measured inputs are taken as sampled at each step's start",
+                     Fmi2Status.warning)
+        return age
 
     def compute_outputs(self):
         d = self.__dict__
@@ -222,7 +298,7 @@ class Guidance(PortSlave):
             kappa_dot = 0.0
         else:
             if self.evaluation is None:   # initialisation: the laws at the initial state
-                x, th1, th2, delta = self._held_inputs()
+                x, th1, th2, delta = self._inputs(self.start_time, "initialisation")
                 self.kappa, self.evaluation = self.guide.start(self.state, self.kappa, self.rho,
                                                                x, th1, th2, delta)
             ev = self.evaluation
@@ -235,12 +311,13 @@ class Guidance(PortSlave):
         self.h_ref_law = self.ref.h_command(self.state[0])
 
     def step(self, t, dt):
+        self.t_ref = t + dt
         if self.guide is None:
             self.state = self.ref.advance(self.state, self.kappa, dt, self.substep)
         else:
-            x, th1, th2, delta = self._held_inputs()
-            if not (x[0] > 0.0):
-                raise FmuError(f"V = {x[0]} must be positive")
+            x, th1, th2, delta = self._inputs(t, "doStep")
+            age = self._input_age(t, dt)
             self.state, self.kappa, self.rho, self.evaluation = self.guide.advance(
-                self.state, self.kappa, self.rho, x, th1, th2, delta, dt)
+                self.state, self.kappa, self.rho, x, th1, th2, delta, dt, age,
+                self._read_u(self.__dict__))
         self.compute_outputs()

@@ -42,6 +42,10 @@ def _ports():
         Port("Phi_trim", "output", unit="1", depends_on=(), description="Phi at the initial trim"),
         Port("delta_c_trim", "output", unit="rad", depends_on=(), description="canard at the initial trim"),
         Port("delta_e_trim", "output", unit="rad", depends_on=(), description="elevator at the initial trim"),
+        Port("t_x", "output", unit="s", depends_on=(),
+             description="time at which V, h, gamma, theta, Q were sampled (the end of "
+                         "the last step; the start time before the first): tells a "
+                         "consumer stepped before the plant that they are a step old"),
         Port("choked", "output", type="Boolean", depends_on=(),
              description="Phi held over the last step >= Phi_ch at its end (thermal choking)"),
         Port("in_envelope", "output", type="Boolean", depends_on=(),
@@ -80,6 +84,7 @@ class Plant(PortSlave):
             raise FmuError(f"cannot trim at V_init = {self.V_init}, qbar_init = {self.qbar_init}, "
                            f"alpha_init = {self.alpha_init}: {e}") from e
         self.Phi_trim, self.delta_c_trim, self.delta_e_trim = t.u
+        self.t_x = self.start_time
 
     def compute_outputs(self):
         values = self.system.measure((self.Phi, self.delta_c, self.delta_e))
@@ -87,6 +92,7 @@ class Plant(PortSlave):
 
     def step(self, t, dt):
         self.system.step((self.Phi, self.delta_c, self.delta_e), dt)
+        self.t_x = t + dt
         self.compute_outputs()
 
 
