@@ -82,3 +82,11 @@ def project_fmus(tmp_path_factory) -> dict[str, Path]:
 @pytest.fixture(scope="session")
 def plant_fmu(project_fmus):
     return project_fmus["plant"]
+
+
+@pytest.fixture(scope="session")
+def built_system(project_fmus, tmp_path_factory) -> Path:
+    """system.ssp of the project's FMUs (as `python build_fmus.py` writes it), built once."""
+    import build_fmus
+
+    return build_fmus.write_system_file(tmp_path_factory.mktemp("built_system"), project_fmus)
