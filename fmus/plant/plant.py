@@ -69,7 +69,7 @@ class Plant(PortSlave):
     author = "hypersonic-guidance"
     description = "Flexible air-breathing hypersonic vehicle, longitudinal (Serrani et al., eq. 1)"
     PORTS = _ports()
-    state_names = ("system",)
+    state_names = ("system.x",)  # the vehicle itself is rebuilt from the parameters
 
     def setup(self):
         multipliers = {g: getattr(self, f"k_{g}") for g in GROUPS}

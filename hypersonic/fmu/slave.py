@@ -5,8 +5,12 @@ A subclass sets `PORTS` (tuple of Port) and `state_names`, and implements
 instance attribute of the same name (plain attributes, no properties: get/set
 go straight to the instance __dict__). `self.start_time` holds the start time
 given to fmi2SetupExperiment. Names in `state_names` must exist after setup();
-they are deep-copied by get/set FMU state, ports are copied as values.
-Serialized states are pickles: deserialize only states this FMU produced.
+a name may be a dotted path to an attribute of an attribute ("system.x").
+Get/set FMU state and their serialized form hold the ports and these values as
+data only (hypersonic.fmu.state: floats, ints, bools, None, str, tuples, lists,
+NamedTuples), in a versioned format bound to the FMU (GUID, layout digest) and
+checked before anything of it is applied: a crafted, damaged or foreign state
+is refused with an error status and a one-line message, never executed.
 
 Call sequence (pythonfmu 0.7.0 calls these Python methods):
   __init__          at fmi2Instantiate (and at build time: keep it side-effect free)
@@ -37,17 +41,18 @@ wrapped automatically (__init_subclass__).
 """
 from __future__ import annotations
 
-import copy
 import ctypes
 import functools
 import math
 import operator
-import pickle
+import xml.etree.ElementTree as ET
+from pathlib import Path
 
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
+from . import state as fmu_state
 from .ports import Port, check_ports, inputs, outputs, parameters
 
 VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
@@ -164,7 +169,9 @@ class PortSlave(Fmi2Slave):
     """Base class for our FMUs. See the module docstring."""
 
     PORTS: tuple[Port, ...] = ()
-    state_names: tuple[str, ...] = ()
+    state_names: tuple[str, ...] = ()  # attributes (or dotted paths: "system.x")
+    state_records: tuple[type, ...] = ()  # NamedTuple types a state may hold (besides
+    # those found in the live state)
     description: str | None = None  # becomes modelDescription.xml's description
     # Output freshness (see "Outputs and inputs" in the module docstring).
     _initializing = False
@@ -333,24 +340,152 @@ class PortSlave(Fmi2Slave):
         raise TypeError("this FMU has no String variables")
 
     # ----- FMU state: every port attribute and every name in state_names --------
+    # Data only (hypersonic.fmu.state): fmi2GetFMUstate encodes the ports and the
+    # state_names into the versioned format, fmi2SetFMUstate decodes and checks it
+    # against this FMU before it changes anything. pythonfmu calls the two
+    # (de)serializers on the class, where an exception cannot be compensated
+    # (survive_exceptions needs the instance): they never raise; a refused state
+    # becomes an FmuState carrying the reason, which setFMUstate raises.
     @survive_exceptions
     def _get_fmu_state(self):
         d = self.__dict__
-        state = {name: d[name] for name in self._port_names}
-        for name in self.state_names:
-            state[name] = copy.deepcopy(getattr(self, name))
-        return state
+        ports = {name: d[name] for name in self._port_names}
+        values = {name: self._state_value(name) for name in self.state_names}
+        return FmuState(fmu_state.encode(type(self).__name__, self._model_guid(),
+                                         type(self)._state_layout(), ports, values))
 
     @survive_exceptions
     def _set_fmu_state(self, state):
-        for name, value in state.items():
-            setattr(self, name, copy.deepcopy(value))
+        if not isinstance(state, FmuState):
+            raise FmuError(f"FMU state refused: a {type(state).__name__} is not a state of "
+                           "this FMU")
+        if state.error is not None:
+            raise FmuError(f"FMU state refused: {state.error}")
+        try:
+            ports, values = self._decode_state(state.data)
+        except fmu_state.StateError as e:
+            raise FmuError(f"FMU state refused: {e}") from None
+        d = self.__dict__
+        changed = [p.name for p in parameters(self.PORTS) if ports[p.name] != d[p.name]]
+        if changed:  # a state of an instance with other parameters: rebuild from them
+            saved = {name: d[name] for name in changed}
+            d.update((name, ports[name]) for name in changed)
+            try:
+                self.check_parameters()
+            except FmuError as e:
+                d.update(saved)
+                raise FmuError(f"FMU state refused: {e}") from None
+            self.setup()
+        d.update(ports)
+        for name, value in values.items():
+            self._set_state_value(name, value)
+
+    def _decode_state(self, data) -> tuple[dict, dict]:
+        """(ports, state values) of a serialized state, checked against this FMU."""
+        tree = fmu_state.read_payload(data)
+        cls = type(self)
+        cls._check_layout(tree)
+        mine = self._model_guid()
+        if mine is not None and tree["guid"] is not None and tree["guid"] != mine:
+            raise fmu_state.StateError(f"the state was written by another {cls.__name__} FMU "
+                                       f"(GUID {tree['guid']}, this FMU's {mine})")
+        records = self._state_records()
+        ports = {}
+        for port in self.PORTS:
+            value = fmu_state.decode_value(tree["ports"][port.name], port.name, records)
+            fmu_state.check_port_value(port.name, port.type, value)
+            ports[port.name] = value
+        values = {name: fmu_state.decode_value(tree["state"][name], name, records)
+                  for name in self.state_names}
+        return ports, values
+
+    @classmethod
+    def _state_layout(cls) -> str:
+        layout = cls.__dict__.get("_layout_digest")
+        if layout is None:
+            layout = fmu_state.layout_digest(cls.__name__, cls.PORTS, cls.state_names)
+            cls._layout_digest = layout
+        return layout
+
+    @classmethod
+    def _check_layout(cls, tree: dict) -> None:
+        if tree["model"] != cls.__name__:
+            raise fmu_state.StateError(f"the state is of a {tree['model']!r} FMU, not of "
+                                       f"{cls.__name__}")
+        if tree["layout"] != cls._state_layout():
+            raise fmu_state.StateError(f"the state was written by a {cls.__name__} FMU with "
+                                       "other ports or state names (another version)")
+        for key, names in (("ports", [p.name for p in cls.PORTS]), ("state", cls.state_names)):
+            if set(tree[key]) != set(names):
+                extra = sorted(set(tree[key]) - set(names))
+                missing = sorted(set(names) - set(tree[key]))
+                raise fmu_state.StateError(
+                    f"the state's {key} differ from this FMU's: "
+                    + "; ".join(x for x in (missing and "missing " + ", ".join(missing),
+                                            extra and "unknown " + ", ".join(extra)) if x))
+
+    def _state_value(self, name: str):
+        value = self
+        for part in name.split("."):
+            value = getattr(value, part)
+        return value
+
+    def _set_state_value(self, name: str, value) -> None:
+        owner, _, attribute = name.rpartition(".")
+        setattr(self._state_value(owner) if owner else self, attribute, value)
+
+    def _state_records(self) -> dict[str, type]:
+        """The record types a state may hold: the class's state_records and those of
+        the live state (types this FMU itself made)."""
+        found = {fmu_state.record_name(t): t for t in self.state_records}
+        pending = []
+        for name in self.state_names:
+            try:
+                pending.append(self._state_value(name))
+            except AttributeError:
+                pass
+        while pending:
+            value = pending.pop()
+            if isinstance(value, (tuple, list)):
+                if fmu_state.is_record(value):
+                    found.setdefault(fmu_state.record_name(type(value)), type(value))
+                pending.extend(value)
+        return found
+
+    def _model_guid(self) -> str | None:
+        """The GUID in this FMU's modelDescription.xml (None if it cannot be read)."""
+        d = self.__dict__
+        if "_guid_of_model" not in d:
+            guid = None
+            try:
+                path = Path(self.resources).parent / "modelDescription.xml"
+                guid = ET.parse(path).getroot().get("guid")
+            except Exception:  # noqa: BLE001 - then the layout alone binds the state
+                pass
+            d["_guid_of_model"] = guid
+        return d["_guid_of_model"]
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        # called on the class by pythonfmu: must not raise
+        return state.data if isinstance(state, FmuState) else b""
 
-    @staticmethod
-    def _fmu_state_from_bytes(state: bytes):
-        # pickle: only deserialize states this FMU serialized itself.
-        return pickle.loads(state)
+    @classmethod
+    def _fmu_state_from_bytes(cls, data):
+        # called on the class by pythonfmu: must not raise; the instance checks the rest
+        try:
+            cls._check_layout(fmu_state.read_payload(data))
+            return FmuState(bytes(data))
+        except BaseException as e:  # noqa: BLE001 - refused in _set_fmu_state
+            return FmuState(error=str(e) or type(e).__name__)
+
+
+class FmuState:
+    """What fmi2GetFMUstate / fmi2DeSerializeFMUstate hand to the host: the encoded
+    state (hypersonic.fmu.state), or why a serialized state was refused."""
+
+    __slots__ = ("data", "error")
+
+    def __init__(self, data: bytes = b"", error: str | None = None):
+        self.data = data
+        self.error = error
