@@ -69,8 +69,6 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
             if stop is None or step is None:
                 raise OrchestratorError("no stop time or step: give them (--stop, --step) or "
                                         "put them in the SSP's DefaultExperiment")
-            if resume_from is not None and set:
-                raise CheckpointError("cannot change parameters when resuming a checkpoint")
             plan = resolve(system, Path(workdir), fmus, parameter_set, set, step_multiples)
             info.update(describe_plan(plan, start, stop, step, jacobi, set))
             if record is not None:
@@ -87,6 +85,11 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
             master.initialize()
             if resume_from is not None:
                 restore_checkpoint(master, Path(resume_from))
+                early = sorted(k for k in master.checkpoint_steps if k <= master.k)
+                if early:
+                    raise CheckpointError(
+                        f"checkpoint time {master.start + early[0] * master.h!r} is not "
+                        f"after the resumed checkpoint's time {master.time!r}")
                 info["resumed_from"] = str(resume_from)
                 info["resumed_at"] = master.time
             if Progress.wanted(quiet):
@@ -130,6 +133,13 @@ def plan_checkpoints(master: Master, times, folder) -> None:
         raise CheckpointError("checkpoint_at needs a folder (checkpoint_dir or out)")
     check_can_checkpoint(master)
     for t in times:
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise CheckpointError(f"checkpoint time {t!r} is not a number") from None
+        if not (master.start < t and (master.stop is None or t < master.stop)):
+            raise CheckpointError(f"checkpoint time {t!r} is outside the run "
+                                  f"({master.start!r}, {master.stop!r})")
         k = master.steps_to(float(t))
         master.checkpoint_steps[k] = Path(folder) / f"checkpoint_{k:09d}.ckpt"
 

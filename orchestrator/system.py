@@ -39,6 +39,7 @@ class Plan:
     parameter_set: str | None = None
     ignored_parameters: list[str] = field(default_factory=list)
     unconnected_inputs: list[str] = field(default_factory=list)
+    overrides: dict[str, dict[str, object]] = field(default_factory=dict)  # the --set values
 
     @property
     def interfaces(self) -> dict[str, Interface]:
@@ -84,9 +85,13 @@ def resolve(system: System, workdir: Path, fmus: dict[str, str | Path] | None = 
     fed = {c.end for c in system.connections}
     unconnected = [f"{n}.{v.name}" for n, i in interfaces.items() for v in i.inputs
                    if f"{n}.{v.name}" not in fed]
+    set_values: dict[str, dict[str, object]] = {}
+    for key in overrides or {}:
+        instance, _, name = key.partition(".")
+        set_values.setdefault(instance, {})[name] = parameters[instance][name]
     return Plan(system, components, list(system.connections), parameters,
                 graph.gauss_seidel_order(interfaces, system.connections),
-                chosen, ignored, unconnected)
+                chosen, ignored, unconnected, set_values)
 
 
 def extract_fmu(system: System, name: str, workdir: Path) -> Path:
