@@ -71,7 +71,10 @@ def check_pythonfmu_script(unzip: Path, component: str, fmu_name: str) -> None:
     marker = Path(unzip) / "resources" / "slavemodule.txt"
     if not marker.is_file():
         return
-    module = marker.read_text().strip()
+    module = marker.read_text(errors="replace").strip()
+    if not module.isidentifier():
+        raise SystemFileError(f"resources/slavemodule.txt of {fmu_name} names {module[:80]!r}, "
+                              "not a Python module name", component)
     script = marker.parent / f"{module}.py"
     if not script.is_file():
         return

@@ -25,6 +25,7 @@ prefixes `ssd:`, `ssc:`, `ssv:`) read the file:
 from __future__ import annotations
 
 import math
+import re
 import zipfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -46,6 +47,7 @@ ANNOTATION = "org.hypersonic-guidance.orchestrator"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSV_TYPE = "application/x-ssp-parameter-set"
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -292,13 +294,57 @@ def xml_bytes(root: ET.Element) -> bytes:
 def read_member(path: Path, name: str) -> bytes:
     """A file of the SSP: a zip member, or a file of an unpacked SSP folder."""
     path = Path(path)
+    check_member_name(name, path)
     try:
         if path.is_dir():
-            return (path / name).read_bytes()
+            root = path.resolve()
+            target = (root / name).resolve()
+            if not target.is_relative_to(root):
+                raise SystemFileError(f"{name!r} leads outside {path.name} (a link?)")
+            return target.read_bytes()
         with zipfile.ZipFile(path) as zf:
             return zf.read(name)
-    except (KeyError, FileNotFoundError):
+    except (KeyError, FileNotFoundError, IsADirectoryError, NotADirectoryError):
         raise SystemFileError(f"{name} is missing from {path.name}") from None
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError) as e:
+        raise SystemFileError(f"cannot read {name} from {path.name}: {e}") from None
+
+
+def check_member_name(name, path: Path | None = None, component: str | None = None) -> str:
+    """A file named in the SSD must be a relative path inside the SSP."""
+    where = f" of {Path(path).name}" if path is not None else ""
+    if not isinstance(name, str) or not name:
+        raise SystemFileError(f"a file reference{where} is empty", component)
+    parts = name.split("/")
+    if "\\" in name or name.startswith("/") or re.match(r"[A-Za-z][A-Za-z0-9+.-]*:", name) \
+            or ".." in parts or "\0" in name:
+        raise SystemFileError(f"file reference {name!r}{where} is not a relative path inside "
+                              "the SSP (absolute, '..', a URI scheme or a backslash)", component)
+    return name
+
+
+def check_identifier(name, what: str, component: str | None = None) -> str:
+    if not isinstance(name, str) or not IDENTIFIER.fullmatch(name):
+        raise SystemFileError(f"{what} name {name!r} is not a plain identifier "
+                              "([A-Za-z_][A-Za-z0-9_]*)", component)
+    return name
+
+
+def number(node: ET.Element, attribute: str, default=None, kind=float, where: str = "",
+           component: str | None = None):
+    """A numeric attribute of an SSD element: SystemFileError if it is not a number."""
+    text = node.get(attribute)
+    if text is None:
+        if default is None:
+            raise SystemFileError(f"{where or node.tag.rpartition('}')[2]} lacks the attribute "
+                                  f"{attribute}", component)
+        return default
+    try:
+        return kind(text.strip())
+    except ValueError:
+        raise SystemFileError(f"{where or node.tag.rpartition('}')[2]}: {attribute}="
+                              f"{text!r} is not {'an integer' if kind is int else 'a number'}",
+                              component) from None
 
 
 def read_ssp(path: str | Path) -> System:
@@ -314,7 +360,19 @@ def read_ssp(path: str | Path) -> System:
         raise SystemFileError(f"SystemStructure.ssd of {path.name} is not valid XML: {e}") from None
     if root.tag != tag("ssd", "SystemStructureDescription") or root.get("version") != "1.0":
         raise SystemFileError(f"{path.name}: not an SSP 1.0 SystemStructureDescription")
+    try:
+        return read_system(root, path)
+    except SystemFileError:
+        raise
+    except (ValueError, TypeError, AttributeError, KeyError) as e:  # a safety net
+        raise SystemFileError(f"SystemStructure.ssd of {path.name} is malformed: "
+                              f"{type(e).__name__}: {e}") from None
+
+
+def read_system(root: ET.Element, path: Path) -> System:
     system = root.find("ssd:System", NS)
+    if system is None:
+        raise SystemFileError(f"SystemStructure.ssd of {path.name} has no <ssd:System>")
     components = {}
     parameter_sets: dict[str, dict[str, object]] = {}
     for element in system.findall("ssd:Elements/ssd:Component", NS):
@@ -334,7 +392,10 @@ def read_ssp(path: str | Path) -> System:
 
 
 def read_component(element: ET.Element) -> Component:
-    name = element.get("name")
+    name = check_identifier(element.get("name"), "component")
+    source = element.get("source")
+    if source is not None:
+        check_member_name(source, component=name)
     connectors = []
     for c in element.findall("ssd:Connectors/ssd:Connector", NS):
         type_name, unit = "Real", None
@@ -343,11 +404,13 @@ def read_component(element: ET.Element) -> Component:
             if node is not None:
                 type_name, unit = t, node.get("unit")
                 break
+        if not c.get("name") or not c.get("kind"):
+            raise SystemFileError("a connector lacks its name or kind", name, c.get("name"))
         connectors.append(Connector(c.get("name"), c.get("kind"), type_name, unit))
     multiple = 1
     for rate in element.iterfind(f"ssd:Annotations/ssc:Annotation/{{{OWN_NS}}}Rate", NS):
-        multiple = int(rate.get("stepMultiple", "1"))
-    return Component(name, element.get("source"), connectors, multiple)
+        multiple = number(rate, "stepMultiple", 1, int, "Rate", name)
+    return Component(name, source, connectors, multiple)
 
 
 def read_bindings(path: Path, element: ET.Element, instance: str):
@@ -355,7 +418,11 @@ def read_bindings(path: Path, element: ET.Element, instance: str):
     for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         source = binding.get("source")
         if source:
-            parameter_set = ET.fromstring(read_member(path, source))
+            check_member_name(source, path, instance)
+            try:
+                parameter_set = ET.fromstring(read_member(path, source))
+            except ET.ParseError as e:
+                raise SystemFileError(f"{source} is not valid XML: {e}", instance) from None
         else:
             parameter_set = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
         if parameter_set is None:
@@ -364,6 +431,8 @@ def read_bindings(path: Path, element: ET.Element, instance: str):
         values = {}
         for p in parameter_set.findall("ssv:Parameters/ssv:Parameter", NS):
             name = p.get("name")
+            if not name:
+                raise SystemFileError("a parameter lacks its name", instance)
             if prefix and name.startswith(prefix):
                 name = name[len(prefix):]
             values[name] = read_parameter_value(p, instance)
@@ -373,11 +442,17 @@ def read_bindings(path: Path, element: ET.Element, instance: str):
 def read_parameter_value(parameter: ET.Element, instance: str):
     for node in parameter:
         kind = node.tag.rpartition("}")[2]
+        if kind not in TYPES:
+            continue
         text = node.get("value")
+        if text is None:
+            raise SystemFileError(f"parameter {parameter.get('name')!r} has no value",
+                                  instance, parameter.get("name"))
+        where = f"parameter {parameter.get('name')!r}"
         if kind == "Real":
-            return float(text)
+            return number(node, "value", where=where, component=instance)
         if kind in ("Integer", "Enumeration"):
-            return int(text)
+            return number(node, "value", kind=int, where=where, component=instance)
         if kind == "Boolean":
             return text.strip().lower() in ("true", "1")
         if kind == "String":
@@ -394,8 +469,10 @@ def read_connection(node: ET.Element, components: dict[str, Component]) -> Conne
     if kinds == ["input", "output"]:
         ends.reverse()
     transform = node.find("ssc:LinearTransformation", NS)
-    factor = float(transform.get("factor", 1.0)) if transform is not None else 1.0
-    offset = float(transform.get("offset", 0.0)) if transform is not None else 0.0
+    factor = number(transform, "factor", 1.0, where="LinearTransformation") \
+        if transform is not None else 1.0
+    offset = number(transform, "offset", 0.0, where="LinearTransformation") \
+        if transform is not None else 0.0
     (se, sc), (ee, ec) = ends
     if None in (se, sc, ee, ec):
         raise SystemFileError("connections to the system's own connectors are not supported",
@@ -417,11 +494,11 @@ def read_default_experiment(root: ET.Element) -> DefaultExperiment:
     node = root.find("ssd:DefaultExperiment", NS)
     if node is None:
         return DefaultExperiment()
-    experiment = DefaultExperiment(start=float(node.get("startTime", 0.0)))
+    experiment = DefaultExperiment(start=number(node, "startTime", 0.0, where="DefaultExperiment"))
     if node.get("stopTime") is not None:
-        experiment.stop = float(node.get("stopTime"))
+        experiment.stop = number(node, "stopTime", where="DefaultExperiment")
     for fixed in node.iterfind(f"ssd:Annotations/ssc:Annotation/{{{OWN_NS}}}FixedStepMaster", NS):
-        step = float(fixed.get("stepSize"))
+        step = number(fixed, "stepSize", where="FixedStepMaster")
         experiment.step = step if math.isfinite(step) and step > 0 else None
     return experiment
 

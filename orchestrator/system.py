@@ -16,7 +16,7 @@ from . import graph
 from .archive import check_archive
 from .checks import check_connections, check_settable, missing_ports, parse_value
 from .errors import SwapError, SystemFileError, WiringError
-from .ssp import Connection, System
+from .ssp import Connection, System, check_identifier, check_member_name
 from .variables import Interface, Variable, read_interface
 
 
@@ -98,10 +98,19 @@ def extract_fmu(system: System, name: str, workdir: Path) -> Path:
     source = system.components[name].source
     if not source:
         raise SystemFileError("component has no source FMU", name)
-    dest = Path(workdir) / "fmus" / f"{name}.fmu"
-    dest.parent.mkdir(parents=True, exist_ok=True)
+    check_identifier(name, "component")  # read_ssp checked it: this guards other callers
+    check_member_name(source, system.path, name)
+    folder = (Path(workdir) / "fmus").resolve()
+    dest = (folder / f"{name}.fmu").resolve()
+    if dest.parent != folder:
+        raise SystemFileError(f"component name {name!r} leads outside the run's folder", name)
+    folder.mkdir(parents=True, exist_ok=True)
     if system.path is not None and system.path.is_dir():
-        src = system.path / source
+        root = system.path.resolve()
+        src = (root / source).resolve()
+        if not src.is_relative_to(root):
+            raise SystemFileError(f"FMU file {source} leads outside {system.path} (a link?)",
+                                  name)
         if not src.is_file():
             raise SystemFileError(f"FMU file not found: {source} in {system.path}", name)
         shutil.copyfile(src, dest)
