@@ -110,15 +110,17 @@ def read_payload(data) -> dict:
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise StateError(f"the state is a {type(data).__name__}, not bytes")
     data = bytes(data)
-    if len(data) < HEADER.size:
-        raise StateError(f"the state is {len(data)} bytes, shorter than its "
-                         f"{HEADER.size}-byte header (truncated or empty)")
-    magic, version, _, length, digest = HEADER.unpack_from(data)
-    if magic != MAGIC:
+    if not data:
+        raise StateError("the state is empty (0 bytes)")
+    if data[:len(MAGIC)] != MAGIC:
         what = "a Python pickle" if data[:1] == b"\x80" else \
             "zeroed" if not data.strip(b"\x00") else "damaged or of another format"
         raise StateError(f"the state does not start with {MAGIC[:7].decode()} "
                          f"(it is {what}): not a state this FMU wrote")
+    if len(data) < HEADER.size:
+        raise StateError(f"the state is {len(data)} bytes, shorter than its "
+                         f"{HEADER.size}-byte header (truncated)")
+    magic, version, _, length, digest = HEADER.unpack_from(data)
     if version != FORMAT:
         raise StateError(f"state format version {version} is not {FORMAT}")
     if length > MAX_PAYLOAD or len(data) - HEADER.size != length:

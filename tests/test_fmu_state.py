@@ -1,0 +1,257 @@
+"""The serialized FMU state is data: versioned, bound to its FMU, checked before use.
+
+hypersonic.fmu.state's format (header + tagged JSON) round-trips every allowed
+type bit for bit; a pickle, a zeroed, truncated, re-versioned or foreign state
+is refused with one line, through fmpy as an error status whose log message
+names the problem, and the instance can still be terminated and freed.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import pickle
+import struct
+from pathlib import Path
+from typing import NamedTuple
+
+import pytest
+from fmpy.fmi1 import FMICallException
+
+from hypersonic.fmu import state as fs
+from hypersonic.fmu.build import PACKAGE_DIR, build_fmu
+from test_fmu_framework import instance, run, wobble
+
+HERE = Path(__file__).resolve().parent
+
+
+class Point(NamedTuple):
+    x: float
+    tags: tuple
+    ok: bool
+    note: str | None
+
+
+RECORDS = {fs.record_name(Point): Point}
+NAN_PAYLOAD = struct.unpack("<d", struct.pack("<Q", 0x7FF8_0000_DEAD_BEEF))[0]
+
+
+def bits(value):
+    """Values with floats replaced by their bits, for exact comparison."""
+    if isinstance(value, float):
+        return ("float", struct.pack("<d", value))
+    if isinstance(value, (tuple, list)):
+        return (type(value), [bits(v) for v in value])
+    if isinstance(value, dict):
+        return {k: bits(v) for k, v in value.items()}
+    return (type(value), value)
+
+
+def roundtrip(values: dict) -> dict:
+    data = fs.encode("M", "guid", "layout", {}, values)
+    tree = fs.read_payload(data)
+    return {n: fs.decode_value(v, n, RECORDS) for n, v in tree["state"].items()}
+
+
+def test_every_allowed_type_round_trips_bit_for_bit():
+    values = {
+        "floats": (0.1, -0.0, 5e-324, 1.7976931348623157e308, math.inf, -math.inf, NAN_PAYLOAD),
+        "ints": [0, -7, 2**62], "flags": (True, False), "nothing": None, "text": "ä\n\"x\"",
+        "nested": ((1.0, (2.0, [3.0])), []),
+        "record": Point(1.0 / 3.0, (0.5, None), True, None),
+        "records": [Point(-2.5, (), False, "n")],
+    }
+    back = roundtrip(values)
+    assert bits(back) == bits(values)
+    assert type(back["record"]) is Point and back["record"].x == 1.0 / 3.0
+
+
+@pytest.mark.parametrize("bad", [object(), {1: 2}, {1.0}, b"bytes", 2**70, Path("x")])
+def test_the_encoder_refuses_what_it_does_not_store(bad):
+    with pytest.raises(fs.StateError, match="state s"):
+        fs.encode("M", None, "l", {}, {"s": bad})
+
+
+class Evil:
+    marker: Path = Path("/nonexistent")
+
+    def __reduce__(self):
+        return (eval, (f"open({str(self.marker)!r}, 'w').write('ran')",))
+
+
+def valid_state() -> bytes:
+    return fs.encode("M", "g", "l", {"p": 1.0}, {"s": (1.0, 2.0)})
+
+
+def with_payload(payload: bytes, version: int = fs.FORMAT) -> bytes:
+    return fs.HEADER.pack(fs.MAGIC, version, 0, len(payload),
+                          hashlib.sha256(payload).digest()) + payload
+
+
+@pytest.mark.parametrize("case, data, message", [
+    ("pickle", pickle.dumps({"s": 1.0}), "a Python pickle"),
+    ("zeroed", bytes(300), "zeroed"),
+    ("empty", b"", "0 bytes"),
+    ("header only", valid_state()[:40], "shorter than its 48-byte header"),
+    ("truncated", valid_state()[:-5], "truncated"),
+    ("longer", valid_state() + b"x", "announces"),
+    ("bit flip", valid_state()[:-3] + b"X" + valid_state()[-2:], "SHA-256"),
+    ("version", with_payload(b"{}", 2), "version 2"),
+    ("not json", with_payload(b"{\"model\": "), "not valid JSON"),
+    ("nan constant", with_payload(b'{"a": NaN}'), "not valid JSON"),
+    ("fields", with_payload(b'{"model": 1}'), "top-level fields"),
+])
+def test_damaged_or_foreign_bytes_are_refused_with_one_line(case, data, message):
+    with pytest.raises(fs.StateError, match=message) as info:
+        fs.read_payload(data)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("node, message", [
+    (["r", "os.system", {}], "not a record type"),
+    (["r", fs.record_name(Point), {"x": ["f", "0" * 16]}], "has the fields"),
+    (["f", "zz" * 8], "malformed"), (["f", 1.5], "malformed"), (["i", 1.5], "malformed"),
+    (["i", True], "malformed"), (["b", 1], "malformed"), (["q", 1], "malformed"),
+    ("text", "not a tagged value"), (["t", {"a": 1}], "malformed"),
+    (["l", [["l", [["l", [["l", [["n"]]]]]]]]], None),
+])
+def test_the_decoder_builds_only_allowed_types(node, message):
+    if message is None:  # nesting within the limit decodes
+        assert fs.decode_value(node, "s", RECORDS) == [[[[None]]]]
+        return
+    with pytest.raises(fs.StateError, match=message):
+        fs.decode_value(node, "s", RECORDS)
+
+
+def test_deep_nesting_is_refused_not_a_recursion_error():
+    node = ["n"]
+    for _ in range(fs.MAX_DEPTH + 5):
+        node = ["t", [node]]
+    with pytest.raises(fs.StateError, match="nested deeper"):
+        fs.decode_value(node, "s", RECORDS)
+
+
+# ----- through fmpy: the FMU refuses a bad state and survives ----------------------------
+def refused(inst, data: bytes) -> str:
+    """setFMUstate(deSerializeFMUstate(data)) fails; return the log's last line."""
+    state = inst.slave.deSerializeFMUstate(data)  # never fails: the check is in setFMUstate
+    with pytest.raises(FMICallException) as info:
+        inst.slave.setFMUstate(state)
+    inst.slave.freeFMUstate(state)
+    assert info.value.status >= 3
+    return inst.log_text().strip().splitlines()[-1]
+
+
+def test_a_crafted_pickle_is_refused_and_its_code_does_not_run(toy_integrator_fmu, tmp_path):
+    marker = tmp_path / "ran.txt"
+    Evil.marker = marker
+    payload = pickle.dumps(Evil())
+    with instance(toy_integrator_fmu, tmp_path) as inst:
+        inst.init(x0=0.5)
+        run(inst, 0.0, 3, 0.01, u=wobble)
+        before = inst.get("x")
+        line = refused(inst, payload)
+        assert "FMU state refused" in line and "pickle" in line
+        assert inst.get("x") == before  # nothing of it was applied
+        run(inst, 0.03, 2, 0.01, u=wobble)  # and the instance is usable... as pythonfmu allows
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("damage", ["zeroed", "truncated", "empty", "flipped"])
+def test_a_damaged_state_is_an_error_status_not_a_crash(toy_integrator_fmu, tmp_path, damage):
+    with instance(toy_integrator_fmu, tmp_path) as inst:
+        inst.init(x0=0.5)
+        run(inst, 0.0, 3, 0.01, u=wobble)
+        state = inst.slave.getFMUstate()
+        data = inst.slave.serializeFMUstate(state)
+        inst.slave.freeFMUstate(state)
+        bad = {"zeroed": bytes(len(data)), "truncated": data[:len(data) // 2], "empty": b"",
+               "flipped": data[:60] + bytes([data[60] ^ 1]) + data[61:]}[damage]
+        line = refused(inst, bad)
+        assert "FMU state refused" in line
+    # leaving the with block terminated and freed the instance: no crash
+
+
+def test_a_state_of_another_fmu_or_build_is_refused(toy_fmus, tmp_path):
+    other_build = build_fmu(HERE / "fmus" / "toy_integrator.py", tmp_path / "rebuilt",
+                            [PACKAGE_DIR])  # same class and ports, another GUID
+    with instance(toy_fmus["toy_integrator"], tmp_path, "a") as a, \
+            instance(toy_fmus["toy_source"], tmp_path, "b") as b, \
+            instance(other_build, tmp_path, "c") as c:
+        for inst in (a, b, c):
+            inst.init()
+        state = a.slave.getFMUstate()
+        data = a.slave.serializeFMUstate(state)
+        a.slave.freeFMUstate(state)
+        assert "of a 'ToyIntegrator' FMU, not of ToySource" in refused(b, data)
+        assert "written by another ToyIntegrator FMU (GUID" in refused(c, data)
+
+
+def test_a_valid_looking_state_with_wrong_names_or_types_is_refused(toy_integrator_fmu,
+                                                                    tmp_path):
+    with instance(toy_integrator_fmu, tmp_path) as inst:
+        inst.init()
+        state = inst.slave.getFMUstate()
+        data = inst.slave.serializeFMUstate(state)
+        inst.slave.freeFMUstate(state)
+        tree = json.loads(data[fs.HEADER.size:])
+
+        def crafted(change) -> bytes:
+            t = json.loads(json.dumps(tree))
+            change(t)
+            return with_payload(json.dumps(t).encode())
+
+        assert "missing history" in refused(inst, crafted(lambda t: t["state"].pop("history")))
+        assert "unknown evil" in refused(inst, crafted(
+            lambda t: t["state"].update(evil=["n"])))
+        assert "port x holds a str, not a Real" in refused(inst, crafted(
+            lambda t: t["ports"].update(x=["s", "1"])))
+        assert "not a record type" in refused(inst, crafted(
+            lambda t: t["state"].update(history=["r", "subprocess.Popen", {}])))
+        assert "x0 = 500.0 is outside" in refused(inst, crafted(
+            lambda t: t["ports"].update(x0=["f", struct.pack(">d", 500.0).hex()])))
+
+
+@pytest.mark.parametrize("name", ["plant", "controller", "guidance"])
+def test_the_project_fmus_serialize_data_only(project_fmus, name):
+    from fmi_run import SingleFmu
+    from test_controller import _operating_point
+
+    fmu = SingleFmu(project_fmus[name])
+    try:
+        if name == "controller":
+            fmu.set(_operating_point())
+        for _ in range(3):
+            fmu.step(0.02)
+        state = fmu.fmu.getFMUstate()
+        data = fmu.fmu.serializeFMUstate(state)
+        fmu.fmu.freeFMUstate(state)
+        tree = fs.read_payload(data)
+        assert tree["guid"] == fmu.md.guid
+        assert set(tree["state"]) and b"pickle" not in data
+        fmu.fmu.setFMUstate(fmu.fmu.deSerializeFMUstate(data))
+    finally:
+        fmu.close()
+
+
+def test_a_plant_state_of_other_parameters_continues_as_its_own_vehicle(plant_fmu):
+    from fmi_run import SingleFmu
+
+    perturbed = SingleFmu(plant_fmu, {"k_thrust": 0.95})
+    nominal = SingleFmu(plant_fmu)
+    try:
+        for _ in range(5):
+            perturbed.step(0.02)
+        state = perturbed.fmu.getFMUstate()
+        data = perturbed.fmu.serializeFMUstate(state)
+        perturbed.fmu.freeFMUstate(state)
+        nominal.fmu.setFMUstate(nominal.fmu.deSerializeFMUstate(data))
+        nominal.t = perturbed.t
+        for _ in range(20):
+            perturbed.step(0.02)
+            nominal.step(0.02)
+        names = ("V", "h", "gamma", "eta1", "k_thrust")
+        assert nominal.get(*names) == perturbed.get(*names)
+    finally:
+        perturbed.close()
+        nominal.close()
