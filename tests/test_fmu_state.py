@@ -255,3 +255,28 @@ def test_a_plant_state_of_other_parameters_continues_as_its_own_vehicle(plant_fm
     finally:
         perturbed.close()
         nominal.close()
+
+
+# ----- the project's system: bit-exact resume, and the two accepted mismatches ---------
+def test_the_guided_system_resumes_bit_exactly_and_refuses_other_runs(project_fmus, tmp_path):
+    import build_fmus
+    import numpy as np
+
+    import orchestrator
+    from orchestrator.errors import CheckpointError
+
+    ssp = build_fmus.write_system_file(tmp_path, project_fmus)
+    full = orchestrator.simulate(ssp, parameter_set="guided", stop=0.6, checkpoint_at=0.3,
+                                 out=tmp_path / "full")
+    checkpoint = full.attrs["run"]["checkpoints"][0]
+    resumed = orchestrator.simulate(ssp, parameter_set="guided", stop=0.6,
+                                    resume_from=checkpoint)
+    tail = full[full["time"] >= resumed["time"].iloc[0]].reset_index(drop=True)
+    assert len(resumed) == len(tail) == 16
+    for column in full.columns:
+        assert np.array_equal(resumed[column].to_numpy(), tail[column].to_numpy()), column
+    with pytest.raises(CheckpointError, match="parameter set 'guided', this run uses 'unguided'"):
+        orchestrator.simulate(ssp, parameter_set="unguided", stop=0.6, resume_from=checkpoint)
+    with pytest.raises(CheckpointError, match="plant.k_thrust unset in the checkpoint, = 0.95"):
+        orchestrator.simulate(ssp, parameter_set="guided", stop=0.6, resume_from=checkpoint,
+                              set={"plant.k_thrust": 0.95})
