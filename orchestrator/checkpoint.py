@@ -100,9 +100,7 @@ def read_meta(path: Path) -> dict:
     path = Path(path)
     try:
         with zipfile.ZipFile(path) as zf:
-            text = zf.read("checkpoint.json")
-    except KeyError:
-        raise CheckpointError(f"checkpoint {path}: it has no checkpoint.json") from None
+            text = read_member(zf, path, "checkpoint.json")
     except FileNotFoundError:
         raise CheckpointError(f"checkpoint {path} not found") from None
     except READ_ERRORS as e:
@@ -207,8 +205,17 @@ def check_fits(master, meta: dict, path: Path | str = "") -> None:
                f"{sorted(master.slaves)}")
 
 
-def read_member(zf: zipfile.ZipFile, path: Path, name: str) -> bytes:
+MAX_MEMBER = 256 << 20  # bytes: checkpoint.json and states (arrays: their own size)
+
+
+def read_member(zf: zipfile.ZipFile, path: Path, name: str, limit: int | None = None) -> bytes:
+    """A member's bytes; refused before decompressing if it is larger than limit."""
+    limit = MAX_MEMBER if limit is None else limit
     try:
+        size = zf.getinfo(name).file_size
+        if size > limit:
+            raise CheckpointError(f"checkpoint {path}: {name} is {size} bytes, more than the "
+                                  f"{limit} it can be (damaged or crafted)")
         return zf.read(name)
     except KeyError:
         raise CheckpointError(f"checkpoint {path}: it lacks {name}") from None
@@ -226,7 +233,7 @@ def read_contents(master, path: Path, meta: dict) -> tuple[dict, dict]:
     with zf:
         for kind, array in master.arrays.items():
             member = f"arrays/{kind}.npy"
-            data = read_member(zf, path, member)
+            data = read_member(zf, path, member, array.nbytes + (1 << 16))
             try:
                 saved = np.load(io.BytesIO(data), allow_pickle=False)
             except READ_ERRORS as e:

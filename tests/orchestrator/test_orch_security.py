@@ -116,17 +116,20 @@ def test_a_damaged_state_gives_one_line_not_a_segfault(loop_ssp, checkpoint, tmp
     data = {"zeroed": bytes(len(data)), "truncated": data[:len(data) // 2], "empty": b""}[damage]
     bad = rewrite(checkpoint, tmp_path / f"{damage}.ckpt", {"states/damper.bin": data},
                   fix_digests=fix_digests)
-    result = cli("run", loop_ssp, "--resume", bad, "--out", tmp_path / "out")
-    line = assert_one_line_error(result, str(bad), "damper")
-    if fix_digests:
+    if fix_digests:  # it reaches the FMU: in a process of its own, where a crash would show
+        result = cli("run", loop_ssp, "--resume", bad, "--out", tmp_path / "out")
+        line = assert_one_line_error(result, str(bad), "damper")
         assert "the FMU refused" in line and "FMU state refused" in line
+    else:  # refused by checkpoint.json's length and SHA-256 before any FMU sees it
+        refused(loop_ssp, str(bad), "states/damper.bin", "checkpoint.json",
+                kind=CheckpointError, resume_from=bad, out=tmp_path / "out")
     assert (tmp_path / "out" / "run.json").is_file()
 
 
 @pytest.mark.parametrize("case, members, change, phrase", [
     ("cut short", {"checkpoint.json": b'{"format": 2, "time": 0.'}, None, "not valid JSON"),
     ("not an object", {"checkpoint.json": b"[1, 2]"}, None, "not an object"),
-    ("no checkpoint.json", {"checkpoint.json": None}, None, "no checkpoint.json"),
+    ("no checkpoint.json", {"checkpoint.json": None}, None, "lacks checkpoint.json"),
     ("no array", {"arrays/Real.npy": None}, None, "lacks arrays/Real.npy"),
     ("no state", {"states/integ.bin": None}, None, "lacks states/integ.bin"),
     ("bad array", {"arrays/Real.npy": b"\x93NUMPY junk"}, None, "not a .npy array"),
@@ -152,11 +155,25 @@ def test_a_cut_short_checkpoint_json_through_the_cli(loop_ssp, checkpoint, tmp_p
                           str(bad), "not valid JSON")
 
 
+def test_a_zip_bomb_member_is_refused_before_it_is_inflated(loop_ssp, checkpoint, tmp_path,
+                                                           monkeypatch):
+    import orchestrator.checkpoint
+
+    monkeypatch.setattr(orchestrator.checkpoint, "MAX_MEMBER", 100_000)
+    bad = tmp_path / "bomb.ckpt"
+    with zipfile.ZipFile(checkpoint) as src, \
+            zipfile.ZipFile(bad, "w", zipfile.ZIP_DEFLATED) as dst:
+        for name in src.namelist():
+            data = src.read(name)
+            dst.writestr(name, bytes(200_000) if name == "states/integ.bin" else data)
+    refused(loop_ssp, "states/integ.bin is 200000 bytes, more than", kind=CheckpointError,
+            resume_from=bad)
+
+
 def test_not_a_zip_is_refused(loop_ssp, tmp_path):
     bad = tmp_path / "bad.ckpt"
     bad.write_bytes(b"\0" * 100)
-    assert_one_line_error(cli("run", loop_ssp, "--resume", bad, "--out", tmp_path / "o"),
-                          "not a checkpoint")
+    refused(loop_ssp, "not a checkpoint", kind=CheckpointError, resume_from=bad)
 
 
 # ----- resume refuses a checkpoint of another run ---------------------------------------------
