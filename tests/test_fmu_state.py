@@ -280,3 +280,47 @@ def test_the_guided_system_resumes_bit_exactly_and_refuses_other_runs(project_fm
     with pytest.raises(CheckpointError, match="plant.k_thrust unset in the checkpoint, = 0.95"):
         orchestrator.simulate(ssp, parameter_set="guided", stop=0.6, resume_from=checkpoint,
                               set={"plant.k_thrust": 0.95})
+
+
+def test_mutated_states_are_applied_or_refused_never_another_exception():
+    """A few hundred seeded mutations of a valid state (digest forged to match) into a
+    live PortSlave in this process: FmuError or success, nothing else."""
+    import random
+    import sys
+
+    sys.path.insert(0, str(HERE / "fmus"))
+    try:
+        from toy_integrator import ToyIntegrator
+    finally:
+        sys.path.pop(0)
+    from hypersonic.fmu.slave import FmuError, FmuState
+
+    slave = ToyIntegrator(instance_name="fuzz")
+    slave.setup()
+    slave.compute_outputs()
+    data = slave._get_fmu_state().data
+    tree = json.loads(data[fs.HEADER.size:])
+    rng = random.Random(11)
+    junk = [["f", "7ff8000000000001"], ["i", -1], ["b", True], ["n"], ["s", "x"], ["t", []],
+            ["l", [["n"]]], ["r", "x.Y", {}], ["q"], [], "s", 3, None, {"a": 1}, ["f", "12"]]
+    outcomes = {"applied": 0, "refused": 0}
+    for _ in range(300):
+        t = json.loads(json.dumps(tree))
+        section = rng.choice(["ports", "state", "top"])
+        if section == "top":
+            t[rng.choice(list(t))] = rng.choice(junk)
+        else:
+            t[section][rng.choice(list(t[section]))] = rng.choice(junk)
+        payload = json.dumps(t).encode()
+        blob = fs.HEADER.pack(fs.MAGIC, fs.FORMAT, 0, len(payload),
+                              hashlib.sha256(payload).digest()) + payload
+        state = ToyIntegrator._fmu_state_from_bytes(blob)
+        assert isinstance(state, FmuState)
+        try:
+            slave._set_fmu_state(state)
+            outcomes["applied"] += 1
+        except FmuError as e:
+            assert "\n" not in str(e) and str(e).startswith("FMU state refused")
+            outcomes["refused"] += 1
+        slave._set_fmu_state(ToyIntegrator._fmu_state_from_bytes(data))  # back to valid
+    assert outcomes["refused"] > 200 and slave.history == [0.0]
