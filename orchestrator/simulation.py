@@ -84,7 +84,11 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
             plan_checkpoints(master, checkpoint_at, checkpoint_dir or out)
             master.initialize()
             if resume_from is not None:
-                restore_checkpoint(master, Path(resume_from))
+                try:
+                    restore_checkpoint(master, Path(resume_from))
+                except CheckpointError as e:
+                    e.phase = "resuming"
+                    raise
                 early = sorted(k for k in master.checkpoint_steps if k <= master.k)
                 if early:
                     raise CheckpointError(
