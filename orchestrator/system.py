@@ -16,7 +16,7 @@ from . import graph
 from .archive import check_archive
 from .checks import check_connections, check_settable, missing_ports, parse_value
 from .errors import SwapError, SystemFileError, WiringError
-from .ssp import Connection, System
+from .ssp import Connection, System, check_identifier, check_member_name
 from .variables import Interface, Variable, read_interface
 
 
@@ -39,6 +39,7 @@ class Plan:
     parameter_set: str | None = None
     ignored_parameters: list[str] = field(default_factory=list)
     unconnected_inputs: list[str] = field(default_factory=list)
+    overrides: dict[str, dict[str, object]] = field(default_factory=dict)  # the --set values
 
     @property
     def interfaces(self) -> dict[str, Interface]:
@@ -84,19 +85,32 @@ def resolve(system: System, workdir: Path, fmus: dict[str, str | Path] | None = 
     fed = {c.end for c in system.connections}
     unconnected = [f"{n}.{v.name}" for n, i in interfaces.items() for v in i.inputs
                    if f"{n}.{v.name}" not in fed]
+    set_values: dict[str, dict[str, object]] = {}
+    for key in overrides or {}:
+        instance, _, name = key.partition(".")
+        set_values.setdefault(instance, {})[name] = parameters[instance][name]
     return Plan(system, components, list(system.connections), parameters,
                 graph.gauss_seidel_order(interfaces, system.connections),
-                chosen, ignored, unconnected)
+                chosen, ignored, unconnected, set_values)
 
 
 def extract_fmu(system: System, name: str, workdir: Path) -> Path:
     source = system.components[name].source
     if not source:
         raise SystemFileError("component has no source FMU", name)
-    dest = Path(workdir) / "fmus" / f"{name}.fmu"
-    dest.parent.mkdir(parents=True, exist_ok=True)
+    check_identifier(name, "component")  # read_ssp checked it: this guards other callers
+    check_member_name(source, system.path, name)
+    folder = (Path(workdir) / "fmus").resolve()
+    dest = (folder / f"{name}.fmu").resolve()
+    if dest.parent != folder:
+        raise SystemFileError(f"component name {name!r} leads outside the run's folder", name)
+    folder.mkdir(parents=True, exist_ok=True)
     if system.path is not None and system.path.is_dir():
-        src = system.path / source
+        root = system.path.resolve()
+        src = (root / source).resolve()
+        if not src.is_relative_to(root):
+            raise SystemFileError(f"FMU file {source} leads outside {system.path} (a link?)",
+                                  name)
         if not src.is_file():
             raise SystemFileError(f"FMU file not found: {source} in {system.path}", name)
         shutil.copyfile(src, dest)
