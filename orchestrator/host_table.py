@@ -158,7 +158,7 @@ Phi_0 = 0.05 (Table I). The last columns compare with our Jacobi run at 0.02 s
 (V, on the times both grids share) and with the reference run (rho, the
 largest of rho / rho_ref and rho_ref / rho for t <= 200 s). Wall times are of
 this machine at the time of the run. How the schedules and hosts differ, and
-why the bounds hold in each: docs/guidance.md, "Sampled data".
+why the bounds hold in each: docs/guidance.md, section 4b.
 
 """
 
