@@ -235,8 +235,7 @@ class Guidance(PortSlave):
                                       box1, self.substep)
         self.state, self.kappa, self.rho = self.guide.initial_state(self.alpha0_star)
         self._theta1_bounds = law.box_bounds(box1)
-        starts = {p.name: p.start for p in self.PORTS if p.causality == "input"}
-        self._start_values = dict(starts)
+        self._start_values = {p.name: p.start for p in self.PORTS if p.causality == "input"}
 
     def _held_inputs(self):
         d = self.__dict__
