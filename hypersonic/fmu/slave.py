@@ -34,6 +34,10 @@ fmi2FreeInstance). Every callback here adds one reference to those three
 objects before an exception leaves it (`survive_exceptions`), so terminate and
 free work and the host survives. Subclass overrides of the callbacks are
 wrapped automatically (__init_subclass__).
+
+A second pythonfmu 0.7.0 bug, a use after free at process exit in its C++
+static destructors (the glibc aborts "corrupted double-linked list" of issue
+11), is kept from happening by exit_guard.install(), called at fmi2Instantiate.
 """
 from __future__ import annotations
 
@@ -48,6 +52,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
+from . import exit_guard
 from .ports import Port, check_ports, inputs, outputs, parameters
 
 VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
@@ -180,6 +185,8 @@ class PortSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        if "logger" in kwargs:  # fmi2Instantiate (the builder's instance has no logger)
+            exit_guard.install()  # pythonfmu's use after free at exit: see exit_guard.py
         check_ports(self.PORTS)
         self.start_time = 0.0
         for port in self.PORTS:
