@@ -4,8 +4,8 @@
                                   [--cases run-9000,run-nan,ecos]
 
 Cases (each run is a new process; its --out name, or its working folder for
-ecos, changes length and characters every repetition, since the abort depended
-on the heap's layout):
+ecos, changes length and characters every repetition, and so does the size of
+its environment, since the abort depended on the heap's layout):
 
     run-9000  python -m orchestrator run build/system.ssp --parameter-set guided
               --quiet --stop 4 --set plant.V_init=9000 --out DIR     (expects rc 0)
@@ -102,7 +102,9 @@ def run_case(case: str, repeat: int, work: Path, ecos_stop: float, verbose: bool
         else:
             folder.parent.mkdir(parents=True, exist_ok=True)
             cwd, cmd = ROOT, orchestrator_command(case.split("-", 1)[1], folder)
-        result = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True,
+        # the environment's size moves the heap too (PYTHONFAULTHANDLER=1 hid the abort)
+        run_env = {**env, "STRESS_HEAP_PAD": "x" * ((i * 53) % 301)}
+        result = subprocess.run(cmd, cwd=cwd, env=run_env, capture_output=True, text=True,
                                 timeout=600)
         rc = result.returncode
         counts[rc] += 1
