@@ -1,8 +1,9 @@
 """The closed loop without FMI: the monolithic references of the co-simulation.
 
 The same core objects the three FMUs wrap (plant: VehicleSystem; controller:
-InnerLoop; guidance: Reference), built from the same parameters, in one
-process:
+InnerLoop; guidance: Reference), built by the same component specs
+(hypersonic.components: Component.create runs the setup() the FMUs run) from
+the same parameters, in one process:
 
 (a) SampledLoop: stepped exactly as the Gauss-Seidel master steps the FMUs
     (order plant, guidance, controller), with the same communication step and
@@ -32,16 +33,16 @@ process:
 
 Parameters are given as the co-simulation's "instance.variable" names (those
 orchestrator.climb.parameters() writes into the SSP); every parameter not given
-takes the default the FMU declares (read from the FMU scripts' PORTS, so the
-defaults cannot drift apart). Units: ft, slug, lbf, s, rad.
+takes the default the component spec declares (the PORTS the FMUs declare, so
+the defaults cannot drift apart). Units: ft, slug, lbf, s, rad.
 
 Configurations covered: the fixed-kappa reference (the guidance FMU's mode
 fixed_kappa = true, the seed's first simulation) and the guided climb (the
 adaptive guidance, fixed_kappa = false, the seed's second simulation: the
 parameter set of orchestrator.climb.guided_parameters):
 
-(a) guided: the guidance is hypersonic.guidance.AdaptiveGuidance built as
-    Guidance.setup builds it (its own copies of k_V, Gamma1, Gamma2, Theta1),
+(a) guided: the guidance is hypersonic.guidance.AdaptiveGuidance built by
+    Guidance.setup (hypersonic.components.guidance) (its own copies of k_V, Gamma1, Gamma2, Theta1),
     stepped as the FMU steps it: one AdaptiveGuidance.advance per step (RK4 of
     the reference filters, exponential Euler of rho, backward Euler of kappa)
     with inputs held at the plant's state of t_k+1 (the plant steps first) and
@@ -68,22 +69,18 @@ parameter set of orchestrator.climb.guided_parameters):
 """
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 import time as clock
-from pathlib import Path
 
-from . import controller as law
-from .design_model import THETA1, THETA2, THETA3
-from .guidance import AdaptiveGuidance, GuidanceParams, check_setpoints, kappa_rate
-from .params import GROUPS
-from .plant import VehicleSystem
-from .reference import SIGNALS, Reference
+from .components.controller import Controller
+from .components.guidance import Guidance
+from .components.plant import Plant
+from .design_model import THETA1, THETA2
+from .guidance import kappa_rate
+from .reference import SIGNALS
 
-ROOT = Path(__file__).resolve().parents[1]
-FMU_SCRIPTS = ROOT / "fmus"
-COMPONENTS = ("plant", "controller", "guidance")
+SPECS = {"plant": Plant, "controller": Controller, "guidance": Guidance}
+COMPONENTS = tuple(SPECS)
 
 # Columns recorded by both loops, named as in the co-simulation's results.
 COLUMNS = ("plant.V", "plant.h", "plant.gamma", "plant.theta", "plant.alpha", "plant.Q",
@@ -97,37 +94,14 @@ GUIDED_COLUMNS = ("guidance.rho", "guidance.kappa_dot", "guidance.rho_dot", "gui
 
 
 # --- parameters -------------------------------------------------------------------
-_SLAVES: dict[str, type] = {}
-
-
-def _slave_class(component: str) -> type:
-    """The PortSlave class of `component`'s FMU script (loaded once)."""
-    if component not in _SLAVES:
-        path = FMU_SCRIPTS / component / f"{component}.py"
-        name = f"_closed_loop_fmu_{component}"
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        try:
-            spec.loader.exec_module(module)
-        finally:
-            sys.modules.pop(name, None)
-        _SLAVES[component] = next(v for v in vars(module).values()
-                                  if isinstance(v, type) and getattr(v, "PORTS", None)
-                                  and v.__module__ == name)
-    return _SLAVES[component]
-
-
 def fmu_defaults(component: str) -> dict[str, object]:
-    """{parameter: start value} as the FMU script of `component` declares them."""
-    return {p.name: p.initial_value for p in _slave_class(component).PORTS
-            if p.causality == "parameter"}
+    """{parameter: start value} as the spec of `component` (and so its FMU) declares them."""
+    return SPECS[component].parameter_defaults()
 
 
 def fmu_input_starts(component: str) -> dict[str, object]:
-    """{input: start value} as the FMU script of `component` declares them."""
-    return {p.name: p.initial_value for p in _slave_class(component).PORTS
-            if p.causality == "input"}
+    """{input: start value} as the spec of `component` (and so its FMU) declares them."""
+    return SPECS[component].input_starts()
 
 
 def component_parameters(values: dict[str, object] | None = None) -> dict[str, dict[str, object]]:
@@ -154,65 +128,31 @@ def _convert(value, kind):
 
 
 class Parts:
-    """The core objects of the three FMUs, built as their setup() builds them."""
+    """The core objects of the three FMUs, built by their specs' setup()."""
 
     def __init__(self, values: dict[str, object] | None = None):
         p = component_parameters(values)
         self.parameters = p
-        pl, co, gu = p["plant"], p["controller"], p["guidance"]
-        # plant (fmus/plant/plant.py, Plant.setup)
-        multipliers = {g: pl[f"k_{g}"] for g in GROUPS}
-        self.plant, self.trim = VehicleSystem.trimmed(pl["V_init"], pl["qbar_init"],
-                                                      pl["alpha_init"], multipliers,
-                                                      pl["flexible"], pl["substep"])
+        self.components = {name: SPECS[name].create(p[name]) for name in COMPONENTS}
+        plant, controller, guidance = (self.components[c] for c in COMPONENTS)
+        self.plant, self.trim = plant.system, plant.trim
         self.x0 = self.plant.x
-        # controller (fmus/controller/controller.py, Controller.setup)
-        gains = law.Gains(*(co[k] for k in law.Gains._fields))
-        self.loop = law.make_inner_loop(gains, (co["Gamma1"], co["Gamma2"], co["Gamma3"]),
-                                        (co["Theta1_width"], co["Theta2_width"],
-                                         co["Theta3_width"]), co["Theta_eps"], co["saturate"])
-        initial = tuple(tuple(co[f"theta{i + 1}_{n}_init"] for n in names)
-                        for i, names in enumerate((THETA1, THETA2, THETA3)))
-        self.theta0 = tuple(law.clip_to(t, b) for t, b in zip(initial, self.loop.boxes))
-        # guidance (fmus/guidance/guidance.py, Guidance.setup)
-        self.ref = Reference(gu["Vinf_star"], gu["qbar_star"], gu["alpha_star"],
-                             gu["omega_h"], gu["omega_alpha"], gu["zeta_alpha"])
-        self.ref_substep = float(gu["substep"])
+        self.loop, self.theta0 = controller.loop, controller.estimates
+        self.ref, self.guide = guidance.ref, guidance.guide
+        self.ref_substep = float(guidance.substep)
         # tuning inputs of (11): zero with fixed kappa (the guidance FMU's outputs)
         self.v1 = (0.0,) * len(THETA1)
         self.v2 = (0.0,) * len(THETA2)
-        self.guided = not gu["fixed_kappa"]
+        self.guided = self.guide is not None
+        self.s0, self.kappa, self.rho0 = guidance.state, guidance.kappa, guidance.rho
         if not self.guided:
-            self.guide = None
-            self.s0 = self.ref.initial_state(gu["V0_star"], gu["alpha0_star"])
-            self.kappa = float(gu["kappa_star"])
-            self.rho0 = 0.0
             return
-        # adaptive mode: AdaptiveGuidance with the guidance FMU's own copies of the
-        # controller's k_V, Gamma1, Gamma2, Theta1 (as Guidance.setup builds it)
-        p = GuidanceParams(eps1=gu["eps1"], eps2=gu["eps2"], kappa0=gu["kappa0"],
-                           rho0=gu["rho0"], kappa_star=gu["kappa_star"], V0_star=gu["V0_star"],
-                           Vinf_star=gu["Vinf_star"], qbar_star=gu["qbar_star"],
-                           alpha_star=gu["alpha_star"], b0=gu["b0"], sigma1=gu["sigma1"],
-                           sigma2=gu["sigma2"], kappa_max=gu["kappa_max"] or None,
-                           settle_kappa0=gu["settle_kappa0"])
-        box1 = law.box_around(law.NOMINAL[0], gu["Theta1_width"], gu["Theta_eps"])
-        check_setpoints(p, law.NOMINAL[0],
-                        (tuple(c - r for c, r in zip(box1.center, box1.half_width)),
-                         tuple(c + r for c, r in zip(box1.center, box1.half_width))))
-        self.guide = AdaptiveGuidance(p, self.ref, gu["k_V"],
-                                      law.normalized_gamma(gu["Gamma1"], law.NOMINAL[0]),
-                                      law.normalized_gamma(gu["Gamma2"], law.NOMINAL[1]),
-                                      box1, self.ref_substep)
-        self.s0, self.kappa, self.rho0 = self.guide.initial_state(gu["alpha0_star"])
-        # the controller's law (3) at its inputs' start values (fmus/controller PORTS),
-        # as the master's first read in initialisation mode computes it: its applied
-        # delta_c, delta_e are the guidance's inputs when the guidance initialises
-        # (the guidance initialises before the controller in Gauss-Seidel order)
-        starts = fmu_input_starts("controller")
-        x_start = tuple(float(starts[n]) for n in ("V", "h", "gamma", "theta", "Q"))
-        sig_start = tuple(float(starts[n]) for n in SIGNALS)
-        self.ev_start = self.loop.evaluate(x_start, sig_start, self.theta0)
+        # the controller's law (3) at its inputs' start values, as the master's first
+        # read in initialisation mode computes it: its applied delta_c, delta_e are the
+        # guidance's inputs when the guidance initialises (the guidance initialises
+        # before the controller in Gauss-Seidel order)
+        self.ev_start = self.loop.evaluate(controller._start_x, controller._start_ref,
+                                           self.theta0)
 
 
 # --- (a) sampled data, the co-simulation's schedule --------------------------------

@@ -1,100 +1,11 @@
 """Plant FMU: the flexible hypersonic vehicle of the seed's eq. (1).
 
-A thin adapter over hypersonic.plant.VehicleSystem. The plant starts trimmed
-(gamma = 0) at V_init, qbar_init, alpha_init; its input start values are the
-trim of the nominal vehicle at the default parameters (the trim inputs depend
-on qbar and alpha only, not on V). It integrates inside doStep in substeps of
-at most `substep` seconds, whatever the communication step: RK4 for the rigid
-body, RK4 with an integrating factor for the bending modes
-(hypersonic.plant.held_input_step).
+The spec is hypersonic.components.plant.Plant (ports, parameters, state,
+behaviour); this script only makes it an FMU (hypersonic.fmu.slave).
 """
-import math
-from operator import itemgetter
-
-from hypersonic.fmu.ports import Port
-from hypersonic.fmu.slave import FmuError, PortSlave
-from hypersonic.params import ENVELOPE, GROUPS, DEFAULT_MULTIPLIERS
-from hypersonic.plant import H_MAX, MEASURED, VehicleSystem
-
-DEG = math.pi / 180.0
-V0, QBAR0, ALPHA0 = 9000.0, 1800.0, 2.0 * DEG  # seed Sec. V: initial trim of the climb
-_DEFAULT_TRIM = VehicleSystem.trimmed(V0, QBAR0, ALPHA0)[1]
-UNITS = {"V": "ft/s", "h": "ft", "gamma": "rad", "theta": "rad", "alpha": "rad",
-         "Q": "rad/s", "qbar": "lbf/ft2", "Mach": "1", "Phi_ch": "1",
-         "eta1": "ft.slug0.5", "eta2": "ft.slug0.5", "eta3": "ft.slug0.5",
-         "eta1_dot": "ft.slug0.5/s", "eta2_dot": "ft.slug0.5/s", "eta3_dot": "ft.slug0.5/s"}
+from hypersonic.components.plant import Plant as PlantSpec
+from hypersonic.fmu.slave import spec_slave
 
 
-def _range(name):
-    lo, hi, _ = ENVELOPE[name]
-    return lo, hi
-
-
-def _ports():
-    ports = [
-        Port("Phi", "input", unit="1", start=_DEFAULT_TRIM.Phi, description="fuel-to-air equivalence ratio"),
-        Port("delta_c", "input", unit="rad", start=_DEFAULT_TRIM.delta_c, description="canard deflection"),
-        Port("delta_e", "input", unit="rad", start=_DEFAULT_TRIM.delta_e, description="elevator deflection"),
-    ]
-    for name in MEASURED:
-        ports.append(Port(name, "output", unit=UNITS[name], depends_on=()))
-    ports += [
-        Port("Phi_trim", "output", unit="1", depends_on=(), description="Phi at the initial trim"),
-        Port("delta_c_trim", "output", unit="rad", depends_on=(), description="canard at the initial trim"),
-        Port("delta_e_trim", "output", unit="rad", depends_on=(), description="elevator at the initial trim"),
-        Port("t_x", "output", unit="s", depends_on=(),
-             description="time at which V, h, gamma, theta, Q were sampled (the end of "
-                         "the last step; the start time before the first): tells a "
-                         "consumer stepped before the plant that they are a step old"),
-        Port("choked", "output", type="Boolean", depends_on=(),
-             description="Phi held over the last step >= Phi_ch at its end (thermal choking)"),
-        Port("in_envelope", "output", type="Boolean", depends_on=(),
-             description="every range of the seed's Table I holds"),
-        Port("V_init", "parameter", unit="ft/s", start=V0, min=_range("V")[0], max=_range("V")[1]),
-        Port("qbar_init", "parameter", unit="lbf/ft2", start=QBAR0,
-             min=_range("qbar")[0], max=_range("qbar")[1]),
-        Port("alpha_init", "parameter", unit="rad", start=ALPHA0,
-             min=_range("alpha")[0], max=_range("alpha")[1]),
-        Port("flexible", "parameter", type="Boolean", start=True,
-             description="false removes the bending modes and their coupling"),
-        Port("substep", "parameter", unit="s", start=H_MAX, min=1e-5, max=0.02,
-             description="largest integration substep inside doStep (rigid RK4, modes "
-                         "exact between forcing samples)"),
-    ]
-    for group in GROUPS:
-        lo, hi = (0.0, 2.0) if group == "surface_drag" else (0.5, 1.5)
-        ports.append(Port(f"k_{group}", "parameter", unit="1",
-                          start=DEFAULT_MULTIPLIERS.get(group, 1.0), min=lo, max=hi,
-                          description=f"multiplier on the {group} coefficients (true vehicle)"))
-    return tuple(ports)
-
-
-class Plant(PortSlave):
-    author = "hypersonic-guidance"
-    description = "Flexible air-breathing hypersonic vehicle, longitudinal (Serrani et al., eq. 1)"
-    PORTS = _ports()
-    state_names = ("system.x",)  # the vehicle itself is rebuilt from the parameters
-
-    def setup(self):
-        multipliers = {g: getattr(self, f"k_{g}") for g in GROUPS}
-        try:
-            self.system, t = VehicleSystem.trimmed(self.V_init, self.qbar_init, self.alpha_init,
-                                                   multipliers, self.flexible, self.substep)
-        except Exception as e:  # a trim failure names the parameters
-            raise FmuError(f"cannot trim at V_init = {self.V_init}, qbar_init = {self.qbar_init}, "
-                           f"alpha_init = {self.alpha_init}: {e}") from e
-        self.Phi_trim, self.delta_c_trim, self.delta_e_trim = t.u
-        self.t_x = self.start_time
-
-    def compute_outputs(self):
-        values = self.system.measure((self.Phi, self.delta_c, self.delta_e))
-        self.__dict__.update(zip(MEASURED_PORTS, _read_measured(values)))
-
-    def step(self, t, dt):
-        self.system.step((self.Phi, self.delta_c, self.delta_e), dt)
-        self.t_x = t + dt
-        self.compute_outputs()
-
-
-MEASURED_PORTS = MEASURED + ("choked", "in_envelope")
-_read_measured = itemgetter(*MEASURED_PORTS)
+class Plant(spec_slave(PlantSpec)):
+    pass

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from .ports import Port, inputs, outputs, parameters
+from hypersonic.components.ports import Port, inputs, outputs, parameters
 
 GENERATION_TOOL = "hypersonic-guidance FMU framework (hypersonic.fmu, on PythonFMU {version})"
 INITIAL = {"parameter": "exact", "input": None, "output": "calculated"}

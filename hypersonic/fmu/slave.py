@@ -1,7 +1,17 @@
 """PortSlave: a pythonfmu Fmi2Slave driven by a PORTS declaration.
 
-A subclass sets `PORTS` (tuple of Port) and `state_names`, and implements
-`setup()`, `step(t, dt)` and optionally `compute_outputs()`. Every port is an
+The FMI adapter of the components (hypersonic.components): an FMU script is
+
+    from hypersonic.components.plant import Plant as PlantSpec
+    from hypersonic.fmu.slave import spec_slave
+
+    class Plant(spec_slave(PlantSpec)):
+        pass
+
+(pythonfmu instantiates the class defined in the script). A PortSlave is a
+Component (hypersonic.components.base): it has `PORTS`, `state_names` and
+`setup()`, `step(t, dt)`, `compute_outputs()` from its spec, or from a
+subclass that sets them itself (tests/fmus/toy_*.py). Every port is an
 instance attribute of the same name (plain attributes, no properties: get/set
 go straight to the instance __dict__). `self.start_time` holds the start time
 given to fmi2SetupExperiment. Names in `state_names` must exist after setup();
@@ -42,6 +52,16 @@ wrapped automatically (__init_subclass__).
 A second pythonfmu 0.7.0 bug, a use after free at process exit in its C++
 static destructors (the glibc aborts "corrupted double-linked list" of issue
 11), is kept from happening by exit_guard.install(), called at fmi2Instantiate.
+
+A third one: at every fmi2Instantiate, pythonfmu 0.7.0's findClass re-runs the
+script in the script module's globals and then Py_DECREFs that dict, a borrowed
+reference. A script whose own functions hold no reference to its globals (a
+two-line adapter over spec_slave) then has its module dict freed at the first
+instantiation, and the next one in the process reads freed memory. Every
+definition of a PortSlave subclass, which that re-run repeats, adds one
+reference to the dict of the module it is defined in (`_keep_script_globals`,
+from __init_subclass__): the drop is balanced; the first import leaks one
+reference to a module dict, which is harmless.
 """
 from __future__ import annotations
 
@@ -49,16 +69,19 @@ import ctypes
 import functools
 import math
 import operator
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from pythonfmu import Fmi2Slave
-from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
+
+from hypersonic.components.base import Component, ComponentError
+from hypersonic.components.ports import Port, inputs, outputs, parameters
 
 from . import exit_guard
 from . import state as fmu_state
-from .ports import Port, check_ports, inputs, outputs, parameters
 
 VARIABLE_CLASSES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 
@@ -74,8 +97,9 @@ _incref.argtypes = [ctypes.py_object]
 _incref.restype = None
 
 
-class FmuError(ValueError):
-    """Raised inside a callback: pythonfmu turns it into an error status."""
+# Raised inside a callback, pythonfmu turns it into an error status (the core's
+# ComponentError under the name FMU scripts and tests know).
+FmuError = ComponentError
 
 
 def compensate_decref(slave, error: BaseException) -> None:
@@ -161,6 +185,14 @@ def make_setter(type_name: str):
     return set_
 
 
+def _keep_script_globals(cls: type) -> None:
+    """Give back the reference to the script module's dict that pythonfmu 0.7.0's
+    findClass drops at each instantiation (see the module docstring)."""
+    module = sys.modules.get(cls.__module__)
+    if module is not None:
+        _incref(vars(module))
+
+
 def make_variable(port: Port):
     initial = Fmi2Initial.exact if port.causality == "parameter" else None
     if port.causality == "output":
@@ -174,23 +206,17 @@ def make_variable(port: Port):
     )
 
 
-class PortSlave(Fmi2Slave):
+class PortSlave(Fmi2Slave, Component):
     """Base class for our FMUs. See the module docstring."""
 
-    PORTS: tuple[Port, ...] = ()
-    state_names: tuple[str, ...] = ()  # attributes (or dotted paths: "system.x")
-    state_records: tuple[type, ...] = ()  # NamedTuple types a state may hold (besides
-    # those found in the live state)
-    # Outputs whose values a consumer holds over the next step (the controller's
+    # Component.held_by_consumers: outputs whose values a consumer holds over the next step (the controller's
     # commands, which the plant holds). A host reads them, then sets this FMU's
     # inputs for its next doStep: the values returned by the last read before the
     # last set are what the consumer holds, `self.held`, whichever host runs us
     # (Jacobi hosts read before their transfer, and ecos reads again for its log
     # after it; a container reads after setting inputs once more). `last_read` is
     # the last values read. Both start as the outputs after initialisation.
-    held_by_consumers: tuple[str, ...] = ()
     _read_held = None
-    description: str | None = None  # becomes modelDescription.xml's description
     # Output freshness (see "Outputs and inputs" in the module docstring).
     _initializing = False
     _dirty = False
@@ -199,6 +225,8 @@ class PortSlave(Fmi2Slave):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
+        if cls.__module__ != __name__:   # a class of an FMU script (not spec_slave's)
+            _keep_script_globals(cls)
         for name in CALLBACKS:
             if name in cls.__dict__:
                 setattr(cls, name, survive_exceptions(cls.__dict__[name]))
@@ -207,10 +235,8 @@ class PortSlave(Fmi2Slave):
         super().__init__(**kwargs)
         if "logger" in kwargs:  # fmi2Instantiate (the builder's instance has no logger)
             exit_guard.install()  # pythonfmu's use after free at exit: see exit_guard.py
-        check_ports(self.PORTS)
-        self.start_time = 0.0
+        self.reset_ports()
         for port in self.PORTS:
-            setattr(self, port.name, port.initial_value)
             self.register_variable(make_variable(port))
         self._getters = {t: self._vr_names(t, settable=False) for t in VARIABLE_CLASSES}
         self._fetchers = {}  # (type, value references) -> itemgetter over __dict__
@@ -245,22 +271,11 @@ class PortSlave(Fmi2Slave):
             if port.type == type_name and not (settable and port.causality == "output")
         }
 
-    # ----- hooks for subclasses -------------------------------------------------
-    def setup(self) -> None:
-        """Parameters are final: build the model here."""
+    # setup(), compute_outputs(), prepare_step(), step(t, dt): the spec's (Component)
 
-    def compute_outputs(self) -> None:
-        """Make the output attributes consistent with state and inputs."""
-
-    def prepare_step(self) -> None:
-        """Before a doStep that follows a set (feedthrough FMUs): make the state the
-        step starts from consistent with the inputs just set. Default:
-        compute_outputs(); an FMU may skip writing outputs that step() rewrites."""
-        self.compute_outputs()
-
-    def step(self, t: float, dt: float) -> bool | None:
-        """Advance over [t, t+dt] and update outputs. Return False to discard."""
-        raise NotImplementedError
+    def warn(self, message: str) -> None:
+        """A component's warning: logged with fmi2Warning."""
+        self.log(message, Fmi2Status.warning)
 
     # ----- pythonfmu callbacks -------------------------------------------------
     @survive_exceptions
@@ -333,20 +348,11 @@ class PortSlave(Fmi2Slave):
         return math.isfinite(sum(map(self.__dict__.__getitem__, self._real_inputs)))
 
     def check_inputs(self) -> None:
+        # Component.check_inputs over the Real inputs listed once (hot path)
         for name in self._real_inputs:
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise FmuError(f"input {name} = {value} is not finite")
-
-    def check_parameters(self) -> None:
-        for port in parameters(self.PORTS):
-            value = getattr(self, port.name)
-            low = -math.inf if port.min is None else port.min
-            high = math.inf if port.max is None else port.max
-            if port.type == "Real" and not math.isfinite(value):
-                raise FmuError(f"parameter {port.name} = {value} is not finite")
-            if not low <= value <= high:
-                raise FmuError(f"parameter {port.name} = {value} is outside [{low}, {high}]")
 
     # ----- fast get/set (one dict lookup per value reference) --------------------
     get_real = make_getter("Real", float)
@@ -514,3 +520,19 @@ class FmuState:
     def __init__(self, data: bytes = b"", error: str | None = None):
         self.data = data
         self.error = error
+
+
+def spec_slave(spec: type) -> type:
+    """The PortSlave of a component spec (a Component subclass): the spec's
+    ports, state and behaviour, the FMI callbacks of PortSlave. An FMU script
+    subclasses it (`class Plant(spec_slave(PlantSpec)): pass`), as pythonfmu
+    instantiates a class defined in the script."""
+    if not (isinstance(spec, type) and issubclass(spec, Component)):
+        raise TypeError(f"{spec!r} is not a Component subclass")
+    clash = [name for name in CALLBACKS + ("__init__",)
+             if any(name in k.__dict__ for k in spec.__mro__ if k not in (Component, object))]
+    if clash:
+        raise TypeError(f"{spec.__name__} defines FMI callbacks {clash}: a spec implements "
+                        "setup/compute_outputs/prepare_step/step only")
+    return type(f"{spec.__name__}Slave", (spec, PortSlave),
+                {"__module__": __name__, "__qualname__": f"{spec.__name__}Slave"})

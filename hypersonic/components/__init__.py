@@ -1,0 +1,17 @@
+"""The components of the closed loop, each specified once (pure Python, no FMI).
+
+    base        Component, the base of a spec; ComponentError
+    ports       Port, the declaration of one input, output or parameter
+    units       the unit of every named signal the components exchange
+    plant       the vehicle, eq. (1)                    (hypersonic.plant)
+    controller  the adaptive inner loop, eqs. (3)-(4)    (hypersonic.controller)
+    guidance    the reference and the adaptive guidance (hypersonic.reference,
+                hypersonic.guidance)
+
+A spec declares its ports, parameters and state and implements setup(),
+compute_outputs() and step(t, dt). The FMUs (fmus/*/*.py, over
+hypersonic.fmu.slave.spec_slave) and the monolithic references
+(hypersonic.closed_loop) are thin users of the same specs. This package
+imports the specs lazily (import hypersonic.components.plant): an FMU bundles
+only the modules it imports.
+"""

@@ -1,0 +1,241 @@
+"""The controller: the robust adaptive inner loop of the seed, eqs. (3)-(4), specified once.
+
+Over hypersonic.controller.InnerLoop. Sampled data (docs/guidance.md, section
+4b): a step advances the estimates over [t, t + dt] with the rates of law (3)
+evaluated at the inputs held (forward Euler, clipped into Theta_i), then
+evaluates the law for t + dt with the new estimates, at the inputs as held
+when they are of t + dt (inputs t_x, t_ref: their sample times) and at the
+inputs predicted to t + dt otherwise (Jacobi: hypersonic.sampling). Outputs
+read after inputs are set without a step are recomputed from them (direct
+feedthrough); that evaluation is then the one the next step adapts from.
+Until a valid input has reached a step, a zero V or V_ref (hosts that start
+every input at 0) is replaced by the inputs' start values, with a warning;
+after that it is an error.
+
+Port names: the measured inputs are the plant's outputs (V, h, gamma, theta, Q),
+the references are the guidance's outputs (reference.SIGNALS), the tuning
+inputs v1_<name>, v2_<name> and the estimates theta<i>_<name> use the names of
+hypersonic.design_model.THETA1..3. Phi, delta_c, delta_e and the tracking
+errors depend directly on the inputs; the estimates are states.
+"""
+import math
+from itertools import chain
+from operator import itemgetter
+
+from hypersonic import controller as law
+from hypersonic.atmosphere import altitude
+from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
+from hypersonic.reference import SIGNALS
+from hypersonic.sampling import StaleInput, input_age, predict_measured, predict_reference
+
+from .base import Component, ComponentError
+from .ports import Port
+from .units import UNITS, theta_unit, v_unit
+
+THETAS = (THETA1, THETA2, THETA3)
+T_UNKNOWN = -1.0   # start value of t_x, t_ref: "unknown" (any time before the start)
+SCALAR_OUTPUTS = law.Evaluation._fields[:13]  # Phi .. Q_cmd, in Evaluation's order
+MEASURED = RIGID_STATE
+# Direct feedthrough, by output (see hypersonic.controller.commands).
+_H_LOOP = ("h", "h_ref", "h_ref_dot", "V_ref")
+_THETA_LOOP = ("theta", "alpha_ref", "h_ref_dot", "V_ref")
+_Q_LOOP = ("Q", "alpha_ref_dot", "h_ref_ddot", "V_ref_dot") + _THETA_LOOP
+_V_LOOP = ("V", "h", "gamma", "theta", "V_ref", "V_ref_dot")
+DEPENDS = {
+    "Phi": _V_LOOP, "Phi_cmd": _V_LOOP,
+    "delta_c": MEASURED + SIGNALS, "delta_e": MEASURED + SIGNALS,
+    "delta_c_cmd": MEASURED + SIGNALS, "delta_e_cmd": MEASURED + SIGNALS,
+    "V_tilde": ("V", "V_ref"), "h_tilde": ("h", "h_ref"),
+    "gamma_tilde": ("gamma",) + _H_LOOP, "gamma_cmd": _H_LOOP,
+    "theta_tilde": _THETA_LOOP, "Q_tilde": _Q_LOOP, "Q_cmd": _Q_LOOP[1:],
+}
+
+
+def theta_names(i: int) -> tuple[str, ...]:
+    return tuple(f"theta{i + 1}_{n}" for n in THETAS[i])
+
+
+def _input_starts() -> dict[str, float]:
+    """Start values: at rest on the seed's initial trim (9000 ft/s, 1800 psf, 2 deg)."""
+    V, alpha = 9000.0, 2.0 * math.pi / 180.0
+    h = altitude(1800.0, V)
+    return {"V": V, "h": h, "theta": alpha, "V_ref": V, "h_ref": h, "alpha_ref": alpha}
+
+
+def _inputs():
+    starts = _input_starts()
+    ports = [Port(n, "input", unit=UNITS[n], start=starts.get(n, 0.0))
+             for n in MEASURED + SIGNALS]
+    ports += [Port(n, "input", unit="s", start=T_UNKNOWN,
+                   description=f"time at which the {what} inputs were sampled (the {src}'s "
+                               f"{n}); before the start time (unconnected): taken as the "
+                               f"step's start, as FMI's doStep defines")
+              for n, what, src in (("t_x", "measured", "plant"), ("t_ref", "reference", "guidance"))]
+    for i in (0, 1):
+        ports += [Port(f"v{i + 1}_{n}", "input", unit=v_unit(i, n), start=0.0,
+                       description=f"guidance tuning input v{i + 1} (eq. 11)")
+                  for n in THETAS[i]]
+    return ports
+
+
+def _outputs():
+    units = {"Phi": "1", "Phi_cmd": "1", "delta_c": "rad", "delta_e": "rad",
+             "delta_c_cmd": "rad", "delta_e_cmd": "rad", "V_tilde": "ft/s", "h_tilde": "ft",
+             "gamma_tilde": "rad", "theta_tilde": "rad", "Q_tilde": "rad/s",
+             "gamma_cmd": "rad", "Q_cmd": "rad/s"}
+    text = {"Phi": "fuel-to-air ratio applied (law 3, saturated if saturate)",
+            "Phi_cmd": "law (3) before saturation"}
+    ports = [Port(n, "output", unit=u, depends_on=DEPENDS[n], description=text.get(n, ""))
+             for n, u in units.items()]
+    for i in range(3):
+        ports += [Port(f, "output", unit=theta_unit(i, n), depends_on=(),
+                       description=f"estimate of theta{i + 1} component {n}")
+                  for f, n in zip(theta_names(i), THETAS[i])]
+    ports.append(Port("saturated", "output", type="Boolean", depends_on=MEASURED + SIGNALS,
+                      description="a static saturation is active at this instant"))
+    return ports
+
+
+def _parameters():
+    g, s = law.DEFAULT_GAINS, law.DEFAULT_GAMMA_SCALES
+    ports = [Port(k, "parameter", unit="1/s", start=getattr(g, k), min=0.0,
+                  description="gain of law (3)") for k in law.Gains._fields]
+    ports += [Port(f"Gamma{i + 1}", "parameter", unit=u, start=s[i], min=0.0,
+                   description=f"Gamma{i + 1} = Gamma{i + 1} * diag(nominal^2)")
+              for i, u in enumerate(("s2/ft2", "1/rad2", "s2/rad2"))]
+    ports += [Port(f"Theta{i + 1}_width", "parameter", unit="1", start=law.DEFAULT_WIDTH,
+                   min=1e-3, max=0.9, description=f"Theta{i + 1}: box nominal (1 +- width)")
+              for i in range(3)]
+    ports.append(Port("Theta_eps", "parameter", unit="1", start=law.DEFAULT_EPS, min=1e-3,
+                      max=1.0, description="projection boundary layer (relative)"))
+    ports.append(Port("saturate", "parameter", type="Boolean", start=False,
+                      description="static saturation at the Table I limits of Phi, delta"))
+    for i in range(3):
+        ports += [Port(f"{f}_init", "parameter", unit=theta_unit(i, n), start=v,
+                       description="initial estimate (default: nominal)")
+                  for f, n, v in zip(theta_names(i), THETAS[i], law.NOMINAL[i])]
+    return ports
+
+
+class Controller(Component):
+    """The inner loop: law (3) and the update (4) of the estimates."""
+
+    author = "hypersonic-guidance"
+    description = "Robust adaptive inner-loop controller (Serrani et al., eqs. 3-4)"
+    PORTS = tuple(_inputs() + _outputs() + _parameters())
+    state_names = ("estimates", "evaluation", "held", "last_read", "_inputs_arrived")
+    # the commands the plant holds over a step (Component.held_by_consumers)
+    held_by_consumers = ("Phi", "delta_c", "delta_e")
+
+    def setup(self):
+        d = self.__dict__
+        gains = law.Gains(*(d[k] for k in law.Gains._fields))
+        self.loop = law.make_inner_loop(gains, (self.Gamma1, self.Gamma2, self.Gamma3),
+                                        (self.Theta1_width, self.Theta2_width, self.Theta3_width),
+                                        self.Theta_eps, self.saturate)
+        initial = tuple(tuple(d[f + "_init"] for f in theta_names(i)) for i in range(3))
+        self.estimates = tuple(law.clip_to(t, b) for t, b in zip(initial, self.loop.boxes))
+        # C-level readers of the input groups (hot path: every communication step)
+        self._read_x = itemgetter(*MEASURED)
+        self._read_ref = itemgetter(*SIGNALS)
+        self._read_v1 = itemgetter(*(f"v1_{n}" for n in THETA1))
+        self._read_v2 = itemgetter(*(f"v2_{n}" for n in THETA2))
+        self._theta_names = tuple(n for i in range(3) for n in theta_names(i))
+        self._inputs_arrived = False   # a valid input reached a doStep (see _evaluate)
+        self._in_step = False
+        starts = {p.name: p.start for p in self.PORTS if p.causality == "input"}
+        self._start_x, self._start_ref = self._read_x(starts), self._read_ref(starts)
+        self._write_estimates()
+
+    def _write_estimates(self):
+        self.__dict__.update(zip(self._theta_names, chain.from_iterable(self.estimates)))
+
+    # Direct feedthrough: the FMU adapter (hypersonic.fmu.slave) recomputes the
+    # outputs from newly set inputs before they are read and before a doStep, so
+    # step() starts from an evaluation consistent with the inputs of this step.
+
+    def _inputs(self):
+        """(x, ref) as held, or the start values while no valid input has arrived."""
+        d = self.__dict__
+        x = self._read_x(d)
+        ref = self._read_ref(d)
+        if x[0] > 0.0 and ref[0] > 0.0:
+            if self._in_step:
+                self._inputs_arrived = True
+            return x, ref
+        return self._placeholder_inputs(x[0], ref[0])
+
+    def _evaluate(self, regressors: bool):
+        x, ref = self._inputs()
+        return self.loop.evaluate(x, ref, self.estimates, regressors)
+
+    def _evaluate_at_end(self, t: float, dt: float, estimates):
+        """Law (3) for t + dt with the new estimates. Inputs sampled before t + dt
+        (Jacobi, or t_x/t_ref unconnected) are first predicted to t + dt
+        (hypersonic.sampling), with the estimates of the step and the commands
+        the plant held over it, as the guidance predicts them."""
+        x, ref = self._inputs()
+        age_x, age_r = self._age(t, dt, "t_x"), self._age(t, dt, "t_ref")
+        if age_x > 0.0:
+            x = predict_measured(x, estimates[0], estimates[1], self.held, age_x)
+        if age_r > 0.0:
+            ref = predict_reference(ref, age_r)
+        return self.loop.evaluate(x, ref, self.estimates, False)
+
+    def _age(self, t: float, dt: float, name: str) -> float:
+        try:
+            return input_age(t, dt, self.__dict__[name], self.start_time)
+        except StaleInput as e:
+            raise ComponentError(f"input {name}: {e}") from None
+
+    def _placeholder_inputs(self, V: float, V_ref: float):
+        """Law (3) divides by V (Psi2) and needs V_ref > 0. Hosts that start every
+        connected input at 0 (fmpy.ssp, container FMUs) reach initialisation or
+        the first doStep with V = V_ref = 0 before any real value has arrived.
+        Until a valid input has reached a doStep, the law is evaluated at the
+        inputs' start values (the initial trim: the outputs hold the trim
+        commands) and a warning is logged; after that it is an error naming the
+        input."""
+        name, value = ("V", V) if not V > 0.0 else ("V_ref", V_ref)
+        when = "doStep" if self._in_step else "initialisation"
+        if self._inputs_arrived:
+            raise ComponentError(f"input {name} = {value} must be positive")
+        self.warn(f"input {name} = {value} at {when}, before any valid input: law (3) is "
+                  f"evaluated at the inputs' start values (the initial trim)")
+        return self._start_x, self._start_ref
+
+    def _write_outputs(self, ev):
+        d = self.__dict__
+        self.evaluation = ev
+        d.update(zip(SCALAR_OUTPUTS, ev))
+        d["saturated"] = (ev.Phi != ev.Phi_cmd or ev.delta_c != ev.delta_c_cmd
+                          or ev.delta_e != ev.delta_e_cmd)
+
+    def compute_outputs(self):
+        self._write_outputs(self._evaluate(True))
+
+    # _in_step: inside a step (prepare_step() and step() evaluate for it): a valid
+    # input that reaches it counts as arrived (see _placeholder_inputs)
+    def prepare_step(self):
+        # the evaluation the update adapts from; step() writes the outputs
+        self._in_step = True
+        try:
+            self.evaluation = self._evaluate(True)
+        except BaseException:
+            self._in_step = False
+            raise
+
+    def step(self, t, dt):
+        self._in_step = True
+        try:
+            d = self.__dict__
+            ev = self.evaluation
+            if ev.reg1 is None:  # no input set since the last step: adapt from its evaluation
+                ev = self._evaluate(True)
+            held = self.estimates
+            self.estimates = self.loop.advance(held, ev, dt, self._read_v1(d), self._read_v2(d))
+            self._write_estimates()
+            # for the outputs only: the next step adapts from an evaluation at its inputs
+            self._write_outputs(self._evaluate_at_end(t, dt, held))
+        finally:
+            self._in_step = False

@@ -1,0 +1,35 @@
+"""The unit of every named signal the components exchange (one table).
+
+Units: ft, slug, lbf, s, rad (FMI unit names, as in modelDescription.xml).
+"""
+UNITS = {
+    # the vehicle's state and measured outputs (hypersonic.plant.MEASURED)
+    "V": "ft/s", "h": "ft", "gamma": "rad", "theta": "rad", "alpha": "rad", "Q": "rad/s",
+    "qbar": "lbf/ft2", "Mach": "1", "Phi_ch": "1",
+    "eta1": "ft.slug0.5", "eta2": "ft.slug0.5", "eta3": "ft.slug0.5",
+    "eta1_dot": "ft.slug0.5/s", "eta2_dot": "ft.slug0.5/s", "eta3_dot": "ft.slug0.5/s",
+    # the vehicle's inputs: the controller's commands
+    "Phi": "1", "delta_c": "rad", "delta_e": "rad",
+    # the reference signals (hypersonic.reference.SIGNALS)
+    "V_ref": "ft/s", "V_ref_dot": "ft/s2", "V_ref_ddot": "ft/s3",
+    "h_ref": "ft", "h_ref_dot": "ft/s", "h_ref_ddot": "ft/s2", "h_ref_dddot": "ft/s3",
+    "alpha_ref": "rad", "alpha_ref_dot": "rad/s", "alpha_ref_ddot": "rad/s2",
+    # sample times (hypersonic.sampling)
+    "t_x": "s", "t_ref": "s",
+}
+# Components of theta1, theta2, theta3 (hypersonic.design_model.THETA1..3):
+# theta1, theta2 = S/m * coefficient, theta3 = zT S/Iyy or cbar S/Iyy * coefficient
+# (coefficients per rad^n, rad dropped); the component g is gravity.
+THETA_UNITS = ("ft2/slug", "ft2/slug", "ft/slug")
+# the guidance's tuning inputs v1, v2 (eq. 11), by component (g: ft/s3)
+V_UNITS = ("ft2/(slug.s)", "ft2/(slug.s)")
+
+
+def theta_unit(i: int, name: str) -> str:
+    """The unit of component `name` of theta_{i+1}."""
+    return "ft/s2" if name == "g" else THETA_UNITS[i]
+
+
+def v_unit(i: int, name: str) -> str:
+    """The unit of component `name` of the tuning input v_{i+1}."""
+    return "ft/s3" if name == "g" else V_UNITS[i]
