@@ -1,0 +1,191 @@
+"""The component specs (hypersonic.components): pure Python, the single source of the
+FMUs and of the monolithic references; what each FMU bundles."""
+from __future__ import annotations
+
+import math
+import pkgutil
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import hypersonic
+from hypersonic import closed_loop
+from hypersonic.components.base import Component, ComponentError
+from hypersonic.components.controller import Controller
+from hypersonic.components.guidance import Guidance
+from hypersonic.components.plant import Plant
+from hypersonic.components.ports import Port
+from hypersonic.fmu.build import PACKAGE_DIR, build_fmu, bundled_modules
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = {"plant": Plant, "controller": Controller, "guidance": Guidance}
+
+
+def core_modules() -> list[str]:
+    """Every module of the physics core: hypersonic.*, but the FMI adapter hypersonic.fmu.*."""
+    found = ["hypersonic"]
+    for info in pkgutil.walk_packages(hypersonic.__path__, "hypersonic."):
+        if info.name != "hypersonic.fmu" and not info.name.startswith("hypersonic.fmu."):
+            found.append(info.name)
+    return sorted(found)
+
+
+def run_python(code: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_the_core_imports_without_pythonfmu_or_fmpy():
+    modules = core_modules()
+    assert {"hypersonic.closed_loop", "hypersonic.components.plant",
+            "hypersonic.components.controller", "hypersonic.components.guidance"} <= set(modules)
+    code = "; ".join(f"import {m}" for m in modules) + (
+        "; import sys; bad = [m for m in ('pythonfmu', 'fmpy') if m in sys.modules]"
+        "; assert not bad, bad")
+    run = run_python(code)
+    assert run.returncode == 0, run.stderr[-2000:]
+
+
+def test_the_monolithic_reference_builds_its_parts_through_the_specs():
+    P = closed_loop.Parts()
+    plant, controller, guidance = (P.components[c] for c in ("plant", "controller", "guidance"))
+    assert isinstance(plant, Plant) and isinstance(controller, Controller)
+    assert P.plant is plant.system and P.loop is controller.loop and P.ref is guidance.ref
+    assert P.theta0 == controller.estimates and P.s0 == guidance.state
+    assert closed_loop.fmu_defaults("plant") == Plant.parameter_defaults()
+    assert closed_loop.fmu_input_starts("controller") == Controller.input_starts()
+
+
+def test_create_refuses_unknown_and_out_of_range_parameters():
+    with pytest.raises(KeyError, match="no_such"):
+        Plant.create({"no_such": 1.0})
+    with pytest.raises(ComponentError, match=r"parameter substep = 1.0 is outside"):
+        Plant.create({"substep": 1.0})
+
+
+def test_a_spec_warns_through_its_hook_and_the_fmu_adapter_maps_it_to_the_fmi_log():
+    controller = Controller.create()
+    messages = []
+    controller.warn = messages.append
+    controller.V = 0.0                       # a host that starts every input at 0
+    controller.compute_outputs()
+    assert len(messages) == 1 and "input V = 0.0 at initialisation" in messages[0]
+    assert math.isfinite(controller.Phi)
+
+    from pythonfmu.enums import Fmi2Status
+
+    from hypersonic.fmu.slave import spec_slave
+    slave = spec_slave(Controller)(instance_name="t", resources=None)
+    slave.warn("a warning")
+    assert [(m.status, m.msg) for m in slave.log_queue] == [(Fmi2Status.warning, "a warning")]
+
+
+def test_spec_slave_refuses_a_spec_that_defines_fmi_callbacks():
+    from hypersonic.fmu.slave import spec_slave
+
+    class Bad(Component):
+        def do_step(self, t, dt):
+            return True
+
+    with pytest.raises(TypeError, match="do_step"):
+        spec_slave(Bad)
+
+
+# ----- what each FMU bundles -------------------------------------------------------
+def bundled(fmu: Path) -> set[str]:
+    """Dotted names of the hypersonic modules in the FMU's resources."""
+    with zipfile.ZipFile(fmu) as z:
+        files = [n.removeprefix("resources/") for n in z.namelist()
+                 if n.startswith("resources/hypersonic/") and n.endswith(".py")]
+    return {f.removesuffix(".py").removesuffix("/__init__").replace("/", ".") for f in files}
+
+
+@pytest.mark.parametrize("name", ["plant", "controller", "guidance"])
+def test_an_fmu_bundles_only_the_modules_its_script_imports(name, project_fmus, tmp_path):
+    script = ROOT / "fmus" / name / f"{name}.py"
+    inside = bundled(project_fmus[name])
+    assert inside == bundled_modules(script)
+    for absent in ("hypersonic.closed_loop", "hypersonic.fmu.host", "hypersonic.fmu.build",
+                   "hypersonic.fmu.model_description"):
+        assert absent not in inside
+    # the script, imported from the FMU's resources alone, loads its modules from there
+    with zipfile.ZipFile(project_fmus[name]) as z:
+        z.extractall(tmp_path)
+    resources = tmp_path / "resources"
+    run = run_python(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(resources)!r})
+        import {name}
+        loaded = {{m: getattr(mod, '__file__', '') for m, mod in sys.modules.items()
+                  if m == 'hypersonic' or m.startswith('hypersonic.')}}
+        outside = [m for m, f in loaded.items() if not f.startswith({str(resources)!r})]
+        assert not outside, outside
+        print(' '.join(sorted(loaded)))
+        """), cwd=tmp_path)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert set(run.stdout.split()) <= inside
+
+
+def test_an_fmu_instantiates_many_times_in_one_process(plant_fmu):
+    """pythonfmu 0.7.0's findClass drops a reference to the script's globals at each
+    instantiation (hypersonic.fmu.slave): a two-line script must survive it."""
+    code = textwrap.dedent(f"""
+        import gc, sys
+        sys.path.insert(0, {str(ROOT / 'tests')!r})
+        from fmi_run import SingleFmu
+        for _ in range(6):
+            f = SingleFmu({str(plant_fmu)!r})
+            f.step(0.02)
+            f.close()
+            gc.collect()
+        print("ok")
+        """)
+    run = run_python(code, cwd=ROOT / "tests")
+    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
+
+
+# ----- a new plant output is one edit to the plant's spec -------------------------
+VARIANT = '''
+from hypersonic.components.plant import Plant as PlantSpec
+from hypersonic.components.ports import Port
+from hypersonic.fmu.slave import spec_slave
+
+
+class PlantWithQbarRatio(PlantSpec):   # the one edit: a port and its value
+    PORTS = PlantSpec.PORTS + (Port("qbar_over_V", "output", unit="lbf.s/ft3", depends_on=(),
+                                    description="qbar / V"),)
+
+    def compute_outputs(self):
+        super().compute_outputs()
+        self.qbar_over_V = self.qbar / self.V
+
+
+class Plant(spec_slave(PlantWithQbarRatio)):
+    pass
+'''
+
+
+def test_a_new_plant_output_is_one_edit_to_the_spec(tmp_path):
+    from fmpy import read_model_description
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from fmi_run import SingleFmu
+
+    folder = tmp_path / "variant"
+    folder.mkdir()
+    (folder / "plant_variant.py").write_text(VARIANT)
+    fmu = build_fmu(folder / "plant_variant.py", tmp_path / "PlantVariant.fmu", [PACKAGE_DIR])
+    md = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    assert md["qbar_over_V"].causality == "output" and md["qbar_over_V"].unit == "lbf.s/ft3"
+    assert set(md) == {p.name for p in Plant.PORTS} | {"qbar_over_V"}
+    run = SingleFmu(fmu)
+    try:
+        run.step(0.02)
+        qbar, V, ratio = run.get("qbar", "V", "qbar_over_V")
+        assert ratio == qbar / V and math.isfinite(ratio)
+    finally:
+        run.close()
