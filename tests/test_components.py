@@ -148,6 +148,30 @@ def test_an_fmu_instantiates_many_times_in_one_process(plant_fmu):
     assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
 
 
+def test_fmus_that_share_a_process_import_what_the_first_bundle_lacks(project_fmus):
+    """The first FMU loaded supplies the process's `hypersonic` package (one
+    sys.modules); the plant's bundle has no guidance modules: the guidance FMU
+    loaded after it imports them from its own bundle (hypersonic._bundles)."""
+    code = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(ROOT / 'tests')!r})
+        from fmi_run import SingleFmu
+        runs = [SingleFmu(p) for p in ({str(project_fmus['plant'])!r},
+                                       {str(project_fmus['controller'])!r},
+                                       {str(project_fmus['guidance'])!r})]
+        for run in runs:
+            run.step(0.02)
+        import hypersonic, hypersonic.components.guidance as g
+        assert hypersonic.__file__.startswith(str(runs[0].dir)), hypersonic.__file__
+        assert g.__file__.startswith(str(runs[2].dir)), g.__file__
+        for run in runs:
+            run.close()
+        print("ok")
+        """)
+    run = run_python(code, cwd=ROOT / "tests")
+    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
+
+
 # ----- a new plant output is one edit to the plant's spec -------------------------
 VARIANT = '''
 from hypersonic.components.plant import Plant as PlantSpec

@@ -15,7 +15,8 @@ PACKAGE_DIR among the project files bundles only the package's modules the
 script imports (bundled_modules: the closure of its imports, function-local
 ones included, found by reading the sources; and the packages on the way),
 with the package's data files: not the monolithic references, the hosts, this
-builder or the studies' modules.
+builder or the studies' modules. A marker file (BUNDLED) lets FMUs that share
+a process import each other's bundled modules (hypersonic._bundles).
 """
 from __future__ import annotations
 
@@ -118,6 +119,10 @@ def stage_package(script: Path, staging: Path, package_dir: Path = PACKAGE_DIR) 
             target = root / relative
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(source, target)
+    # marks a bundle: other FMUs of a process may import their modules from it
+    # (hypersonic._bundles)
+    (root / "BUNDLED").write_text(f"modules of {package_dir.name} that {script.name} imports\n",
+                                  encoding="utf-8")
     return root
 
 
