@@ -18,7 +18,6 @@ from hypersonic.components.base import Component, ComponentError
 from hypersonic.components.controller import Controller
 from hypersonic.components.guidance import Guidance
 from hypersonic.components.plant import Plant
-from hypersonic.components.ports import Port
 from hypersonic.fmu.build import PACKAGE_DIR, build_fmu, bundled_modules
 
 ROOT = Path(__file__).resolve().parents[1]
