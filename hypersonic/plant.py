@@ -1,6 +1,7 @@
 """The vehicle as a time-stepped system: state, held inputs, measured outputs.
 
-Shared by the plant FMU (fmus/plant/plant.py) and the monolithic reference runs.
+Shared by the plant's spec (hypersonic/components/plant.py: the plant FMU) and
+the monolithic reference runs.
 Outputs are computed from the state at the end of a step and the inputs held
 over it, so none of them depends directly on the inputs of the same instant.
 
