@@ -37,12 +37,21 @@ def sources(only=None) -> dict[str, Path]:
 
 
 def build_one(name: str, script: Path, out: Path) -> tuple[Path | None, list[str]]:
+    """Build out/NAME.fmu: built in a temporary folder inside out/, then renamed
+    into place, so that a run reading out/NAME.fmu never sees half an FMU."""
+    import os
+    import tempfile
+
     from hypersonic.fmu.build import PACKAGE_DIR, build_fmu, validate
-    try:
-        fmu = build_fmu(script, out / f"{name}.fmu", [PACKAGE_DIR])
-    except Exception as e:  # report and go on with the others
-        return None, [f"{name}: build failed: {type(e).__name__}: {e}"]
-    return fmu, [f"{name}: {p}" for p in validate(fmu)]
+    Path(out).mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f".build-{name}-", dir=out) as tmp:
+        try:
+            fmu = build_fmu(script, Path(tmp) / f"{name}.fmu", [PACKAGE_DIR])
+        except Exception as e:  # report and go on with the others
+            return None, [f"{name}: build failed: {type(e).__name__}: {e}"]
+        problems = [f"{name}: {p}" for p in validate(fmu)]
+        os.replace(fmu, Path(out) / f"{name}.fmu")
+    return Path(out) / f"{name}.fmu", problems
 
 
 def main(argv=None) -> int:
@@ -51,6 +60,12 @@ def main(argv=None) -> int:
     parser.add_argument("--only", nargs="*", help="component names to build")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    from orchestrator.outdir import build_lock
+    with build_lock(args.out):  # one build at a time into a folder (the climb's too)
+        return build(args)
+
+
+def build(args) -> int:
     built, problems = {}, []
     for name, script in sources(args.only).items():
         t0 = time.perf_counter()

@@ -7,11 +7,23 @@ Modules: ssp (SSP 1.0 files), wiring (connections by port name), system
 (checks and plan), graph (algebraic loops, Gauss-Seidel order), slave (one
 FMU), master (stepping), results, checkpoint, cli, doctor.
 """
-from .errors import OrchestratorError
-from .master import Event, Master, StopRun
-from .simulation import simulate
-from .ssp import Connection, read_ssp, write_ssp
-from .wiring import connect_by_name
+import sys
+
+if sys.argv[:1] == ["-m"]:  # `python -m orchestrator` is starting: Ctrl-C while importing
+    import os
+    import signal
+
+    def _interrupted_while_starting(signum, frame):  # nothing has run: no traceback, rc 130
+        os.write(2, b"interrupted\n")
+        os._exit(130)
+
+    signal.signal(signal.SIGINT, _interrupted_while_starting)  # __main__ restores the default
+
+from .errors import OrchestratorError  # noqa: E402
+from .master import Event, Master, StopRun  # noqa: E402
+from .simulation import simulate  # noqa: E402
+from .ssp import Connection, read_ssp, write_ssp  # noqa: E402
+from .wiring import connect_by_name  # noqa: E402
 
 __all__ = ["simulate", "read_ssp", "write_ssp", "connect_by_name", "Connection", "Master",
            "Event", "StopRun", "OrchestratorError"]

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
+import os
 import sys
 from pathlib import Path
 
@@ -25,11 +27,41 @@ def key_value(text: str) -> tuple[str, str]:
     return key.strip(), value.strip()
 
 
+def finite(text: str) -> float:
+    """argparse type: a finite number (not inf, not nan)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def positive(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    value = finite(text)
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def at_least_one(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     """Options shared by every command that runs a system."""
-    parser.add_argument("--stop", type=float, help="stop time (default: the SSP's)")
-    parser.add_argument("--step", type=float, help="communication step (default: the SSP's)")
-    parser.add_argument("--start", type=float, help="start time (default: the SSP's, else 0)")
+    parser.add_argument("--stop", type=finite, help="stop time (default: the SSP's)")
+    parser.add_argument("--step", type=positive, help="communication step (default: the SSP's)")
+    parser.add_argument("--start", type=finite, help="start time (default: the SSP's, else 0)")
     parser.add_argument("--jacobi", action="store_true",
                         help="Jacobi instead of Gauss-Seidel")
     parser.add_argument("--set", type=key_value, action="append", default=[],
@@ -41,7 +73,7 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
                         metavar="INSTANCE=M", help="step INSTANCE every M communication steps")
     parser.add_argument("--out", type=Path, default=Path("results"),
                         help="folder for results.csv and run.json (default: ./results)")
-    parser.add_argument("--record-every", type=int, default=1, metavar="N",
+    parser.add_argument("--record-every", type=at_least_one, default=1, metavar="N",
                         help="keep every N-th communication point")
     parser.add_argument("--record", nargs="+", metavar="INSTANCE.VARIABLE",
                         help="record only these outputs or connected inputs (default: all)")
@@ -54,6 +86,8 @@ def simulate_options(args) -> dict:
         rates = {k: int(v) for k, v in args.rate}
     except ValueError:
         raise SystemExit("error: --rate takes INSTANCE=M with an integer M") from None
+    if any(m < 1 for m in rates.values()):
+        raise SystemExit("error: --rate takes INSTANCE=M with an integer M >= 1")
     return dict(stop=args.stop, step=args.step, start=args.start, jacobi=args.jacobi,
                 set=dict(args.set), fmus=dict(args.fmu), parameter_set=args.parameter_set,
                 step_multiples=rates, out=args.out, quiet=args.quiet,
@@ -70,8 +104,10 @@ def command_run(args) -> int:
                          keep_going=args.keep_going)
     except OrchestratorError as e:
         return report_error(e, args.out)
-    except KeyboardInterrupt:
-        print(f"interrupted: the results so far are in {args.out}/", file=sys.stderr)
+    except KeyboardInterrupt as e:
+        results = getattr(e, "results", None)
+        rows = "" if results is None else f" ({len(results)} rows)"
+        print(f"interrupted: the results so far{rows} are in {args.out}/", file=sys.stderr)
         return 130
     report_run(frame, args.out)
     return 0
@@ -110,7 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = subparsers.add_parser("run", help="run an SSP system")
     run.add_argument("ssp", type=Path, help="SSP 1.0 archive (e.g. build/system.ssp)")
     add_run_options(run)
-    run.add_argument("--checkpoint-at", type=float, action="append", default=[],
+    run.add_argument("--checkpoint-at", type=finite, action="append", default=[],
                      metavar="T", help="save a whole-system checkpoint at time T (in --out)")
     run.add_argument("--resume", type=Path, metavar="CHECKPOINT",
                      help="continue from a checkpoint")
@@ -143,5 +179,24 @@ def add_extensions(subparsers) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+    """Run the command; every failure ends as one line on stderr and rc 1..127.
+
+    A KeyboardInterrupt outside a run gives rc 130. An exception that no
+    command handles is a bug: it is printed as one line starting with "internal
+    error" (ORCHESTRATOR_TRACEBACK=1 shows the traceback)."""
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except OrchestratorError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    except Exception as e:  # noqa: BLE001 - the safety net of the command line
+        if os.environ.get("ORCHESTRATOR_TRACEBACK"):
+            raise
+        text = " ".join(f"{type(e).__name__}: {e}".split())
+        print(f"error: internal error: {text} (ORCHESTRATOR_TRACEBACK=1 shows where)",
+              file=sys.stderr)
+        return 1

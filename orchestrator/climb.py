@@ -39,6 +39,7 @@ from pathlib import Path
 from hypersonic.controller import DEFAULT_WIDTH
 
 from .errors import OrchestratorError
+from .outdir import atomic, claim, write_text
 from .results import write_csv
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,7 +53,10 @@ TABLE_I_INPUTS = ("Phi", "delta_c", "delta_e")
 
 
 class ClimbError(OrchestratorError):
-    """A climb that cannot run (infeasible set-point, missing FMU)."""
+    """A climb that cannot run (infeasible set-point, missing FMU, bad option)."""
+
+    def __str__(self) -> str:  # the message names what is wrong; no simulation time yet
+        return self.message
 
 
 # --- FMUs and system -------------------------------------------------------------
@@ -63,23 +67,70 @@ def _newest_source(name: str) -> float:
 
 
 def ensure_fmus(build_dir: Path) -> dict[str, Path]:
-    """{component: FMU} from build_dir, (re)building the missing or stale ones."""
+    """{component: FMU} from build_dir, (re)building the missing or stale ones.
+
+    Under build_dir's build lock (outdir.build_lock): two commands that find the
+    FMUs missing or stale build them one after the other (the second finds them
+    fresh), and each FMU is renamed into place whole (build_fmus.build_one)."""
+    from .outdir import build_lock
+
     sys.path.insert(0, str(ROOT))
     try:
         import build_fmus
     finally:
         sys.path.remove(str(ROOT))
     build_dir = Path(build_dir)
-    build_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        build_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ClimbError(f"cannot create the FMU folder {build_dir}: {e.strerror or e}") from None
     scripts, fmus = build_fmus.sources(COMPONENTS), {}
-    for name in COMPONENTS:
-        fmu = build_dir / f"{name}.fmu"
-        if not fmu.is_file() or fmu.stat().st_mtime < _newest_source(name):
-            built, problems = build_fmus.build_one(name, scripts[name], build_dir)
-            if built is None or problems:
-                raise ClimbError(f"cannot build {name}.fmu: {'; '.join(problems)}")
-        fmus[name] = fmu
+    with build_lock(build_dir):
+        for name in COMPONENTS:
+            fmu = build_dir / f"{name}.fmu"
+            if not fmu.is_file() or fmu.stat().st_mtime < _newest_source(name):
+                built, problems = build_fmus.build_one(name, scripts[name], build_dir)
+                if built is None or problems:
+                    raise ClimbError(f"cannot build {name}.fmu: {'; '.join(problems)}")
+            fmus[name] = fmu
     return fmus
+
+
+# The set-points' ranges: Table I (hypersonic.params.ENVELOPE), checked before any
+# trim is attempted (a trim at qbar = 0 or alpha = 90 deg divides by zero).
+SETPOINT_RANGES = {"v_initial": ("V", "initial velocity", "ft/s", 1.0),
+                   "v_final": ("V", "final velocity", "ft/s", 1.0),
+                   "qbar": ("qbar", "dynamic pressure", "psf", 1.0),
+                   "alpha": ("alpha", "angle of attack", "deg", DEG)}
+
+
+def check_ranges(**values: float) -> None:
+    """Refuse a set-point that is not a finite number inside its Table I range."""
+    from hypersonic.params import ENVELOPE
+
+    for name, value in values.items():
+        key, label, unit, scale = SETPOINT_RANGES[name]
+        lo, hi, _ = ENVELOPE[key]
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ClimbError(f"{label} {value!r} is not a number") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise ClimbError(f"{label} {v / scale:g} {unit} is outside Table I "
+                             f"[{lo / scale:g}, {hi / scale:g}] {unit}")
+
+
+def check_run(stop: float, step: float, kappa: float | None = None,
+              record_every: int = 1) -> None:
+    """Refuse a stop time, step, prefilter gain or record_every out of range."""
+    for label, value in (("stop time", stop), ("communication step", step)) + (
+            (("prefilter gain kappa", kappa),) if kappa is not None else ()):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ClimbError(f"{label} {value!r} must be a finite number > 0")
+    if step > stop:
+        raise ClimbError(f"communication step {step:g} must be at most the stop time {stop:g}")
+    if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+        raise ClimbError(f"record_every {record_every!r} must be an integer >= 1")
 
 
 def check_setpoints(v_initial: float, v_final: float, qbar: float, alpha: float) -> None:
@@ -90,6 +141,7 @@ def check_setpoints(v_initial: float, v_final: float, qbar: float, alpha: float)
     from hypersonic.spline import phi_ch
     from hypersonic.trim import trim
 
+    check_ranges(v_initial=v_initial, v_final=v_final, qbar=qbar, alpha=alpha)
     vehicle = Vehicle()
     for label, V in (("initial", v_initial), ("final", v_final)):
         t = trim(vehicle, V, qbar, alpha)
@@ -130,16 +182,43 @@ def run_unguided(out, kappa: float = 75.0, v_final: float = 10500.0, stop: float
 
     A run that fails part-way (e.g. the vehicle departs after a choke with
     keep_going) returns its results so far, with summary["error"] set."""
-    from .simulation import simulate
+    check_run(stop, step, kappa, record_every)
+    check_setpoints(v_initial, v_final, qbar, alpha)
+    with claim(out):
+        return _run_unguided(Path(out), kappa, v_final, stop, step, v_initial, qbar, alpha,
+                             saturate, multipliers, keep_going, assess_from, fmus, build_dir,
+                             extra, record_every, quiet)
+
+
+def _run_unguided(out, kappa, v_final, stop, step, v_initial, qbar, alpha, saturate,
+                  multipliers, keep_going, assess_from, fmus, build_dir, extra, record_every,
+                  quiet):
     from .system_file import write_system
 
-    check_setpoints(v_initial, v_final, qbar, alpha)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     fmus = fmus or ensure_fmus(build_dir or ROOT / "build")
     values = parameters(kappa, v_initial, v_final, qbar, alpha, saturate, multipliers)
     values.update(extra or {})
     ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values, (0.0, stop, step))
+    frame, error = simulate_climb(ssp, out / "unguided.csv", stop, step, keep_going, quiet,
+                                  record_every)
+    widths = [float(values.get(f"controller.Theta{i}_width", DEFAULT_WIDTH)) for i in (1, 2, 3)]
+    summary = summarize(frame, assess_from, widths)
+    summary["error"] = error
+    summary["scenario"] = dict(case="unguided", kappa=kappa, V0=v_initial, V_final=v_final,
+                               qbar=qbar, alpha_deg=alpha / DEG, saturate=saturate,
+                               multipliers=multipliers or {}, stop=stop, step=step,
+                               keep_going=keep_going, parameters=values)
+    write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return frame, summary
+
+
+def simulate_climb(ssp: Path, csv: Path, stop, step, keep_going, quiet, record_every):
+    """simulate() one climb run and write its frame to csv (atomically): (frame,
+    error text or None). A run that fails part-way, or is interrupted, writes its
+    results so far (an interrupted one then raises on)."""
+    from .interrupt import Interrupted
+    from .simulation import simulate
+
     error = None
     try:
         frame = simulate(ssp, stop=stop, step=step, stop_when="plant.choked",
@@ -148,16 +227,18 @@ def run_unguided(out, kappa: float = 75.0, v_final: float = 10500.0, stop: float
         if e.results is None or e.results.empty:
             raise
         frame, error = e.results, str(e)
-    write_csv(out / "unguided.csv", frame)
-    widths = [float(values.get(f"controller.Theta{i}_width", DEFAULT_WIDTH)) for i in (1, 2, 3)]
-    summary = summarize(frame, assess_from, widths)
-    summary["error"] = error
-    summary["scenario"] = dict(case="unguided", kappa=kappa, V0=v_initial, V_final=v_final,
-                               qbar=qbar, alpha_deg=alpha / DEG, saturate=saturate,
-                               multipliers=multipliers or {}, stop=stop, step=step,
-                               keep_going=keep_going, parameters=values)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    return frame, summary
+    except Interrupted as e:
+        if e.results is not None and not e.results.empty:
+            write_frame(csv, e.results)
+        raise
+    write_frame(csv, frame)
+    return frame, error
+
+
+def write_frame(path: Path, frame) -> Path:
+    with atomic(path) as tmp:
+        write_csv(tmp, frame)
+    return path
 
 
 # --- the guided run (the seed's second simulation) ----------------------------------
@@ -247,26 +328,19 @@ def run_guided(out, stop: float = GUIDED_STOP, step: float = STEP, *,
     Returns (frame, summary) with summary = guided_summary(frame); a run that
     fails part-way returns its results so far with summary["error"] set. The
     run stops at the first choke unless keep_going (as the unguided one)."""
-    from .simulation import simulate
     from .system_file import write_system
 
+    check_run(stop, step, kappa_star, record_every)
     check_setpoints(v_initial, v_final, qbar, alpha)
     values = guided_parameters(v_initial, v_final, qbar, alpha, saturate, multipliers,
                                kappa_star, guidance, extra)
     check_guided_setpoints(values)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    fmus = fmus or ensure_fmus(build_dir or ROOT / "build")
-    ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values, (0.0, stop, step), name=name)
-    error = None
-    try:
-        frame = simulate(ssp, stop=stop, step=step, stop_when="plant.choked",
-                         keep_going=keep_going, quiet=quiet, record_every=record_every)
-    except OrchestratorError as e:
-        if e.results is None or e.results.empty:
-            raise
-        frame, error = e.results, str(e)
-    write_csv(out / f"{name}.csv", frame)
+    with claim(out) as out:
+        fmus = fmus or ensure_fmus(build_dir or ROOT / "build")
+        ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values, (0.0, stop, step),
+                           name=name)
+        frame, error = simulate_climb(ssp, out / f"{name}.csv", stop, step, keep_going, quiet,
+                                      record_every)
     summary = run_summary(frame, v_final)
     summary["error"] = error
     summary["scenario"] = dict(case=name, kappa_star=kappa_star, V0=v_initial, V_final=v_final,
@@ -395,35 +469,37 @@ def estimates_inside(frame, widths) -> bool:
 
 # --- command line -------------------------------------------------------------------
 def register(subparsers) -> None:
+    from .cli import at_least_one, finite, positive
+
     p = subparsers.add_parser("climb", help="the seed's climb at constant qbar (Sec. V)")
     p.add_argument("--no-guidance", action="store_true",
                    help="only the fixed-gain run (eq. 6 with kappa constant), no adaptive guidance")
-    p.add_argument("--kappa", type=float, default=75.0,
+    p.add_argument("--kappa", type=positive, default=75.0,
                    help="prefilter gain [1/s] of the unguided run, and kappa_star of the guided one (75)")
-    p.add_argument("--v-initial", type=float, default=9000.0, help="initial trim V [ft/s]")
-    p.add_argument("--v-final", type=float, default=10500.0, help="final V [ft/s] (10500)")
-    p.add_argument("--qbar", type=float, default=1800.0, help="dynamic pressure [psf] (1800)")
-    p.add_argument("--alpha-deg", "--alpha", dest="alpha_deg", type=float, default=2.0,
+    p.add_argument("--v-initial", type=finite, default=9000.0, help="initial trim V [ft/s]")
+    p.add_argument("--v-final", type=finite, default=10500.0, help="final V [ft/s] (10500)")
+    p.add_argument("--qbar", type=finite, default=1800.0, help="dynamic pressure [psf] (1800)")
+    p.add_argument("--alpha-deg", "--alpha", dest="alpha_deg", type=finite, default=2.0,
                    help="angle of attack [deg] (2)")
-    p.add_argument("--stop", type=float, default=None,
+    p.add_argument("--stop", type=positive, default=None,
                    help=f"stop time [s] ({GUIDED_STOP:g}; 400 with --no-guidance)")
-    p.add_argument("--step", type=float, default=STEP, help=f"communication step [s] ({STEP})")
+    p.add_argument("--step", type=positive, default=STEP, help=f"communication step [s] ({STEP})")
     p.add_argument("--no-saturation", action="store_true",
                    help="no static saturation of Phi, delta at the Table I limits")
     p.add_argument("--perturb", action="append", default=[], metavar="GROUP=M",
                    help="multiply the plant's coefficient group GROUP by M (repeatable)")
-    p.add_argument("--uncertainty", type=float, default=0.0, metavar="LEVEL",
+    p.add_argument("--uncertainty", type=finite, default=0.0, metavar="LEVEL",
                    help="true vehicle: every coefficient group times U(1 - LEVEL, 1 + LEVEL)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the --uncertainty draw")
     p.add_argument("--keep-going", action="store_true",
                    help="report the first choke and continue instead of stopping")
-    p.add_argument("--assess-from", type=float, default=200.0,
+    p.add_argument("--assess-from", type=finite, default=200.0,
                    help="summary: largest tracking errors from this time on [s]")
     p.add_argument("--set", action="append", default=[], metavar="INSTANCE.VARIABLE=VALUE",
                    help="any other parameter (both runs)")
     p.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     p.add_argument("--build", type=Path, default=ROOT / "build", help="folder of the FMUs")
-    p.add_argument("--record-every", type=int, default=1, metavar="N")
+    p.add_argument("--record-every", type=at_least_one, default=1, metavar="N")
     p.add_argument("--out", type=Path, default=Path("results") / "climb")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=command_climb)
@@ -456,32 +532,59 @@ def _pairs(items, convert):
 
 
 def command_climb(args) -> int:
-    multipliers = {**uncertainty_draw(args.uncertainty, args.seed), **_pairs(args.perturb, float)}
-    extra = _pairs(args.set, str)
-    stop = args.stop if args.stop is not None else (400.0 if args.no_guidance else GUIDED_STOP)
+    try:
+        multipliers = {**uncertainty_draw(args.uncertainty, args.seed),
+                       **_pairs(args.perturb, _multiplier)}
+        extra = _pairs(args.set, str)
+        stop = args.stop if args.stop is not None else (400.0 if args.no_guidance
+                                                        else GUIDED_STOP)
+        check_run(stop, args.step, args.kappa, args.record_every)
+        check_setpoints(args.v_initial, args.v_final, args.qbar, args.alpha_deg * DEG)
+        with claim(args.out):  # checked writable and locked before anything runs
+            for name in STALE:  # an earlier climb's results: never beside this one's
+                (args.out / name).unlink(missing_ok=True)
+            return climb_command(args, multipliers, extra, stop)
+    except OrchestratorError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"interrupted: the results so far are in {args.out}/", file=sys.stderr)
+        return 130
+
+
+STALE = ("guided.csv", "unguided.csv", "summary.json")
+
+
+def _multiplier(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ClimbError(f"--perturb takes GROUP=M with a number M, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise ClimbError(f"--perturb multiplier {text!r} must be a finite number > 0")
+    return value
+
+
+def climb_command(args, multipliers, extra, stop) -> int:
     common = dict(v_initial=args.v_initial, qbar=args.qbar, alpha=args.alpha_deg * DEG,
                   saturate=not args.no_saturation, multipliers=multipliers,
                   keep_going=args.keep_going, build_dir=args.build,
                   record_every=args.record_every, quiet=args.quiet)
     runs, frames = {}, {}
-    try:
-        if not args.no_guidance:
-            frames["guided"], runs["guided"] = run_guided(
-                args.out, stop, args.step, v_final=args.v_final, kappa_star=args.kappa,
-                extra=extra, **common)
-        frame, summary = run_unguided(args.out, args.kappa, args.v_final, stop, args.step,
-                                      assess_from=args.assess_from,
-                                      extra={k: v for k, v in extra.items()
-                                             if not k.startswith("guidance.")}, **common)
-        summary.update(run_summary(frame, args.v_final))
-        frames["unguided"], runs["unguided"] = frame, summary
-    except OrchestratorError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
+    if not args.no_guidance:
+        frames["guided"], runs["guided"] = run_guided(
+            args.out, stop, args.step, v_final=args.v_final, kappa_star=args.kappa,
+            extra=extra, **common)
+    frame, summary = run_unguided(args.out, args.kappa, args.v_final, stop, args.step,
+                                  assess_from=args.assess_from,
+                                  extra={k: v for k, v in extra.items()
+                                         if not k.startswith("guidance.")}, **common)
+    summary.update(run_summary(frame, args.v_final))
+    frames["unguided"], runs["unguided"] = frame, summary
     # summary.json: the unguided run's dict alone with --no-guidance (as before),
     # otherwise {"guided": ..., "unguided": ...}
     document = runs["unguided"] if args.no_guidance else runs
-    (args.out / "summary.json").write_text(json.dumps(document, indent=2, default=float) + "\n")
+    write_text(args.out / "summary.json", json.dumps(document, indent=2, default=float) + "\n")
     if args.no_guidance:
         report(runs["unguided"], args.out)
     else:

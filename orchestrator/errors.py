@@ -33,6 +33,13 @@ class OrchestratorError(Exception):
         return " ".join(f"{self.where()} ({when}): {self.message}".split())
 
 
+class OptionError(OrchestratorError):
+    """An option (stop time, step, ...) out of its range: the message says which."""
+
+    def __str__(self) -> str:
+        return self.message
+
+
 class SystemFileError(OrchestratorError):
     """The SSP file or an FMU file is missing, malformed or unsafe."""
 

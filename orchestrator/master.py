@@ -29,6 +29,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from .errors import OrchestratorError, WiringError
+from .interrupt import Flag
 from .results import CHUNK, ResultBuffer
 from .slave import NP_TYPES, Slave, Transfer
 from .system import Plan
@@ -85,6 +86,7 @@ class Master:
         self.checkpoints_written: list[Path] = []
         self.stopped_by: Event | None = None
         self.initialized = False
+        self.interrupted = Flag()  # set by SIGINT during simulate() (orchestrator.interrupt)
 
     # ----- time -----------------------------------------------------------------------
     @property
@@ -284,9 +286,12 @@ class Master:
         total = max(1, end - self.k)
         first = self.k
         step = self.step
+        interrupted = self.interrupted
         while self.k < end:
             if not step():
                 break
+            if interrupted.set:  # between steps, outside every FMU call
+                interrupted.check(self.time)
             if progress is not None and (self.k & 255) == 0:
                 progress.update((self.k - first) / total, self.time)
         if progress is not None:

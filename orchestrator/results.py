@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -77,19 +78,47 @@ class ResultBuffer:
         return pd.DataFrame(table, copy=False)
 
 
+RESULT_FILES = ("results.csv", "results.parquet")
+
+
+RESULT_FILES = {"csv": "results.csv", "parquet": "results.parquet"}
+
+
 def write_results(out: Path, frame, run_info: dict) -> dict[str, Path]:
-    """Write results.csv (and .parquet when possible) and run.json into `out`."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    """Write results.csv (and .parquet when possible) and run.json into `out`.
+
+    Each file is written to a temporary name in `out`, then renamed into place
+    (atomic): a reader never sees half a file. The old run.json goes first and
+    the new one comes last, and a results file this run does not write (no
+    frame, no pyarrow) is removed: the folder never holds another run's
+    results beside this run's run.json."""
+    from .outdir import prepare, temporary_name
+
+    out = prepare(Path(out))
+    staged: dict[str, Path] = {}
+    try:
+        if frame is not None:
+            staged["csv"] = write_csv(temporary_name(out / RESULT_FILES["csv"]), frame)
+            parquet = write_parquet(temporary_name(out / RESULT_FILES["parquet"]), frame)
+            if parquet:
+                staged["parquet"] = parquet
+        run_info = dict(run_info, files={k: RESULT_FILES[k] for k in staged})
+        staged["json"] = temporary_name(out / "run.json")
+        staged["json"].write_text(json.dumps(clean(run_info), indent=2) + "\n")
+    except BaseException:
+        for tmp in staged.values():
+            tmp.unlink(missing_ok=True)
+        raise
+    (out / "run.json").unlink(missing_ok=True)
     written = {}
-    if frame is not None:
-        written["csv"] = write_csv(out / "results.csv", frame)
-        parquet = write_parquet(out / "results.parquet", frame)
-        if parquet:
-            written["parquet"] = parquet
-    run_info = dict(run_info, files={k: p.name for k, p in written.items()})
+    for kind, name in RESULT_FILES.items():
+        if kind in staged:
+            written[kind] = out / name
+            os.replace(staged[kind], written[kind])
+        else:
+            (out / name).unlink(missing_ok=True)
     written["json"] = out / "run.json"
-    written["json"].write_text(json.dumps(clean(run_info), indent=2) + "\n")
+    os.replace(staged["json"], written["json"])
     return written
 
 

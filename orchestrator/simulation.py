@@ -1,15 +1,17 @@
 """`simulate()`: the one entry point of the Python API (the CLI's `run` calls it)."""
 from __future__ import annotations
 
+import math
 import tempfile
 import time as clock
 from pathlib import Path
 from typing import Callable, Iterable
 
-from . import provenance
+from . import interrupt, provenance
 from .checkpoint import check_can_checkpoint, restore_checkpoint
-from .errors import CheckpointError, OrchestratorError
+from .errors import CheckpointError, OptionError, OrchestratorError
 from .master import Event, Master
+from .outdir import claim
 from .progress import Progress
 from .results import write_results
 from .ssp import read_ssp
@@ -54,23 +56,40 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
     `.results` set to the DataFrame up to the failure.
     """
     wall = clock.perf_counter()
+    # inputs first: a run refused here writes nothing (not even `out`)
+    try:
+        system = read_ssp(ssp_path)
+        start, stop, step = run_times(system.default_experiment, start, stop, step)
+        record_every = check_record_every(record_every)
+        times = check_checkpoint_times(checkpoint_at, start, stop)
+        if resume_from is not None and set:
+            raise CheckpointError("cannot change parameters when resuming a checkpoint")
+    except OrchestratorError as error:
+        describe_error(error, None, start if isinstance(start, float) else None)
+        raise
+    run = dict(system=system, ssp_path=ssp_path, start=start, stop=stop, step=step,
+               jacobi=jacobi, set=set, fmus=fmus, parameter_set=parameter_set,
+               step_multiples=step_multiples, out=out, quiet=quiet, record_every=record_every,
+               record=record, checkpoint_at=times, checkpoint_dir=checkpoint_dir,
+               resume_from=resume_from, stop_when=stop_when, keep_going=keep_going,
+               on_event=on_event, wall=wall)
+    if out is None:
+        return _simulate(**run)
+    with claim(out):  # checked writable and locked before anything runs
+        return _simulate(**run)
+
+
+def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_set,
+              step_multiples, out, quiet, record_every, record, checkpoint_at, checkpoint_dir,
+              resume_from, stop_when, keep_going, on_event, wall):
     info: dict = {"ssp": str(ssp_path), "ssp_sha256": provenance.sha256(Path(ssp_path)),
                   "versions": provenance.versions(), "error": None}
     master = None
     frame = None
     progress = None
-    with tempfile.TemporaryDirectory(prefix="orchestrator-") as workdir:
+    with tempfile.TemporaryDirectory(prefix="orchestrator-") as workdir, \
+            interrupt.guard() as interrupted:
         try:
-            system = read_ssp(ssp_path)
-            experiment = system.default_experiment
-            start = experiment.start if start is None else float(start)
-            stop = experiment.stop if stop is None else float(stop)
-            step = experiment.step if step is None else float(step)
-            if stop is None or step is None:
-                raise OrchestratorError("no stop time or step: give them (--stop, --step) or "
-                                        "put them in the SSP's DefaultExperiment")
-            if resume_from is not None and set:
-                raise CheckpointError("cannot change parameters when resuming a checkpoint")
             plan = resolve(system, Path(workdir), fmus, parameter_set, set, step_multiples)
             info.update(describe_plan(plan, start, stop, step, jacobi, set))
             if record is not None:
@@ -79,11 +98,13 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
                 [*as_list(record), *as_list(stop_when)]))
             master = Master(plan, step, Path(workdir), start, stop, jacobi, record_every,
                             wanted)
+            master.interrupted = interrupted
             master.load()
             for variable in as_list(stop_when):
                 master.watch(variable, stop=not keep_going)
             master.on_event = on_event
             plan_checkpoints(master, checkpoint_at, checkpoint_dir or out)
+            interrupted.check(start)
             master.initialize()
             if resume_from is not None:
                 restore_checkpoint(master, Path(resume_from))
@@ -92,14 +113,22 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
             if Progress.wanted(quiet):
                 progress = Progress(stop)
             steps_before = master.k
+            interrupted.check(master.time)
             master.run_until(stop, progress)
+            interrupted.check(master.time)
             info["steps"] = master.k - steps_before
-        except BaseException as error:
+        except BaseException as caught:
+            error = caught
+            if interrupted and not isinstance(caught, KeyboardInterrupt):
+                # an FMU that saw the interrupt failed on it: the run was interrupted
+                error = interrupt.Interrupted(f"interrupted ({caught})")
             frame = master.results() if master is not None else None
             info["error"] = describe_error(error, master, start)
-            if isinstance(error, OrchestratorError):
+            if isinstance(error, (OrchestratorError, interrupt.Interrupted)):
                 error.results = frame
-            raise
+            if error is caught:
+                raise
+            raise error from caught
         else:
             frame = master.results()
         finally:
@@ -116,6 +145,59 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
     return frame
 
 
+def run_times(experiment, start, stop, step) -> tuple[float, float, float]:
+    """(start, stop, step): given, else the SSP's; finite, stop > start and
+    0 < step <= stop - start."""
+    start = experiment.start if start is None else start
+    stop = experiment.stop if stop is None else stop
+    step = experiment.step if step is None else step
+    if stop is None or step is None:
+        raise OptionError("no stop time or step: give them (--stop, --step) or "
+                                "put them in the SSP's DefaultExperiment")
+    values = {}
+    for name, label, value in (("start", "start time", start), ("stop", "stop time", stop),
+                               ("step", "communication step", step)):
+        try:
+            values[name] = float(value)
+        except (TypeError, ValueError):
+            raise OptionError(f"{label} {value!r} is not a number") from None
+        if not math.isfinite(values[name]):
+            raise OptionError(f"{label} {value!r} must be a finite number")
+    start, stop, step = values["start"], values["stop"], values["step"]
+    if not stop > start:
+        raise OptionError(f"stop time {stop:g} must be after the start time {start:g}")
+    if not 0.0 < step <= stop - start:
+        raise OptionError(f"communication step {step:g} must be > 0 and at most "
+                                f"stop - start = {stop - start:g}")
+    return start, stop, step
+
+
+def check_record_every(n) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, float)) or n != int(n) or n < 1:
+        raise OptionError(f"record_every {n!r} must be an integer >= 1 "
+                                "(keep every n-th communication point)")
+    return int(n)
+
+
+def check_checkpoint_times(times, start: float, stop: float) -> list[float]:
+    """The checkpoint times as floats, each inside the run: start < t <= stop (a
+    checkpoint at the stop time is the run's end state, that a longer run resumes)."""
+    if times is None:
+        return []
+    times = [times] if isinstance(times, (int, float)) else list(times)
+    result = []
+    for t in times:
+        try:
+            value = float(t)
+        except (TypeError, ValueError):
+            raise OptionError(f"checkpoint time {t!r} is not a number") from None
+        if not (math.isfinite(value) and start < value <= stop):
+            raise OptionError(f"checkpoint time {t!r} is outside the run "
+                                  f"(after {start:g}, up to {stop:g})")
+        result.append(value)
+    return result
+
+
 def as_list(value) -> list:
     if value is None:
         return []
@@ -123,7 +205,7 @@ def as_list(value) -> list:
 
 
 def plan_checkpoints(master: Master, times, folder) -> None:
-    times = [] if times is None else ([times] if isinstance(times, (int, float)) else list(times))
+    times = check_checkpoint_times(times, master.start, master.stop)
     if not times:
         return
     if folder is None:
