@@ -244,7 +244,7 @@ def figure(rows, path: Path, info) -> Path:
     fig.suptitle(f"Co-simulation error against the continuous loop ({scenario}, "
                  f"0..{info['stop']:g} s)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, format="png")
     plt.close(fig)
     return Path(path)
 
@@ -260,14 +260,16 @@ def write_csv(rows, sub_rows, path: Path) -> Path:
 
 # --- command line -----------------------------------------------------------------
 def register(subparsers) -> None:
+    from .cli import positive
+
     p = subparsers.add_parser("accuracy", help="co-simulation error against the continuous loop")
-    p.add_argument("--stop", type=float, default=100.0, help="stop time [s] (100)")
-    p.add_argument("--steps", type=float, nargs="+", default=list(STEPS),
+    p.add_argument("--stop", type=positive, default=100.0, help="stop time [s] (100)")
+    p.add_argument("--steps", type=positive, nargs="+", default=list(STEPS),
                    help="communication steps [s], each dividing 0.1 s")
-    p.add_argument("--substeps", type=float, nargs="*", default=list(SUBSTEPS),
+    p.add_argument("--substeps", type=positive, nargs="*", default=list(SUBSTEPS),
                    help="plant RK4 substeps [s] tried at the chosen step")
-    p.add_argument("--kappa", type=float, default=SLOW_KAPPA, help="prefilter gain [1/s]")
-    p.add_argument("--rtol", type=float, default=1e-10, help="reference tolerance (1e-10)")
+    p.add_argument("--kappa", type=positive, default=SLOW_KAPPA, help="prefilter gain [1/s]")
+    p.add_argument("--rtol", type=positive, default=1e-10, help="reference tolerance (1e-10)")
     p.add_argument("--guided", action="store_true",
                    help="the guided climb (adaptive guidance on) instead of the fixed-kappa one")
     p.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
@@ -278,18 +280,25 @@ def register(subparsers) -> None:
 
 def command_accuracy(args) -> int:
     from .errors import OrchestratorError
+    from .outdir import atomic, claim
 
     try:
-        rows, sub_rows, info = study(args.stop, args.steps, args.substeps, args.kappa,
-                                     rtol=args.rtol, engine=args.engine,
-                                     log=lambda s: print(s, file=sys.stderr),
-                                     guided=args.guided)
+        for dt in args.steps:
+            if dt > args.stop:
+                raise ValueError(f"communication step {dt:g} must be at most the stop "
+                                 f"time {args.stop:g}")
+        with claim(args.out):  # checked writable and locked before the study runs
+            rows, sub_rows, info = study(args.stop, args.steps, args.substeps, args.kappa,
+                                         rtol=args.rtol, engine=args.engine,
+                                         log=lambda s: print(s, file=sys.stderr),
+                                         guided=args.guided)
+            with atomic(args.out / "accuracy.csv") as tmp:
+                write_csv(rows, sub_rows, tmp)
+            with atomic(args.out / "accuracy.png") as tmp:
+                figure(rows, tmp, info)
     except (OrchestratorError, ValueError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    args.out.mkdir(parents=True, exist_ok=True)
-    write_csv(rows, sub_rows, args.out / "accuracy.csv")
-    figure(rows, args.out / "accuracy.png", info)
     print(markdown(rows, sub_rows, info))
     print(f"wrote {args.out}/accuracy.csv and {args.out}/accuracy.png")
     return 0

@@ -63,6 +63,7 @@ from hypersonic.params import GROUPS
 
 from .campaign_table import CampaignTable
 from .errors import OrchestratorError
+from .outdir import claim
 
 SAMPLED_GROUPS = ("mass", "inertia", "thrust", "lift", "drag", "moment")
 DEFAULT_LEVEL = 0.1          # chosen: the spread the controller's sets Theta_i contain
@@ -280,7 +281,10 @@ def check_campaign_file(out: Path, campaign: Campaign) -> None:
     path = out / "campaign.json"
     key = campaign.key()
     if path.is_file():
-        stored = json.loads(path.read_text())
+        try:
+            stored = json.loads(path.read_text())
+        except (OSError, ValueError) as e:
+            raise CampaignMismatch(f"{path} cannot be read ({e}); use another --out") from None
         if stored != json.loads(json.dumps(key)):
             diff = {k: (stored.get(k), v) for k, v in json.loads(json.dumps(key)).items()
                     if stored.get(k) != v}
@@ -334,17 +338,24 @@ def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = No
                  quiet: bool = True, figure: bool = True, on_row=None):
     """Run the samples 0..samples-1 not yet in out's table; return the table.
 
-    on_row(row): called in this process after each row is written."""
+    on_row(row): called in this process after each row is written. The folder is
+    claimed (outdir.claim: writable, locked) for the campaign."""
+    campaign = campaign or Campaign()
+    out = Path(out)
+    check_campaign(campaign, samples, workers)
+    draw_multipliers(0, campaign.seed, campaign.level, campaign.groups)  # checks
+    with claim(out):  # one campaign at a time writes a folder's table
+        return _run_campaign(out, samples, workers, scheduler, campaign, retry_failed, fmus,
+                             build_dir, quiet, figure, on_row)
+
+
+def _run_campaign(out, samples, workers, scheduler, campaign, retry_failed, fmus, build_dir,
+                  quiet, figure, on_row):
     import dask
     from distributed import Client, LocalCluster, as_completed
 
     from . import climb
 
-    campaign = campaign or Campaign()
-    out = Path(out)
-    if samples < 0:
-        raise ValueError("samples must be >= 0")
-    draw_multipliers(0, campaign.seed, campaign.level, campaign.groups)  # checks
     check_campaign_file(out, campaign)
     table = CampaignTable(out)
     table.compact()
@@ -499,27 +510,29 @@ def envelope_figure(table: CampaignTable, path: Path, campaign: Campaign) -> Pat
 
 # --- command line -----------------------------------------------------------------------
 def register(subparsers) -> None:
+    from .cli import at_least_one, finite, positive
+
     p = subparsers.add_parser("sweep", help="robustness campaign over the uncertainty set (dask)")
-    p.add_argument("--samples", type=int, required=True, metavar="N", help="number of samples")
+    p.add_argument("--samples", type=non_negative, required=True, metavar="N", help="number of samples")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=2, metavar="K",
+    where.add_argument("--workers", type=at_least_one, default=2, metavar="K",
                        help="worker processes of a local Dask cluster (2)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="use the existing Dask cluster of this scheduler instead")
-    p.add_argument("--level", type=float, default=DEFAULT_LEVEL,
+    p.add_argument("--level", type=finite, default=DEFAULT_LEVEL,
                    help=f"multipliers uniform in [1 - level, 1 + level] ({DEFAULT_LEVEL})")
     p.add_argument("--seed", type=int, default=0, help="campaign seed (0)")
     p.add_argument("--groups", nargs="+", default=list(SAMPLED_GROUPS), metavar="GROUP",
                    help=f"coefficient groups to perturb ({' '.join(SAMPLED_GROUPS)})")
     p.add_argument("--no-guidance", action="store_true",
                    help="fixed prefilter gain --kappa instead of the adaptive guidance")
-    p.add_argument("--kappa", type=float, default=75.0, help="prefilter gain [1/s] with --no-guidance")
-    p.add_argument("--v-initial", type=float, default=9000.0)
-    p.add_argument("--v-final", type=float, default=10500.0)
-    p.add_argument("--qbar", type=float, default=1800.0)
-    p.add_argument("--alpha-deg", type=float, default=2.0)
-    p.add_argument("--stop", type=float, default=400.0, help="stop time of each climb [s] (400)")
-    p.add_argument("--step", type=float, default=None,
+    p.add_argument("--kappa", type=positive, default=75.0, help="prefilter gain [1/s] with --no-guidance")
+    p.add_argument("--v-initial", type=finite, default=9000.0)
+    p.add_argument("--v-final", type=finite, default=10500.0)
+    p.add_argument("--qbar", type=finite, default=1800.0)
+    p.add_argument("--alpha-deg", type=finite, default=2.0)
+    p.add_argument("--stop", type=positive, default=400.0, help="stop time of each climb [s] (400)")
+    p.add_argument("--step", type=positive, default=None,
                    help="communication step [s] (the climb's default)")
     p.add_argument("--keep-going", action="store_true", help="do not stop a climb at its first choke")
     p.add_argument("--retry-failed", action="store_true",
@@ -528,6 +541,32 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, required=True, help="campaign folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=command_sweep)
+
+
+def non_negative(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+def check_campaign(campaign: Campaign, samples: int, workers: int) -> None:
+    """Refuse settings out of range before any worker starts (ValueError, one line)."""
+    from . import climb
+
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
+        raise ValueError(f"samples {samples!r} must be an integer >= 0")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers {workers!r} must be an integer >= 1")
+    climb.check_run(campaign.stop, campaign.step or climb.STEP, campaign.kappa)
+    climb.check_ranges(v_initial=campaign.v_initial, v_final=campaign.v_final,
+                       qbar=campaign.qbar, alpha=campaign.alpha_deg * DEG)
 
 
 def command_sweep(args) -> int:
