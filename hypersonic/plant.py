@@ -56,6 +56,34 @@ MEASURED = ("V", "h", "gamma", "theta", "alpha", "Q", "qbar", "Mach",
             "eta1", "eta2", "eta3", "eta1_dot", "eta2_dot", "eta3_dot", "Phi_ch")
 
 
+# The state x, in order (eq. 1: rigid body, then each bending mode and its rate).
+STATE = ("V", "h", "gamma", "theta", "Q", "eta1", "eta1_dot", "eta2", "eta2_dot",
+         "eta3", "eta3_dot")
+
+
+def in_domain(x, qbar: float, limit: float) -> bool:
+    """The model's domain, cheaply (once per step): V > 0, qbar > 0, every state,
+    qbar and Phi_ch finite (a sum with a NaN or an infinity in it is not finite;
+    an overflow of the sum only sends the caller to domain_problem)."""
+    return x[0] > 0.0 and qbar > 0.0 and math.isfinite(sum(x) + qbar + limit)
+
+
+def domain_problem(x, qbar: float, limit: float) -> str | None:
+    """What puts (x, qbar, Phi_ch) outside the model's domain, or None: a state
+    that is not finite, V <= 0 (the equations divide by V), qbar <= 0 or not
+    finite, Phi_ch not finite."""
+    for name, value in zip(STATE, x):
+        if not math.isfinite(value):
+            return f"state {name} = {value} is not finite"
+    if not x[0] > 0.0:
+        return f"velocity V = {x[0]:.6g} ft/s is not positive"
+    if not (math.isfinite(qbar) and qbar > 0.0):
+        return f"dynamic pressure qbar = {qbar:.6g} psf is not positive and finite"
+    if not math.isfinite(limit):
+        return f"Phi_ch = {limit} is not finite"
+    return None
+
+
 class VehicleSystem:
     """Vehicle state x, integrated over communication steps with held inputs."""
 

@@ -14,7 +14,7 @@ from operator import itemgetter
 from hypersonic.fmu.ports import Port
 from hypersonic.fmu.slave import FmuError, PortSlave
 from hypersonic.params import ENVELOPE, GROUPS, DEFAULT_MULTIPLIERS
-from hypersonic.plant import H_MAX, MEASURED, VehicleSystem
+from hypersonic.plant import H_MAX, MEASURED, VehicleSystem, domain_problem, in_domain
 
 DEG = math.pi / 180.0
 V0, QBAR0, ALPHA0 = 9000.0, 1800.0, 2.0 * DEG  # seed Sec. V: initial trim of the climb
@@ -86,8 +86,18 @@ class Plant(PortSlave):
         self.__dict__.update(zip(MEASURED_PORTS, _read_measured(values)))
 
     def step(self, t, dt):
-        self.system.step((self.Phi, self.delta_c, self.delta_e), dt)
-        self.compute_outputs()
+        try:
+            self.system.step((self.Phi, self.delta_c, self.delta_e), dt)
+            self.compute_outputs()
+        except (ArithmeticError, ValueError) as e:  # overflow, a domain error of a function
+            raise FmuError(f"the state left the model's domain during the step from t = "
+                           f"{t:.17g} ({type(e).__name__}: {e}); V = {self.V:.6g} ft/s, "
+                           f"h = {self.h:.6g} ft at its start") from e
+        if not in_domain(self.system.x, self.qbar, self.Phi_ch):  # one test per step
+            problem = domain_problem(self.system.x, self.qbar, self.Phi_ch)
+            if problem:
+                raise FmuError(f"{problem} at t = {t + dt:.17g}: the state left the "
+                               "model's domain")
 
 
 MEASURED_PORTS = MEASURED + ("choked", "in_envelope")
