@@ -15,7 +15,7 @@ import os
 import sys
 from pathlib import Path
 
-from .errors import OrchestratorError
+from .errors import OptionError, OrchestratorError
 
 EXTENSIONS = ("orchestrator.climb", "orchestrator.sweep", "orchestrator.accuracy")
 
@@ -85,9 +85,9 @@ def simulate_options(args) -> dict:
     try:
         rates = {k: int(v) for k, v in args.rate}
     except ValueError:
-        raise SystemExit("error: --rate takes INSTANCE=M with an integer M") from None
+        raise OptionError("--rate takes INSTANCE=M with an integer M") from None
     if any(m < 1 for m in rates.values()):
-        raise SystemExit("error: --rate takes INSTANCE=M with an integer M >= 1")
+        raise OptionError("--rate takes INSTANCE=M with an integer M >= 1")
     return dict(stop=args.stop, step=args.step, start=args.start, jacobi=args.jacobi,
                 set=dict(args.set), fmus=dict(args.fmu), parameter_set=args.parameter_set,
                 step_multiples=rates, out=args.out, quiet=args.quiet,

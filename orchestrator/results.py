@@ -96,17 +96,17 @@ def write_results(out: Path, frame, run_info: dict) -> dict[str, Path]:
 
     out = prepare(Path(out))
     staged: dict[str, Path] = {}
+    temporary = [temporary_name(out / n) for n in (*RESULT_FILES.values(), "run.json")]
     try:
         if frame is not None:
-            staged["csv"] = write_csv(temporary_name(out / RESULT_FILES["csv"]), frame)
-            parquet = write_parquet(temporary_name(out / RESULT_FILES["parquet"]), frame)
-            if parquet:
-                staged["parquet"] = parquet
+            staged["csv"] = write_csv(temporary[0], frame)
+            if write_parquet(temporary[1], frame):
+                staged["parquet"] = temporary[1]
         run_info = dict(run_info, files={k: RESULT_FILES[k] for k in staged})
-        staged["json"] = temporary_name(out / "run.json")
+        staged["json"] = temporary[2]
         staged["json"].write_text(json.dumps(clean(run_info), indent=2) + "\n")
     except BaseException:
-        for tmp in staged.values():
+        for tmp in temporary:
             tmp.unlink(missing_ok=True)
         raise
     (out / "run.json").unlink(missing_ok=True)

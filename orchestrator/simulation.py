@@ -145,6 +145,11 @@ def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_
     return frame
 
 
+# Most communication steps of one run (chosen): 1e9 steps are days of stepping at
+# the climb's ~200 us per step; a step of 1e-30 s is a typo, not a run.
+MAX_STEPS = 1e9
+
+
 def run_times(experiment, start, stop, step) -> tuple[float, float, float]:
     """(start, stop, step): given, else the SSP's; finite, stop > start and
     0 < step <= stop - start."""
@@ -153,7 +158,7 @@ def run_times(experiment, start, stop, step) -> tuple[float, float, float]:
     step = experiment.step if step is None else step
     if stop is None or step is None:
         raise OptionError("no stop time or step: give them (--stop, --step) or "
-                                "put them in the SSP's DefaultExperiment")
+                          "put them in the SSP's DefaultExperiment")
     values = {}
     for name, label, value in (("start", "start time", start), ("stop", "stop time", stop),
                                ("step", "communication step", step)):
@@ -168,7 +173,10 @@ def run_times(experiment, start, stop, step) -> tuple[float, float, float]:
         raise OptionError(f"stop time {stop:g} must be after the start time {start:g}")
     if not 0.0 < step <= stop - start:
         raise OptionError(f"communication step {step:g} must be > 0 and at most "
-                                f"stop - start = {stop - start:g}")
+                          f"stop - start = {stop - start:g}")
+    if (stop - start) / step > MAX_STEPS:
+        raise OptionError(f"{(stop - start) / step:.3g} communication steps from {start:g} to "
+                          f"{stop:g} by {step:g}: more than {MAX_STEPS:.0e} (a typo in --step?)")
     return start, stop, step
 
 
