@@ -64,6 +64,8 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         times = check_checkpoint_times(checkpoint_at, start, stop)
         if resume_from is not None and set:
             raise CheckpointError("cannot change parameters when resuming a checkpoint")
+        if resume_from is not None and not Path(resume_from).is_file():
+            raise CheckpointError(f"checkpoint file not found: {resume_from}")
     except OrchestratorError as error:
         describe_error(error, None, start if isinstance(start, float) else None)
         raise

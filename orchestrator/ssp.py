@@ -302,7 +302,19 @@ def read_member(path: Path, name: str) -> bytes:
 
 
 def read_ssp(path: str | Path) -> System:
-    """Read an SSP 1.0 archive (or unpacked folder) into a System."""
+    """Read an SSP 1.0 archive (or unpacked folder) into a System.
+
+    A malformed file (XML that does not parse, a number that is not one, a
+    missing attribute or element) is a SystemFileError naming it."""
+    try:
+        return _read_ssp(path)
+    except (ValueError, TypeError, AttributeError, KeyError, ET.ParseError,
+            zipfile.BadZipFile, UnicodeError) as e:
+        name = Path(path).name
+        raise SystemFileError(f"{name} is malformed: {type(e).__name__}: {e}") from None
+
+
+def _read_ssp(path: str | Path) -> System:
     path = Path(path)
     if not path.exists():
         raise SystemFileError(f"system file not found: {path}")
@@ -315,6 +327,8 @@ def read_ssp(path: str | Path) -> System:
     if root.tag != tag("ssd", "SystemStructureDescription") or root.get("version") != "1.0":
         raise SystemFileError(f"{path.name}: not an SSP 1.0 SystemStructureDescription")
     system = root.find("ssd:System", NS)
+    if system is None:
+        raise SystemFileError(f"{path.name}: SystemStructure.ssd has no <ssd:System> element")
     components = {}
     parameter_sets: dict[str, dict[str, object]] = {}
     for element in system.findall("ssd:Elements/ssd:Component", NS):
