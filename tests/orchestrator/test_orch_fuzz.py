@@ -145,13 +145,19 @@ def mutations(draw):
 def mutate(text: str, kind: str, index: int, value: str) -> str:
     if kind == "attribute":
         found = list(ATTRIBUTE.finditer(text))
+        if not found:
+            return text + " "
         m = found[index % len(found)]
         return text[:m.start(2)] + value.replace('"', "") + text[m.end(2):]
     if kind == "drop line":
         lines = text.splitlines(keepends=True)
+        if not lines:
+            return "<"
         del lines[index % len(lines)]
         return "".join(lines)
     present = [t for t in TAGS if f"<{t}" in text]
+    if not present:
+        return text[: index % (len(text) + 1)]  # cut short
     name = present[index % len(present)]
     if kind == "rename tag":
         return text.replace(f"<{name}", f"<{name}X").replace(f"</{name}>", f"</{name}X>")
