@@ -233,7 +233,7 @@ def plan_checkpoints(master: Master, times, folder) -> None:
             t = float(t)
         except (TypeError, ValueError):
             raise CheckpointError(f"checkpoint time {t!r} is not a number") from None
-        if not (master.start < t and (master.stop is None or t < master.stop)):
+        if not (master.start < t and (master.stop is None or t <= master.stop)):
             raise CheckpointError(f"checkpoint time {t!r} is outside the run "
                                   f"({master.start!r}, {master.stop!r})")
         k = master.steps_to(float(t))

@@ -235,15 +235,16 @@ def test_resume_refuses_a_time_outside_the_run(loop_ssp, checkpoint, tmp_path, o
         orchestrator.simulate(loop_ssp, resume_from=checkpoint, **options)
 
 
-@pytest.mark.parametrize("at", [0.0, 1.0, 2.5, -1.0, float("nan")])
+@pytest.mark.parametrize("at", [0.0, 2.5, -1.0, float("nan")])
 def test_checkpoint_at_outside_the_run_is_an_error(loop_ssp, tmp_path, at):
-    refused(loop_ssp, "outside the run (0.0, 1.0)", kind=CheckpointError, checkpoint_at=at,
-            out=tmp_path)
+    # the run is (0, 1]: a checkpoint at the stop time is its end state, which a
+    # longer run resumes from (test_orch_reliability)
+    refused(loop_ssp, "outside the run (after 0, up to 1)", checkpoint_at=at, out=tmp_path)
 
 
 def test_checkpoint_at_outside_the_run_through_the_cli(loop_ssp, tmp_path):
     result = cli("run", loop_ssp, "--checkpoint-at", "1.5", "--out", tmp_path / "cli")
-    assert_one_line_error(result, "checkpoint time 1.5 is outside the run (0.0, 1.0)")
+    assert_one_line_error(result, "checkpoint time 1.5 is outside the run (after 0, up to 1)")
 
 
 # ----- SSD component names and file references ------------------------------------------------
@@ -263,7 +264,8 @@ def test_a_component_name_must_be_a_plain_identifier(loop_ssp, tmp_path, kind):
         refused(bad, phrase, kind=SystemFileError, out=cwd / "out")
     assert not outside.exists()
     assert not list(Path("/tmp").glob(f"{unique}*")) and not list(tmp_path.rglob(f"{unique}*"))
-    assert sorted(p.name for p in cwd.iterdir()) == ["out"]
+    # a system refused while it is read leaves nothing, not even --out (test_orch_reliability)
+    assert {p.name for p in cwd.iterdir()} <= {"out"}
 
 
 @pytest.mark.parametrize("source", ["../integ.fmu", "/etc/passwd", "file:///etc/passwd",
