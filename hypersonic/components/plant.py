@@ -12,7 +12,7 @@ import math
 from operator import itemgetter
 
 from hypersonic.params import DEFAULT_MULTIPLIERS, ENVELOPE, GROUPS
-from hypersonic.plant import H_MAX, MEASURED, VehicleSystem
+from hypersonic.plant import H_MAX, MEASURED, VehicleSystem, domain_problem, in_domain
 
 from .base import Component, ComponentError
 from .ports import Port
@@ -100,6 +100,16 @@ class Plant(Component):
         self.__dict__.update(zip(self._outputs, self._read_measured(values)))
 
     def step(self, t, dt):
-        self.system.step((self.Phi, self.delta_c, self.delta_e), dt)
-        self.t_x = t + dt
-        self.compute_outputs()
+        try:
+            self.system.step((self.Phi, self.delta_c, self.delta_e), dt)
+            self.t_x = t + dt
+            self.compute_outputs()
+        except (ArithmeticError, ValueError) as e:  # overflow, a domain error of a function
+            raise ComponentError(f"the state left the model's domain during the step from t = "
+                                 f"{t:.17g} ({type(e).__name__}: {e}); V = {self.V:.6g} ft/s, "
+                                 f"h = {self.h:.6g} ft at its start") from e
+        if not in_domain(self.system.x, self.qbar, self.Phi_ch):  # one test per step
+            problem = domain_problem(self.system.x, self.qbar, self.Phi_ch)
+            if problem:
+                raise ComponentError(f"{problem} at t = {t + dt:.17g}: the state left the "
+                                     "model's domain")
