@@ -270,7 +270,11 @@ def held_point(x, theta1_hat, delta) -> HeldPoint:
     # Psi2(x, Phi) is affine in Phi: entries 4..7 are qvs Phi alpha^(3..0)
     # (design_model.with_phi); its factors are the parts' last four
     ch, ch_a, ch_q, ch_V = phi_ch_with_gradient(alpha, q, V)
-    return HeldPoint(V, gamma, Q, psi1, b1, dot(theta1_hat, psi1), dot(theta1_hat, b1),
+    th_b1 = dot(theta1_hat, b1)
+    if not th_b1 > 0.0:   # Theta1 keeps it positive: an estimate from outside it
+        raise ValueError(f"theta1_hat^T B1 = {th_b1} must be positive (theta1_hat outside "
+                         f"Theta1?)")
+    return HeldPoint(V, gamma, Q, psi1, b1, dot(theta1_hat, psi1), th_b1,
                      (w2_0, parts[10:]), ch, ch_a, ch_q, ch_V, dqbar_dV(h, V), dqbar_dh(h, V),
                      math.sin(gamma),
                      _phi_partial_parts(theta1_hat, alpha, gamma, q))

@@ -26,7 +26,8 @@ from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
 from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
 from hypersonic.reference import SIGNALS
-from hypersonic.sampling import StaleInput, input_age, predict_measured, predict_reference
+from hypersonic.sampling import (AGE_TOL, StaleInput, input_age, predict_measured,
+                                 predict_reference)
 
 from .base import Component, ComponentError
 from .ports import Port
@@ -175,6 +176,9 @@ class Controller(Component):
         (hypersonic.sampling), with the estimates of the step and the commands
         the plant held over it, as the guidance predicts them."""
         x, ref = self._inputs()
+        d, end, tol = self.__dict__, t + dt, AGE_TOL * dt
+        if -tol <= end - d["t_x"] <= tol and -tol <= end - d["t_ref"] <= tol:  # fast path
+            return self.loop.evaluate(x, ref, self.estimates, False)
         age_x, age_r = self._age(t, dt, "t_x"), self._age(t, dt, "t_ref")
         if age_x > 0.0:
             x = predict_measured(x, estimates[0], estimates[1], self.held, age_x)

@@ -44,7 +44,7 @@ from hypersonic.guidance import (B0, KAPPA_MAX_FACTOR, SIGMA2, AdaptiveGuidance,
 from hypersonic.params import ENVELOPE
 from hypersonic.plant import VehicleSystem
 from hypersonic.reference import SIGNALS, Reference
-from hypersonic.sampling import StaleInput, input_age
+from hypersonic.sampling import AGE_TOL, StaleInput, input_age
 
 from .base import Component, ComponentError
 from .ports import Port
@@ -256,7 +256,10 @@ class Guidance(Component):
         nominal estimates) and a warning is logged; after that an invalid input
         is an error that names it."""
         x, th1, th2, delta = self._held_inputs()
-        problem = self._invalid_input(x, th1)
+        # once inputs have arrived, V alone is checked here (theta1_hat^T B1 > 0, what
+        # Theta1 guarantees, is checked where law 3 divides by it: guidance.held_point)
+        problem = (self._invalid_input(x, th1) if not self._inputs_arrived
+                   else None if x[0] > 0.0 else f"input V = {x[0]} must be positive")
         if problem is None:
             if when == "doStep":
                 self._inputs_arrived = True
@@ -272,6 +275,9 @@ class Guidance(Component):
         """How long before the end of this step the measured inputs were sampled
         (hypersonic.sampling.input_age: 0 when the plant stepped first, dt under
         Jacobi or with t_x unconnected; then warned once)."""
+        age = t + dt - self.t_x
+        if -AGE_TOL * dt <= age <= AGE_TOL * dt:   # the plant stepped first (fast path)
+            return 0.0
         try:
             age = input_age(t, dt, self.t_x, self.start_time)
         except StaleInput as e:
@@ -307,7 +313,7 @@ class Guidance(Component):
         else:
             x, th1, th2, delta = self._inputs(t, "doStep")
             age = self._input_age(t, dt)
+            u = self._read_u(self.__dict__) if age > 0.0 else None   # for the prediction
             self.state, self.kappa, self.rho, self.evaluation = self.guide.advance(
-                self.state, self.kappa, self.rho, x, th1, th2, delta, dt, age,
-                self._read_u(self.__dict__))
+                self.state, self.kappa, self.rho, x, th1, th2, delta, dt, age, u)
         self.compute_outputs()
