@@ -510,8 +510,9 @@ def envelope_figure(table: CampaignTable, path: Path, campaign: Campaign) -> Pat
 
 # --- command line -----------------------------------------------------------------------
 def register(subparsers) -> None:
-    from .cli import at_least_one, finite, positive
+    from .cli import at_least_one, finite, integer_at_least, positive
 
+    non_negative = integer_at_least(0)
     p = subparsers.add_parser("sweep", help="robustness campaign over the uncertainty set (dask)")
     p.add_argument("--samples", type=non_negative, required=True, metavar="N", help="number of samples")
     where = p.add_mutually_exclusive_group()
@@ -543,17 +544,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=command_sweep)
 
 
-def non_negative(text: str) -> int:
-    """argparse type: an integer >= 0."""
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
 
 
 def check_campaign(campaign: Campaign, samples: int, workers: int) -> None:
