@@ -29,6 +29,10 @@ from .design_model import dot, regressors
 # ages up to MAX_AGE_STEPS steps are accepted (chosen: a producer stepped at a
 # multiple of the consumer's step).
 AGE_TOL, MAX_AGE_STEPS = 1e-6, 8.0
+# Start value of a sample-time input (chosen): any time before the start time means
+# "unknown" (the input is not connected); -1 rather than NaN, which some XML
+# readers refuse as a start value.
+UNKNOWN_TIME = -1.0
 
 
 class StaleInput(ValueError):

@@ -26,15 +26,14 @@ from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
 from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
 from hypersonic.reference import SIGNALS
-from hypersonic.sampling import (AGE_TOL, StaleInput, input_age, predict_measured,
-                                 predict_reference)
+from hypersonic.sampling import (AGE_TOL, UNKNOWN_TIME, StaleInput, input_age,
+                                 predict_measured, predict_reference)
 
 from .base import Component, ComponentError
 from .ports import Port
 from .units import UNITS, theta_unit, v_unit
 
 THETAS = (THETA1, THETA2, THETA3)
-T_UNKNOWN = -1.0   # start value of t_x, t_ref: "unknown" (any time before the start)
 SCALAR_OUTPUTS = law.Evaluation._fields[:13]  # Phi .. Q_cmd, in Evaluation's order
 MEASURED = RIGID_STATE
 # Direct feedthrough, by output (see hypersonic.controller.commands).
@@ -67,7 +66,7 @@ def _inputs():
     starts = _input_starts()
     ports = [Port(n, "input", unit=UNITS[n], start=starts.get(n, 0.0))
              for n in MEASURED + SIGNALS]
-    ports += [Port(n, "input", unit="s", start=T_UNKNOWN,
+    ports += [Port(n, "input", unit="s", start=UNKNOWN_TIME,
                    description=f"time at which the {what} inputs were sampled (the {src}'s "
                                f"{n}); before the start time (unconnected): taken as the "
                                f"step's start, as FMI's doStep defines")
@@ -144,7 +143,7 @@ class Controller(Component):
         self._theta_names = tuple(n for i in range(3) for n in theta_names(i))
         self._inputs_arrived = False   # a valid input reached a doStep (see _evaluate)
         self._in_step = False
-        starts = {p.name: p.start for p in self.PORTS if p.causality == "input"}
+        starts = self.input_starts()
         self._start_x, self._start_ref = self._read_x(starts), self._read_ref(starts)
         self._write_estimates()
 

@@ -44,7 +44,7 @@ from hypersonic.guidance import (B0, KAPPA_MAX_FACTOR, SIGMA2, AdaptiveGuidance,
 from hypersonic.params import ENVELOPE
 from hypersonic.plant import VehicleSystem
 from hypersonic.reference import SIGNALS, Reference
-from hypersonic.sampling import AGE_TOL, StaleInput, input_age
+from hypersonic.sampling import AGE_TOL, UNKNOWN_TIME, StaleInput, input_age
 
 from .base import Component, ComponentError
 from .ports import Port
@@ -60,8 +60,6 @@ MEASURED = RIGID_STATE
 # so these only shape other scenarios).
 V0, V_INF, QBAR, ALPHA = 9000.0, 10500.0, 1800.0, 2.0 * DEG
 OMEGA_H, OMEGA_A, ZETA_A, SUBSTEP = 0.5, 1.0, 0.9, 0.05
-# t_x start value: "unknown" (any time before the start time means unknown).
-T_X_UNKNOWN = -1.0
 GUIDED = GuidanceParams()   # the seed's guidance parameters (Sec. V) and the chosen ones
 _TRIM = VehicleSystem.trimmed(V0, QBAR, ALPHA)[1]   # input start values: the initial trim
 
@@ -86,7 +84,7 @@ def _inputs():
               Port("Phi", "input", unit="1", start=_TRIM.Phi,
                    description="applied fuel ratio, held by the plant over the step "
                                "(adaptive mode: predicts a stale state)"),
-              Port("t_x", "input", unit="s", start=T_X_UNKNOWN,
+              Port("t_x", "input", unit="s", start=UNKNOWN_TIME,
                    description="time at which V, h, gamma, theta, Q were sampled (the "
                                "plant's t_x); before the start time (unconnected): "
                                "taken as the step's start, as FMI's doStep defines")]
@@ -217,8 +215,8 @@ class Guidance(Component):
                                sigma2=self.sigma2, kappa_max=self.kappa_max or None,
                                settle_kappa0=self.settle_kappa0)
             box1 = law.box_around(law.NOMINAL[0], self.Theta1_width, self.Theta_eps)
-            check_setpoints(p, law.NOMINAL[0], (tuple(c - r for c, r in zip(box1.center, box1.half_width)),
-                                                tuple(c + r for c, r in zip(box1.center, box1.half_width))))
+            self._theta1_bounds = law.box_bounds(box1)
+            check_setpoints(p, law.NOMINAL[0], self._theta1_bounds)
         except (ValueError, InfeasibleSetpoint) as e:
             raise ComponentError(str(e)) from e
         self.guide = AdaptiveGuidance(p, self.ref, self.k_V,
@@ -226,8 +224,7 @@ class Guidance(Component):
                                       law.normalized_gamma(self.Gamma2, law.NOMINAL[1]),
                                       box1, self.substep)
         self.state, self.kappa, self.rho = self.guide.initial_state(self.alpha0_star)
-        self._theta1_bounds = law.box_bounds(box1)
-        self._start_values = {p.name: p.start for p in self.PORTS if p.causality == "input"}
+        self._start_values = self.input_starts()
 
     def _held_inputs(self):
         d = self.__dict__
