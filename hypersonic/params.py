@@ -152,6 +152,19 @@ ENVELOPE: dict[str, tuple[float, float, str]] = {
 }
 PHI_0, PHI_1 = ENVELOPE["Phi"][0], ENVELOPE["Phi"][1]
 
+# --- surface actuators (beyond the seed: its conclusion names rate limits as
+# future work, and no source we have gives numbers for this vehicle) -----------
+# Position limit: Table I (ENVELOPE above), the same +-20 deg for both surfaces.
+# Rate limit, chosen: 20 deg/s. It is about twice the largest commanded rate of
+# the seed's guided climb (the canard, 9.6 deg/s at 142.5 s), so the seed's climb
+# does not meet it, and a manoeuvre that asks for faster surfaces does.
+# Bandwidth, chosen: 30 rad/s, a first-order lag above the first bending mode
+# (21.17 rad/s) and well above the inner loop's fastest pole (k_Q = 5 1/s), so
+# the lag's phase at the loop's crossover stays a few degrees.
+DELTA_MAX = ENVELOPE["delta_c"][1]      # rad, both surfaces (Table I)
+DELTA_RATE_MAX = 20.0 * DEG             # rad/s, chosen (see above)
+ACTUATOR_BANDWIDTH = 30.0               # rad/s, chosen (see above)
+
 # Coefficient groups: the robustness studies scale each group by a multiplier so
 # that a run's "true" vehicle differs from the nominal one.
 GROUPS: dict[str, tuple[str, ...]] = {
