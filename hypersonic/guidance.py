@@ -641,11 +641,13 @@ class AdaptiveGuidance:
                               p.phi_0)
 
     def evaluate(self, s, kappa: float, rho: float, x, theta1_hat, theta2_hat, delta,
-                 sens: Sensitivity | None = None, dt: float | None = None) -> Evaluation:
+                 sens: Sensitivity | None = None, dt: float | None = None,
+                 point: HeldPoint | None = None) -> Evaluation:
         """The laws at (s, kappa, rho) and the held inputs (sens: reuse a sensitivity
         computed at the same s, kappa and inputs; rho does not enter it). dt: the
         step over which the controller will apply v1 (V1_BOUNDARY_FRACTION); None:
-        continuous time, v1 as (11) gives it."""
+        continuous time, v1 as (11) gives it. point: the inputs' HeldPoint, if
+        already computed (v1's step rule reuses its Psi1, B1)."""
         p = self.p
         s_ = sens if sens is not None else self.sensitivity(s, kappa, x, theta1_hat, delta)
         if not s_.inside:
@@ -656,16 +658,17 @@ class AdaptiveGuidance:
                               kappa_rate(kappa, rho, 0.0, p.eps1, p.kappa_star), 0.0,
                               math.nan, math.nan, (0.0,) * n1, (0.0,) * n2,
                               (math.nan,) * n1, (math.nan,) * n2, False)
-        v1, l0, r_dot = self._rho_rate(s_, s, kappa, rho, x, theta1_hat, theta2_hat, dt)
+        v1, l0, r_dot = self._rho_rate(s_, s, kappa, rho, x, theta1_hat, theta2_hat, dt,
+                                       point)
         v2 = tuning_input(s_.l2, rho, self.gamma2, p.sigma2)
         k_dot = kappa_rate(kappa, rho, s_.l_kappa, p.eps1, p.kappa_star)
         return Evaluation(s_.phi, s_.phi_ch, s_.b, cost(kappa, rho, s_.b, p.kappa_star),
                           k_dot, r_dot, l0, s_.l_kappa, v1, v2, s_.l1, s_.l2, True)
 
     def _rho_rate(self, s_: Sensitivity, s, kappa: float, rho: float, x, theta1_hat,
-                  theta2_hat, dt: float | None = None):
+                  theta2_hat, dt: float | None = None, point: HeldPoint | None = None):
         """(v1, l0, rho_dot) inside the barrier's domain (what the rho law needs);
-        with dt, v1 scaled by V1_BOUNDARY_FRACTION's rule."""
+        with dt, v1 scaled by V1_BOUNDARY_FRACTION's rule (point: as in evaluate)."""
         v1 = tuning_input(s_.l1, rho, self.gamma1, self.p.sigma1)
         # theta1_hat_dot: the controller's update law (4), projection included
         # (InnerLoop.rates' first line, with the regressor Psi1 + B1 Phi already at hand)
@@ -674,7 +677,8 @@ class AdaptiveGuidance:
                                   self.theta1_set)
         frac = self.p.v1_fraction
         if dt is not None and dt > 0.0 and frac > 0.0:
-            lam = self.v1_scale(s_, s, kappa, x, theta1_hat, v1, dt, rate=th1_dot)
+            lam = self.v1_scale(s_, s, kappa, x, theta1_hat, v1, dt, rate=th1_dot,
+                                point=point)
             if lam < 1.0:
                 v1 = tuple([lam * v for v in v1])
                 th1_dot = adaptation_rate(theta1_hat, s_.w1, V_tilde, self.gamma1, v1,
@@ -683,43 +687,49 @@ class AdaptiveGuidance:
         return v1, l0, rho_rate(rho, s_.b, l0, s_.l1, s_.l2, theta1_hat, theta2_hat, self.p.eps2)
 
     def v1_scale(self, s_: Sensitivity, s, kappa: float, x, theta1_hat, v1, dt: float,
-                 iterations: int = 40, rate=None) -> float:
+                 iterations: int = 40, rate=None, point: HeldPoint | None = None) -> float:
         """lambda in [0, 1] of V1_BOUNDARY_FRACTION: 1 if the controller's law (3) after
         a step dt of update law (4) with v1 keeps at least (1 - v1_fraction) of the
         distance of s_.phi to each bound; else the largest such lambda (bisection; 0
         if none: the gradient part alone moves Phi that far). rate: law (4)'s rate
-        with v1 itself, when the caller has it (lambda = 1 then reuses it)."""
+        with v1 itself, when the caller has it (lambda = 1 then reuses it). point:
+        the held inputs' HeldPoint (held_point at x), whose Psi1, B1 and deflection-
+        drag term law (3) uses; None: Psi1, B1 recomputed from x, and no
+        deflection-drag term (the design model as printed)."""
         p = self.p
         keep = 1.0 - p.v1_fraction
         phi, ch = s_.phi, s_.phi_ch
         lo, hi = p.phi_0 + keep * (phi - p.phi_0), ch - keep * (ch - phi)
-        psi1, b1 = regressors(x, 0.0)[:2]
+        if point is not None:   # the same Psi1, B1 as regressors(x, 0.0), to the bit
+            psi1, b1, d1 = point.psi1, point.b1, point.d1
+        else:
+            (psi1, b1), d1 = regressors(x, 0.0)[:2], 0.0
         V_tilde, V_ref = x[0] - s[0], s[0]
-        num0 = -self.k_V * V_tilde + kappa * (p.Vinf_star - V_ref)
-        bounds = self._theta1_bounds
-        full_rate = rate
+        # law (3)'s numerator without theta1_hat^T Psi1 (phi_at: the deflection-drag
+        # term d1 joins theta1_hat^T Psi1; 0.0 without it, which changes no bit)
+        num0 = -self.k_V * V_tilde + kappa * (p.Vinf_star - V_ref) - d1
+        lower, upper = self._theta1_bounds
 
-        def ok(lam):
-            if lam == 1.0 and full_rate is not None:
-                rate = full_rate   # v1 * 1.0 is v1: the same rate, to the bit
-            else:
-                v = tuple([lam * vj for vj in v1])
-                rate = adaptation_rate(theta1_hat, s_.w1, V_tilde, self.gamma1, v,
-                                       self.theta1_set)
+        def rate_at(lam):
+            v = tuple([lam * vj for vj in v1])
+            return adaptation_rate(theta1_hat, s_.w1, V_tilde, self.gamma1, v, self.theta1_set)
+
+        def ok(rate):
             # the controller's step: forward Euler, clipped into Theta_1 (InnerLoop.advance)
             th = tuple([l if (t := a + dt * r) < l else u if t > u else t
-                        for a, r, l, u in zip(theta1_hat, rate, bounds[0], bounds[1])])
+                        for a, r, l, u in zip(theta1_hat, rate, lower, upper)])
             den = dot(th, b1)
             return den > 0.0 and lo <= (num0 - dot(th, psi1)) / den <= hi
 
-        if ok(1.0):
+        # lambda = 1 with the caller's rate (v1 * 1.0 is v1: the same rate, to the bit)
+        if ok(rate if rate is not None else rate_at(1.0)):
             return 1.0
-        if not ok(0.0):
+        if not ok(rate_at(0.0)):
             return 0.0
         a, b = 0.0, 1.0
         for _ in range(iterations):
             m = 0.5 * (a + b)
-            if ok(m):
+            if ok(rate_at(m)):
                 a = m
             else:
                 b = m
@@ -768,14 +778,15 @@ class AdaptiveGuidance:
         pt = held_point(x, theta1_hat, delta, self._ch, self.drag)
         sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)
         if sens.inside:
-            rho_dot = self._rho_rate(sens, s, kappa, rho, x, theta1_hat, theta2_hat, dt)[2]
+            rho_dot = self._rho_rate(sens, s, kappa, rho, x, theta1_hat, theta2_hat, dt,
+                                     pt)[2]
             # the exponent floored at RHO_LOG_STEP_MIN: rho stays a positive normal float
             rho = rho * math.exp(max(dt * rho_dot / rho, RHO_LOG_STEP_MIN))
         kappa = kappa_backward_euler(kappa, dt, rho, sens, p.eps1, p.kappa_star, p.phi_0,
                                      p.kappa_max)
         sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)
         return s, kappa, rho, self.evaluate(s, kappa, rho, x, theta1_hat, theta2_hat, delta, sens,
-                                            dt)
+                                            dt, pt)
 
     def signals(self, s, kappa: float, kappa_dot: float):
         """reference.SIGNALS with the adapted kappa and its rate."""
