@@ -41,8 +41,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .design_model import (deflection_drag_coefficients, deflection_drag_rate, dot,
-                           regressor_parts, regressors, theta_true, with_phi)
+from .design_model import (B2C_AT, B2E_AT, B3C_AT, B3E_AT, deflection_drag_coefficients,
+                           deflection_drag_rate, dot, regressor_parts, regressors, theta_true,
+                           with_phi)
 from .params import ENVELOPE, PHI_0, PHI_1, perturbed
 
 
@@ -149,6 +150,30 @@ def _surface_regressor(psi, bc, be, delta):
     return tuple([p + c * dc + e * de for p, c, e in zip(psi, bc, be)])
 
 
+# --- the two above on the design model's sparsity (hot path) ----------------------
+# B2's and B3's deflection columns have one nonzero entry each (design_model.B2C_AT
+# ...), so their dot products with an estimate are one product, and Psi_i + B_i delta
+# changes two entries of Psi_i. The same values to the bit: every dropped term is
+# theta_j * 0.0 or 0.0 * delta, a signed zero, and adding a zero to a nonzero sum
+# changes nothing (tests/test_controller.py checks both pairs agree bit for bit).
+def delta_from_parts(theta2_hat, theta3_hat, r, rhs2: float, rhs3: float):
+    """delta_from_regressors, reading only the nonzero entries of B2, B3."""
+    a11, a12 = theta2_hat[B2C_AT] * r[3][B2C_AT], theta2_hat[B2E_AT] * r[4][B2E_AT]
+    a21, a22 = theta3_hat[B3C_AT] * r[6][B3C_AT], theta3_hat[B3E_AT] * r[7][B3E_AT]
+    c2 = rhs2 - dot(theta2_hat, r[2])
+    c3 = rhs3 - dot(theta3_hat, r[5])
+    det = a11 * a22 - a12 * a21
+    return (a22 * c2 - a12 * c3) / det, (a11 * c3 - a21 * c2) / det
+
+
+def _surface_regressor_at(psi, bc, be, delta, ic: int, ie: int):
+    """_surface_regressor when bc, be are zero except at ic, ie."""
+    w = list(psi)
+    w[ic] += bc[ic] * delta[0]
+    w[ie] += be[ie] * delta[1]
+    return tuple(w)
+
+
 # --- the whole inner loop ----------------------------------------------------------
 class Gains(NamedTuple):
     k_V: float
@@ -241,8 +266,8 @@ class InnerLoop:
         phi = phi_c if self.limits is None else _clip(phi_c, *self.limits[0])
         r = with_phi(parts, phi)
         e_g, e_q = x[2] - g_cmd, x[4] - q_cmd
-        dc_c, de_c = delta_from_regressors(th2, th3, r, -k_gamma * e_g + g_cmd1,
-                                           -k_Q * e_q + q_cmd1)
+        dc_c, de_c = delta_from_parts(th2, th3, r, -k_gamma * e_g + g_cmd1,
+                                      -k_Q * e_q + q_cmd1)
         if self.drag is not None:   # Phi with the deflection drag of the delta it gives
             for _ in range(self.DRAG_PASSES):
                 d1 = deflection_drag_rate(parts[9], (dc_c, de_c), self.drag)
@@ -251,8 +276,8 @@ class InnerLoop:
                                             V_ref_dot - d1, k_V)
                 phi = phi_c if self.limits is None else _clip(phi_c, *self.limits[0])
                 r = with_phi(parts, phi)
-                dc_c, de_c = delta_from_regressors(th2, th3, r, -k_gamma * e_g + g_cmd1,
-                                                   -k_Q * e_q + q_cmd1)
+                dc_c, de_c = delta_from_parts(th2, th3, r, -k_gamma * e_g + g_cmd1,
+                                              -k_Q * e_q + q_cmd1)
                 if abs(phi_c - previous) <= self.DRAG_TOL * max(1.0, abs(phi_c)):
                     break
         dc, de = dc_c, de_c
@@ -260,8 +285,8 @@ class InnerLoop:
             dc, de = _clip(dc_c, *self.limits[1]), _clip(de_c, *self.limits[2])
         if regressors:
             reg1 = tuple([p + b * phi for p, b in zip(r[0], r[1])])
-            reg2 = _surface_regressor(r[2], r[3], r[4], (dc, de))
-            reg3 = _surface_regressor(r[5], r[6], r[7], (dc, de))
+            reg2 = _surface_regressor_at(r[2], r[3], r[4], (dc, de), B2C_AT, B2E_AT)
+            reg3 = _surface_regressor_at(r[5], r[6], r[7], (dc, de), B3C_AT, B3E_AT)
         else:
             reg1 = reg2 = reg3 = None
         return Evaluation(phi, dc, de, phi_c, dc_c, de_c, x[0] - V_ref, x[1] - ref[3], e_g,

@@ -36,6 +36,12 @@ THETA1 = _CT_PHI + _CT + ("CD_a2", "CD_a", "CD_0", "g")
 THETA2 = ("CL_a", "CL_0", "CL_dc", "CL_de") + _CT_PHI + _CT + ("g",)
 THETA3 = _CT_PHI + _CT + ("CM_a2", "CM_a", "CM_0", "CM_dc", "CM_de")
 P1, P2, P3 = len(THETA1), len(THETA2), len(THETA3)
+# Where the deflection columns of B2, B3 are nonzero (each has one entry: the
+# parameter of that surface's lift or moment coefficient). The controller's hot
+# path reads these entries instead of 13-term dot products with 12 zeros
+# (controller.delta_from_parts; tests/test_controller.py checks both agree).
+B2C_AT, B2E_AT = THETA2.index("CL_dc"), THETA2.index("CL_de")
+B3C_AT, B3E_AT = THETA3.index("CM_dc"), THETA3.index("CM_de")
 
 
 def theta_true(v: dict[str, float]) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:

@@ -591,3 +591,31 @@ def test_controller_fmu_predicts_inputs_a_step_old(project_fmus):
     finally:
         fresh.close()
         stale.close()
+
+
+# --- the surface law on B2's and B3's sparsity (hot path) against its readable twin ---
+@settings(max_examples=300, deadline=None)
+@given(V=st.floats(7500, 11000), qbar=st.floats(182.5, 2200), gamma=st.floats(-3 * DEG, 3 * DEG),
+       alpha=st.floats(-5 * DEG, 5 * DEG), phi=st.floats(0.05, 1.5),
+       f2=st.lists(face, min_size=P2, max_size=P2), f3=st.lists(face, min_size=P3, max_size=P3),
+       rhs=st.tuples(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0)),
+       delta=st.tuples(st.floats(-0.35, 0.35), st.floats(-0.35, 0.35)))
+def test_the_sparse_surface_law_equals_the_readable_one_bit_for_bit(V, qbar, gamma, alpha, phi,
+                                                                     f2, f3, rhs, delta):
+    """delta_from_parts and _surface_regressor_at (what InnerLoop.evaluate runs) give
+    the values of delta_from_regressors and _surface_regressor to the last bit, for
+    estimates anywhere in and past Theta_2, Theta_3: they skip only products with
+    the zero entries of B2's and B3's deflection columns."""
+    from hypersonic.design_model import B2C_AT, B2E_AT, B3C_AT, B3E_AT, regressors
+
+    x = (V, altitude(qbar, V), gamma, gamma + alpha, 0.0)
+    r = regressors(x, phi)
+    for column, at in ((r[3], B2C_AT), (r[4], B2E_AT), (r[6], B3C_AT), (r[7], B3E_AT)):
+        assert [j for j, c in enumerate(column) if c != 0.0] == [at]   # the sparsity used
+    th2, th3 = (tuple(c + a * w for c, a, w in zip(b.center, fs, b.half_width))
+                for b, fs in zip(LOOP.boxes[1:], (f2, f3)))
+    assert ctl.delta_from_parts(th2, th3, r, *rhs) == ctl.delta_from_regressors(th2, th3, r, *rhs)
+    assert (ctl._surface_regressor_at(r[2], r[3], r[4], delta, B2C_AT, B2E_AT)
+            == ctl._surface_regressor(r[2], r[3], r[4], delta))
+    assert (ctl._surface_regressor_at(r[5], r[6], r[7], delta, B3C_AT, B3E_AT)
+            == ctl._surface_regressor(r[5], r[6], r[7], delta))
