@@ -163,6 +163,7 @@ class Parts:
         self.plant_spec = plant                     # the spec instance: its outputs are recorded
         self.plant, self.trim = plant.system, plant.trim
         self.x0 = self.plant.x
+        self.actuator0 = getattr(plant, "actuator", None)  # the actuators' initial positions
         self.loop, self.theta0 = controller.loop, controller.estimates
         self.ref, self.guide = guidance.ref, guidance.guide
         self.ref_substep = float(guidance.substep)
@@ -244,6 +245,8 @@ class SampledLoop:
         vehicle, loop, ref, guide = P.plant, P.loop, P.ref, P.guide
         plant = PlantRecord(P.plant_spec)
         vehicle.x = P.x0
+        if P.actuator0 is not None:
+            P.plant_spec.actuator = P.actuator0
         kappa, dt, sub = P.kappa, float(step), P.ref_substep
         v1, v2 = P.v1, P.v2
         s, theta, rho = P.s0, P.theta0, P.rho0
@@ -357,6 +360,9 @@ class ContinuousLoop:
     def __init__(self, values: dict[str, object] | None = None,
                  specs: dict[str, type] | None = None):
         P = self.parts = Parts(values, specs)
+        if getattr(P.plant_spec, "actuators", False) or getattr(P.plant_spec, "fuel_limiter", False):
+            raise ValueError("the continuous reference (b) models neither the plant's "
+                             "actuators nor its fuel limiter: use SampledLoop")
         self.n_x, self.n_s = len(P.x0), len(P.s0)
         self.n_g = 2 if P.guided else 0          # kappa, rho (adaptive guidance)
         self.sizes = tuple(len(t) for t in P.theta0)

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
+from .actuator import advance as actuator_advance
 from .atmosphere import H0, HS, RHO0, mach
 from .atmosphere import qbar as dynamic_pressure
 from .envelope import inside
@@ -105,6 +106,21 @@ class VehicleSystem:
     def step(self, u, dt: float) -> None:
         """Integrate over dt with the inputs u held (substeps <= h_max, held_input_step)."""
         self.x = held_input_step(self.vehicle, self.x, u, dt, self.h_max)
+
+    def actuated_step(self, phi: float, targets, positions, dt: float, omega: float,
+                      rate: float) -> tuple[float, float]:
+        """step() with the surfaces behind their actuators (hypersonic.actuator):
+        targets = the position-limited (delta_c, delta_e) commands held over dt,
+        positions = the actuators' state at the start; returns it at the end.
+        See actuated_step (the function)."""
+        self.x, positions = actuated_step(self.vehicle, self.x, phi, targets, positions, dt,
+                                          self.h_max, omega, rate)
+        return positions
+
+    def choking_limit(self) -> float:
+        """Phi_ch(alpha, qbar, V) at the current state (as measure() computes it)."""
+        x = self.x
+        return self.phi_ch(x[3] - x[2], dynamic_pressure(x[1], x[0]), x[0])
 
     def generic_step(self, u, dt: float) -> None:
         """step() through integrate.advance and Vehicle.derivatives (the reference)."""
@@ -237,6 +253,23 @@ def held_input_step(v: Vehicle, x, u, dt: float, h_max: float) -> tuple[float, .
         e3, d3 = (Be3 + h6 * 2.0 * u01 * H23 + p3,
                   w10 * x3 + w11 * d3 + h6 * (2.0 * u11 * H23 + H4 - H1))
     return (V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3)
+
+
+def actuated_step(v: Vehicle, x, phi: float, targets, positions, dt: float, h_max: float,
+                  omega: float, rate: float):
+    """(x, actuator positions) after dt of eq. (1) with Phi and the surface commands
+    `targets` held: over each of substeps(dt, h_max) equal sub-intervals the
+    actuators are integrated exactly (hypersonic.actuator.advance) and the vehicle
+    takes one held_input_step with each deflection held at its exact mean over the
+    sub-interval (docs/actuators.md measures the error of this)."""
+    n = substeps(dt, h_max)
+    h = dt / n
+    (tc, te), (dc, de) = targets, positions
+    for _ in range(n):
+        dc, mc = actuator_advance(dc, tc, h, omega, rate)
+        de, me = actuator_advance(de, te, h, omega, rate)
+        x = held_input_step(v, x, (phi, mc, me), h, h)
+    return x, (dc, de)
 
 
 @lru_cache(maxsize=64)

@@ -47,20 +47,29 @@ class Scenario:
     multipliers: tuple[tuple[str, float], ...] = ()   # plant coefficient groups (k_<group>)
     engine: str = "seed"  # choking model's engine variant (params.ENGINES), plant and guidance
     design_deflection_drag: bool = False  # the controller's design model has the deflection drag
+    # Plant options beyond the seed (docs/actuators.md): the surfaces behind their
+    # actuators; the engine's fuel limiter below Phi_ch
+    actuators: bool = False
+    fuel_limiter: bool = False
 
     def plant_multipliers(self) -> dict[str, float]:
         """The scenario's plant multipliers {group: factor} (empty: the defaults)."""
         return dict(self.multipliers)
 
     def vehicle_parameters(self) -> dict[str, object]:
-        """The FMU parameters of the vehicle variant other than the multipliers
-        ({} for the seed's engine, so the seed's parameter sets are unchanged)."""
+        """The FMU parameters of the vehicle variant other than the multipliers,
+        and the plant options ({} for the seed's engine with the options off, so
+        the seed's parameter sets are unchanged)."""
         out: dict[str, object] = {}
         if self.engine != "seed":
             index = ENGINE_NAMES.index(self.engine)
             out.update({"plant.engine": index, "guidance.engine": index})
         if self.design_deflection_drag:   # shared: reaches the guidance too
             out["controller.deflection_drag"] = True
+        if self.actuators:
+            out["plant.actuators"] = True
+        if self.fuel_limiter:
+            out["plant.fuel_limiter"] = True
         return out
 
     def guidance_constants(self) -> dict[str, float]:

@@ -40,6 +40,7 @@ than their sources.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -557,6 +558,9 @@ def register(subparsers) -> None:
                    help=f"communication step [s] ({s.step:g})")
     p.add_argument("--no-saturation", action="store_true",
                    help="no static saturation of Phi, delta at the Table I limits")
+    p.add_argument("--actuators", action="store_true",
+                   help="the surfaces behind their actuators (rate and position limits, "
+                        "first-order lag: docs/actuators.md), both runs")
     p.add_argument("--perturb", action="append", default=[], metavar="GROUP=M",
                    help="multiply the plant's coefficient group GROUP by M (repeatable)")
     p.add_argument("--uncertainty", type=finite, default=0.0, metavar="LEVEL",
@@ -618,6 +622,8 @@ def apply_scenario(args) -> Scenario:
     """Fill the options not given (None) from args.scenario; args.alpha [rad] from
     --alpha-deg or the scenario. Returns the scenario."""
     s = SCENARIOS[args.scenario]
+    if getattr(args, "actuators", False):   # --actuators (other commands have none)
+        s = dataclasses.replace(s, actuators=True)
     args.kappa, args.v_initial, args.v_final, args.qbar, args.step, args.assess_from = _given(
         (args.kappa, s.kappa_star), (args.v_initial, s.V0), (args.v_final, s.V_inf),
         (args.qbar, s.qbar), (args.step, s.step), (args.assess_from, s.assess_from))

@@ -14,10 +14,25 @@ theta, Q. alpha = theta - gamma follows (a theta or gamma offset changes it);
 the bending modes stay at the trim's static deflection and the trim outputs
 (Phi_trim, ...) stay the trim's. The initial state must be inside Table I
 (offset_problem says what leaves it).
+
+Options beyond the seed (issue 15; docs/actuators.md), both off by default, and
+then every result is the seed's plant's, bit for bit:
+
+* `actuators`: each surface follows its command through a first-order lag with
+  position and rate saturation (hypersonic.actuator; actuator_bandwidth,
+  delta_rate_max, delta_max). The actuator positions are plant state (the
+  attribute `actuator`, in the FMU state), starting at the trim deflections.
+* `fuel_limiter`: the engine applies Phi clamped to [Phi_0, Phi_ch - margin],
+  Phi_ch at the state at the start of the step (fuel_limiter_margin).
+
+The outputs Phi_applied, delta_c_applied, delta_e_applied say what the vehicle
+receives (the inputs when the options are off).
 """
 from operator import itemgetter
 
-from hypersonic.params import COEFFICIENTS, DEFAULT_MULTIPLIERS, ENGINE_NAMES, ENVELOPE, GROUPS
+from hypersonic.actuator import fuel_limit, position_limit
+from hypersonic.params import (ACTUATOR_BANDWIDTH, COEFFICIENTS, DEFAULT_MULTIPLIERS,
+                               DELTA_MAX, DELTA_RATE_MAX, ENGINE_NAMES, ENVELOPE, GROUPS)
 from hypersonic.envelope import violations
 from hypersonic.plant import (H_MAX, MEASURED, STATE, VehicleSystem, domain_problem,
                               in_domain)
@@ -30,6 +45,14 @@ from .units import DESCRIPTIONS, UNITS
 
 V0, QBAR0, ALPHA0 = SEED.V0, SEED.qbar, SEED.alpha  # the initial trim of the seed's climb
 _DEFAULT_TRIM = VehicleSystem.trimmed(V0, QBAR0, ALPHA0)[1]
+
+
+# The fuel limiter's margin below Phi_ch, chosen (docs/actuators.md): below the
+# seed's guided climb's smallest margin (0.0561, docs/guidance.md), so that the
+# limiter does not act on that climb, and some hundred times the largest change of
+# Phi_ch over one 0.02 s step measured in the climbs (1.5e-4), so that Phi clamped
+# at the step's start stays below Phi_ch at its end.
+FUEL_LIMITER_MARGIN = 0.02
 
 
 # The rigid states an off-trim start may offset: {state: (parameter, unit, description)}
@@ -95,12 +118,22 @@ def _ports():
         Port("Phi_trim", "output", unit="1", depends_on=(), description="Phi at the initial trim"),
         Port("delta_c_trim", "output", unit="rad", depends_on=(), description="canard at the initial trim"),
         Port("delta_e_trim", "output", unit="rad", depends_on=(), description="elevator at the initial trim"),
+        Port("Phi_applied", "output", unit=UNITS["Phi"], depends_on=(),
+             description="Phi the engine applied over the last step (the input Phi "
+                         "unless fuel_limiter clamps it; before the first step: the "
+                         "input clamped at the initial state)"),
+        Port("delta_c_applied", "output", unit=UNITS["delta_c"], depends_on=(),
+             description="canard deflection the vehicle has at t_x (the input delta_c "
+                         "unless actuators: the canard actuator's position)"),
+        Port("delta_e_applied", "output", unit=UNITS["delta_e"], depends_on=(),
+             description="elevator deflection the vehicle has at t_x (the input delta_e "
+                         "unless actuators: the elevator actuator's position)"),
         Port("t_x", "output", unit=UNITS["t_x"], depends_on=(),
              description="time at which V, h, gamma, theta, Q were sampled (the end of "
                          "the last step; the start time before the first): tells a "
                          "consumer stepped before the plant that they are a step old"),
         Port("choked", "output", type="Boolean", depends_on=(),
-             description="Phi held over the last step >= Phi_ch at its end (thermal choking)"),
+             description="Phi applied over the last step >= Phi_ch at its end (thermal choking)"),
         Port("in_envelope", "output", type="Boolean", depends_on=(),
              description="every range of the seed's Table I holds"),
         Port("V_init", "parameter", unit="ft/s", start=V0, min=_range("V")[0], max=_range("V")[1],
@@ -125,6 +158,22 @@ def _ports():
              description="largest integration substep inside doStep (rigid RK4, modes "
                          "exact between forcing samples)"),
     ]
+    ports += [
+        Port("actuators", "parameter", type="Boolean", start=False,
+             description="true puts each surface behind an actuator: a first-order lag "
+                         "with position and rate saturation (docs/actuators.md)"),
+        Port("actuator_bandwidth", "parameter", unit="rad/s", start=ACTUATOR_BANDWIDTH,
+             min=1e-3, max=1e4, description="bandwidth omega_a of the actuators' lag"),
+        Port("delta_rate_max", "parameter", unit="rad/s", start=DELTA_RATE_MAX,
+             min=1e-6, max=100.0, description="rate limit of both surface actuators"),
+        Port("delta_max", "parameter", unit="rad", start=DELTA_MAX, min=0.0, max=1.5,
+             description="position limit of both surface actuators (|delta| <= delta_max)"),
+        Port("fuel_limiter", "parameter", type="Boolean", start=False,
+             description="true clamps the applied Phi to [Phi_0, Phi_ch - "
+                         "fuel_limiter_margin], Phi_ch at the state at the step's start"),
+        Port("fuel_limiter_margin", "parameter", unit="1", start=FUEL_LIMITER_MARGIN,
+             min=0.0, max=1.0, description="the fuel limiter's margin below Phi_ch"),
+    ]
     for group in GROUPS:
         lo, hi = (0.0, 2.0) if group == "surface_drag" else (0.5, 1.5)
         ports.append(Port(f"k_{group}", "parameter", unit="1",
@@ -138,12 +187,15 @@ def _ports():
 
 class Plant(Component):
     """The vehicle: inputs Phi, delta_c, delta_e; outputs its measurements
-    (hypersonic.plant.MEASURED), the trim, t_x, choked and in_envelope."""
+    (hypersonic.plant.MEASURED), the applied inputs, the trim, t_x, choked and
+    in_envelope."""
 
     default_experiment = SEED_CLIMB  # the FMU's <DefaultExperiment>
     description = "Flexible air-breathing hypersonic vehicle, longitudinal (Serrani et al., eq. 1)"
     PORTS = _ports()
-    state_names = ("system.x",)  # the vehicle itself is rebuilt from the parameters
+    # the vehicle itself is rebuilt from the parameters; actuator: the surfaces'
+    # actuator positions (delta_c, delta_e), the trim's when the actuators are off
+    state_names = ("system.x", "actuator")
     # outputs compute_outputs() writes, in the order VehicleSystem.measure returns them
     MEASURED_PORTS = MEASURED + ("choked", "in_envelope")
 
@@ -168,19 +220,53 @@ class Plant(Component):
                 given = ", ".join(f"{INITIAL_OFFSETS[n][0]} = {v:g}"
                                   for n, v in offsets.items() if v)
                 raise ComponentError(f"the initial offsets {given} leave Table I: {problem}")
+        self.actuator = tuple(self.trim.u[1:])
+        if self.actuators and max(abs(d) for d in self.actuator) > self.delta_max:
+            raise ComponentError(
+                f"the trim deflections delta_c = {self.actuator[0]:.6g} rad, delta_e = "
+                f"{self.actuator[1]:.6g} rad are outside delta_max = {self.delta_max} rad: "
+                "the actuators cannot start there")
+        self._plain = not (self.actuators or self.fuel_limiter)
         self.t_x = self.start_time
         self._read_measured = itemgetter(*self.MEASURED_PORTS)
         self._outputs = self.MEASURED_PORTS
 
     def compute_outputs(self):
-        values = self.system.measure((self.Phi, self.delta_c, self.delta_e))
+        if self._plain:   # the seed's plant
+            self.Phi_applied, self.delta_c_applied, self.delta_e_applied = \
+                self.Phi, self.delta_c, self.delta_e
+            values = self.system.measure((self.Phi, self.delta_c, self.delta_e))
+            self.__dict__.update(zip(self._outputs, self._read_measured(values)))
+            return
+        self.Phi_applied = self._applied_phi()
+        self._measure_applied()
+
+    def _applied_phi(self) -> float:
+        """The Phi the engine applies from the current state on."""
+        if not self.fuel_limiter:
+            return self.Phi
+        return fuel_limit(self.Phi, self.system.choking_limit(), self.fuel_limiter_margin)
+
+    def _measure_applied(self):
+        """The outputs from the state, with Phi_applied held and the deflections
+        the vehicle has (the actuators' positions, or the inputs)."""
+        if self.actuators:
+            self.delta_c_applied, self.delta_e_applied = self.actuator
+        else:
+            self.delta_c_applied, self.delta_e_applied = self.delta_c, self.delta_e
+        values = self.system.measure((self.Phi_applied, self.delta_c_applied,
+                                      self.delta_e_applied))
         self.__dict__.update(zip(self._outputs, self._read_measured(values)))
 
     def step(self, t, dt):
         try:
-            self.system.step((self.Phi, self.delta_c, self.delta_e), dt)
-            self.t_x = t + dt
-            self.compute_outputs()
+            if self._plain:   # the seed's plant
+                self.system.step((self.Phi, self.delta_c, self.delta_e), dt)
+                self.t_x = t + dt
+                self.compute_outputs()
+            else:
+                self._step_options(dt)
+                self.t_x = t + dt
         except (ArithmeticError, ValueError) as e:  # overflow, a domain error of a function
             raise ComponentError(f"the state left the model's domain during the step from t = "
                                  f"{t:.17g} ({type(e).__name__}: {e}); V = {self.V:.6g} ft/s, "
@@ -190,3 +276,17 @@ class Plant(Component):
             if problem:
                 raise ComponentError(f"{problem} at t = {t + dt:.17g}: the state left the "
                                      "model's domain")
+
+    def _step_options(self, dt):
+        """step() with the actuators and/or the fuel limiter on: Phi_applied from
+        the state at the step's start, held over it; the surfaces through their
+        actuators or as commanded."""
+        phi = self.Phi_applied = self._applied_phi()
+        if self.actuators:
+            limit = self.delta_max
+            targets = (position_limit(self.delta_c, limit), position_limit(self.delta_e, limit))
+            self.actuator = self.system.actuated_step(
+                phi, targets, self.actuator, dt, self.actuator_bandwidth, self.delta_rate_max)
+        else:
+            self.system.step((phi, self.delta_c, self.delta_e), dt)
+        self._measure_applied()
