@@ -172,12 +172,11 @@ class Parts:
         self.v2 = (0.0,) * len(THETA2)
         self.guided = self.guide is not None
         self.s0, self.kappa, self.rho0 = guidance.state, guidance.kappa, guidance.rho
-        if not self.guided:
-            return
         # the controller's law (3) at its inputs' start values, as the master's first
-        # read in initialisation mode computes it: its applied delta_c, delta_e are the
-        # guidance's inputs when the guidance initialises (the guidance initialises
-        # before the controller in Gauss-Seidel order)
+        # read in initialisation mode computes it: the plant's inputs when it computes
+        # its outputs at initialisation, and (guided) its applied delta_c, delta_e are
+        # the guidance's inputs when the guidance initialises (the guidance
+        # initialises before the controller in Gauss-Seidel order)
         self.ev_start = self.loop.evaluate(controller._start_x, controller._start_ref,
                                            self.theta0)
 
@@ -253,7 +252,7 @@ class SampledLoop:
         if guide is None:
             gev = None
             sig = ref.signals(s, kappa)
-            start_u = P.trim.u
+            start_u = plant.inputs(P.ev_start)
         else:
             # initialisation in the master's order: the guidance evaluates its laws at
             # the plant's trim, the controller's initial estimates and the deflections
@@ -271,9 +270,9 @@ class SampledLoop:
         rows = end // record_every + 2
         data = np.empty((rows, len(columns) + 1))
         # t = 0: the plant has held no input yet; its outputs at initialisation are
-        # computed with the inputs set then (only plant.choked depends on them): in
-        # the guided loop the controller's start-input evaluation, with fixed kappa
-        # the trim (as this reference has always taken them)
+        # computed with the inputs set then (plant.choked and the applied inputs
+        # depend on them): the controller's start-input evaluation, as the master
+        # sets them (the applied inputs record them at t = 0)
         measured = plant.outputs_at(start_u, P.plant_spec.start_time)
 
         def row(t, measured, u, ev, sig, kappa, rho, gev):

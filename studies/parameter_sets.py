@@ -75,8 +75,15 @@ def scenario_parameters(scenario: Scenario, guided: bool,
                         extra: dict[str, object] | None = None,
                         kappa: float | None = None) -> dict[str, object]:
     """The parameter set of the scenario's guided or unguided run (kappa: the
-    unguided run's fixed gain, default the scenario's kappa_star)."""
+    unguided run's fixed gain, default the scenario's kappa_star), with its
+    vehicle variant and plant options (Scenario.plant_multipliers,
+    vehicle_parameters) under the multipliers and extra given (the seed: none)."""
     s = scenario
+    if s.multipliers:
+        multipliers = {**s.plant_multipliers(), **(multipliers or {})}
+    variant = s.vehicle_parameters()
+    if variant:
+        extra = {**variant, **(extra or {})}
     if guided:
         return guided_parameters(s.V0, s.V_inf, s.qbar, s.alpha, s.saturate, multipliers,
                                  s.kappa_star, extra=extra, scenario=s)
