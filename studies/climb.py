@@ -1,14 +1,15 @@
 """`python -m orchestrator climb`: the seed's climb (Sec. V) as a co-simulation.
 
     python -m orchestrator climb [--scenario seed] [--stop 300] [--uncertainty 0.1 --seed 3]
-                                 [--out DIR]
+                                 [--actuators] [--out DIR]
 
 runs a scenario's two simulations of plant + controller + guidance
 (hypersonic.scenario; by default "seed", the seed's Sec. V; options such as
 --v-final override its fields): guided (the adaptive guidance, eqs. 6-11, with
 the seed's epsilon_1 = 0.1, epsilon_2 = 0.05, kappa_0 = 0, rho_0 = 1,
-kappa_star = 75) and unguided (kappa fixed at 75, static saturations). It
-writes into DIR:
+kappa_star = 75) and unguided (kappa fixed at 75, static saturations);
+--actuators puts the plant's surfaces behind their actuators in both
+(Scenario.actuators, docs/actuators.md). It writes into DIR:
 
     guided.parquet, unguided.parquet   every variable of each run (`orchestrator run`'s columns)
     guided.csv, unguided.csv           the variables the figures and the summary use
