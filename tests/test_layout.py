@@ -177,11 +177,13 @@ def installed_climb(tmp_path: Path, system_site_packages: bool) -> tuple[Path, P
     install = [str(python), "-m", "pip", "install", "-q", str(built)]
     if system_site_packages:
         install[4:4] = ["--no-deps", "--no-index"]  # the dependencies are this machine's
-    run = subprocess.run(install, capture_output=True, text=True, timeout=1800)
+    # without PYTHONPATH: a source tree on it would satisfy the install (pip sees
+    # the package there) and hide the installed copy from the run
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    run = subprocess.run(install, capture_output=True, text=True, timeout=1800, env=env)
     assert run.returncode == 0, run.stderr[-3000:]
     folder = tmp_path / "elsewhere"
     folder.mkdir()
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     run = subprocess.run([str(python), "-m", "orchestrator", "climb", "--stop", "20",
                           "--no-figures", "--quiet", "--out", "out"], cwd=folder, env=env,
                          capture_output=True, text=True, timeout=900)
