@@ -94,7 +94,7 @@ def boolean_columns(spec=Plant) -> tuple[str, ...]:
     """The recorded columns that hold Booleans (stored as 0.0 / 1.0 while running)."""
     return tuple(f"plant.{p.name}" for p in spec.PORTS
                  if p.type == "Boolean" and p.causality != "parameter") + (
-        "guidance.barrier_inside",)
+        "guidance.barrier_inside", "guidance.deflection_inside")
 
 
 # Columns recorded by both loops, named as in the co-simulation's results: the
@@ -107,6 +107,12 @@ COLUMNS = plant_columns(Plant) + LOOP_COLUMNS
 # ... and, with the adaptive guidance, its states and laws (the guidance FMU's outputs)
 GUIDED_COLUMNS = ("guidance.rho", "guidance.kappa_dot", "guidance.rho_dot", "guidance.b",
                   "guidance.Phi_guidance", "guidance.l_kappa", "guidance.barrier_inside")
+# ... and, with the deflection guidance (guidance.deflection_guidance), its states, its
+# recomputed law (3) and the controller's commands it is measured against
+DEFLECTION_COLUMNS = ("guidance.kappa_h", "guidance.rho_h", "guidance.b_h",
+                      "guidance.delta_c_guidance", "guidance.delta_e_guidance",
+                      "guidance.deflection_inside", "controller.delta_c_cmd",
+                      "controller.delta_e_cmd")
 
 
 # --- parameters -------------------------------------------------------------------
@@ -165,6 +171,7 @@ class Parts:
         self.x0 = self.plant.x
         self.loop, self.theta0 = controller.loop, controller.estimates
         self.ref, self.guide = guidance.ref, guidance.guide
+        self.deflection = guidance.deflection   # the deflection guidance, or None
         self.ref_substep = float(guidance.substep)
         # tuning inputs of (11): zero with fixed kappa (the guidance FMU's outputs)
         self.v1 = (0.0,) * len(THETA1)
@@ -184,7 +191,8 @@ class Parts:
         """The recorded columns (but time): the plant's ports, the loop's signals and,
         guided, the guidance's."""
         spec = self.specs["plant"]
-        return plant_columns(spec) + LOOP_COLUMNS + (GUIDED_COLUMNS if self.guided else ())
+        return (plant_columns(spec) + LOOP_COLUMNS + (GUIDED_COLUMNS if self.guided else ())
+                + (DEFLECTION_COLUMNS if self.deflection is not None else ()))
 
 
 class PlantRecord:
@@ -242,6 +250,7 @@ class SampledLoop:
         wall = clock.perf_counter()
         P = self.parts
         vehicle, loop, ref, guide = P.plant, P.loop, P.ref, P.guide
+        defl, kh, rho_h, dev = P.deflection, None, 0.0, None
         plant = PlantRecord(P.plant_spec)
         vehicle.x = P.x0
         kappa, dt, sub = P.kappa, float(step), P.ref_substep
@@ -259,7 +268,10 @@ class SampledLoop:
             start_u = plant.inputs(P.ev_start)
             kappa, gev = guide.start(s, kappa, rho, vehicle.x[:5], theta[0], theta[1],
                                      start_u[1:])
-            sig = guide.signals(s, kappa, gev.kappa_dot)
+            if defl is not None:
+                kh, rho_h, dev = defl.start(s, kappa, gev.kappa_dot, vehicle.x[:5], theta[1],
+                                            theta[2], gev.phi)
+            sig = guide.signals(s, kappa, gev.kappa_dot, kh)
             v1, v2 = gev.v1, gev.v2
         columns = P.columns()
         ev = loop.evaluate(vehicle.x[:5], sig, theta)
@@ -275,7 +287,8 @@ class SampledLoop:
 
         def row(t, measured, u, ev, sig, kappa, rho, gev):
             r = (t,) + measured + u + _loop_row(ev, sig, kappa)
-            return r if gev is None else r + _guided_row(rho, gev)
+            r = r if gev is None else r + _guided_row(rho, gev)
+            return r if dev is None else r + _deflection_row(dev, ev)
 
         n = 0
         data[n] = row(0.0, measured, u, ev, sig, kappa, rho, gev)
@@ -297,8 +310,11 @@ class SampledLoop:
                 # the guidance FMU: inputs held over the step = the plant's newest
                 # state, the controller's estimates and applied deflections of t_k
                 s, kappa, rho, gev = guide.advance(s, kappa, rho, x5, theta[0], theta[1],
-                                                   u[1:], dt)
-                sig = guide.signals(s, kappa, gev.kappa_dot)
+                                                   u[1:], dt, 0.0, None, kh)
+                if defl is not None:
+                    kh, rho_h, dev = defl.advance(s, kappa, gev.kappa_dot, kh, rho_h, dev, x5,
+                                                  theta[1], theta[2], gev.phi, dt)
+                sig = guide.signals(s, kappa, gev.kappa_dot, kh)
                 v1, v2 = gev.v1, gev.v2
             # the controller FMU: its outputs are recomputed from the inputs just set
             # (x, signals at t_k+1) before its doStep, which adapts from that evaluation
@@ -337,6 +353,11 @@ def plant_inputs(ev) -> tuple[float, float, float]:
 
 def _guided_row(rho, gev):
     return (rho, gev.kappa_dot, gev.rho_dot, gev.b, gev.phi, gev.l_kappa, float(gev.inside))
+
+
+def _deflection_row(dev, ev):
+    return (dev.kappa_h, dev.rho_h, dev.b_h, dev.delta[0], dev.delta[1], float(dev.inside),
+            ev.delta_c_cmd, ev.delta_e_cmd)
 
 
 def _booleans(frame, plant_spec=Plant):

@@ -738,7 +738,7 @@ class AdaptiveGuidance:
         return cached[1]
 
     def advance(self, s, kappa: float, rho: float, x, theta1_hat, theta2_hat, delta,
-                dt: float, age: float = 0.0, u=None):
+                dt: float, age: float = 0.0, u=None, omega_h: float | None = None):
         """(s, kappa, rho, evaluation at the end) after one step dt, inputs held.
 
         age: how long before the end of the step x was sampled (0: x is the
@@ -756,6 +756,8 @@ class AdaptiveGuidance:
         exactly, its Phi is strictly inside (Phi_0, Phi_ch), and the evaluation
         returned (at the end state) has as kappa_dot the step's actual rate, not
         the stiff law at a point off its slow manifold.
+        omega_h: the h_ref filter's bandwidth held over the step (None: the
+        reference's fixed omega_h; hypersonic.deflection_guidance adapts it).
 
         One step per communication step, no substeps: in the Gauss-Seidel order
         (plant, guidance, controller) the held inputs are the plant's values at
@@ -764,7 +766,7 @@ class AdaptiveGuidance:
         p = self.p
         if age > 0.0:
             x = predict_measured(x, theta1_hat, theta2_hat, u, age)
-        s = self.ref.advance(s, kappa, dt, self.ref_substep)
+        s = self.ref.advance(s, kappa, dt, self.ref_substep, omega_h)
         pt = held_point(x, theta1_hat, delta, self._ch, self.drag)
         sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)
         if sens.inside:
@@ -777,6 +779,7 @@ class AdaptiveGuidance:
         return s, kappa, rho, self.evaluate(s, kappa, rho, x, theta1_hat, theta2_hat, delta, sens,
                                             dt)
 
-    def signals(self, s, kappa: float, kappa_dot: float):
-        """reference.SIGNALS with the adapted kappa and its rate."""
-        return self.ref.signals(s, kappa, kappa_dot)
+    def signals(self, s, kappa: float, kappa_dot: float, omega_h: float | None = None):
+        """reference.SIGNALS with the adapted kappa and its rate (omega_h: the h_ref
+        filter's bandwidth, None: the reference's fixed one)."""
+        return self.ref.signals(s, kappa, kappa_dot, omega_h)

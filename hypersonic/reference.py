@@ -88,12 +88,15 @@ class Reference:
         """The seed's h_ref law: altitude of qbar_star at V_ref [ft]."""
         return altitude(self.qbar_star, V_ref)
 
-    def initial_state(self, V0: float, alpha0: float) -> tuple[float, ...]:
-        """At rest on the initial set-point (V0, h_c(V0), alpha0)."""
-        return (float(V0), self.h_command(V0), 0.0, 0.0, float(alpha0), 0.0)
+    def initial_state(self, V0: float, alpha0: float, h0: float | None = None) -> tuple[float, ...]:
+        """At rest on the initial set-point (V0, h0, alpha0); h0 None: h_c(V0) (the
+        plant's initial altitude when it starts at qbar_star; a climb that also
+        changes qbar starts h_ref at the plant's altitude instead)."""
+        h = self.h_command(V0) if h0 is None else float(h0)
+        return (float(V0), h, 0.0, 0.0, float(alpha0), 0.0)
 
-    def _h_jerk(self, s) -> float:
-        w = self.omega_h
+    def _h_jerk(self, s, omega_h: float | None = None) -> float:
+        w = self.omega_h if omega_h is None else omega_h
         return _jerk(w * w * w, 3.0 * w * w, 3.0 * w, self.h_command(s[0]), s[1], s[2], s[3])
 
     def _alpha_accel(self, s) -> float:
@@ -105,15 +108,20 @@ class Reference:
         return (-kappa * (s[0] - self.V_inf), s[2], s[3], self._h_jerk(s),
                 s[5], self._alpha_accel(s))
 
-    def signals(self, s, kappa: float, kappa_dot: float = 0.0) -> tuple[float, ...]:
-        """SIGNALS at state s, gain kappa and its rate kappa_dot."""
+    def signals(self, s, kappa: float, kappa_dot: float = 0.0,
+                omega_h: float | None = None) -> tuple[float, ...]:
+        """SIGNALS at state s, gain kappa and its rate kappa_dot; omega_h: the h_ref
+        filter's bandwidth at this instant (None: the fixed self.omega_h; a
+        variable bandwidth kappa_h is hypersonic.deflection_guidance's)."""
         v_dot = -kappa * (s[0] - self.V_inf)
         v_ddot = -kappa_dot * (s[0] - self.V_inf) - kappa * v_dot
-        return (s[0], v_dot, v_ddot, s[1], s[2], s[3], self._h_jerk(s),
+        return (s[0], v_dot, v_ddot, s[1], s[2], s[3], self._h_jerk(s, omega_h),
                 s[4], s[5], self._alpha_accel(s))
 
-    def advance(self, s, kappa: float, dt: float, h_max: float) -> tuple[float, ...]:
-        """s after dt with kappa held.
+    def advance(self, s, kappa: float, dt: float, h_max: float,
+                omega_h: float | None = None) -> tuple[float, ...]:
+        """s after dt with kappa (and the h_ref filter's bandwidth omega_h; None: the
+        fixed self.omega_h) held.
 
         V_ref is the exact solution of (6), V_inf + (V_ref - V_inf) exp(-kappa t).
         The h_ref and alpha_ref filters take equal RK4 substeps of at most h_max
@@ -122,7 +130,7 @@ class Reference:
         written out: this runs every communication step.
         """
         V_inf, qbar_star = self.V_inf, self.qbar_star
-        w = self.omega_h
+        w = self.omega_h if omega_h is None else omega_h
         w3, w2_3, w_3 = w * w * w, 3.0 * w * w, 3.0 * w
         wa = self.omega_a
         wa2, wa_2z, a_star = wa * wa, 2.0 * self.zeta_a * wa, self.alpha_star

@@ -47,6 +47,11 @@ class Scenario:
     multipliers: tuple[tuple[str, float], ...] = ()   # plant coefficient groups (k_<group>)
     engine: str = "seed"  # choking model's engine variant (params.ENGINES), plant and guidance
     design_deflection_drag: bool = False  # the controller's design model has the deflection drag
+    # A climb that also changes the dynamic pressure (None: held at qbar throughout):
+    qbar0: float | None = None  # initial trim's dynamic pressure [lbf/ft^2]; qbar is the final
+    # The climb runs the guided climb twice, without and with the deflection guidance
+    # (guidance.deflection_guidance, docs/surfaces.md), instead of guided and unguided:
+    compare_deflection_guidance: bool = False
 
     def plant_multipliers(self) -> dict[str, float]:
         """The scenario's plant multipliers {group: factor} (empty: the defaults)."""
@@ -61,6 +66,8 @@ class Scenario:
             out.update({"plant.engine": index, "guidance.engine": index})
         if self.design_deflection_drag:   # shared: reaches the guidance too
             out["controller.deflection_drag"] = True
+        if self.qbar0 is not None:   # the plant's initial trim, and h_ref(0) at its altitude
+            out.update({"plant.qbar_init": self.qbar0, "guidance.qbar0_star": self.qbar0})
         return out
 
     def guidance_constants(self) -> dict[str, float]:
@@ -114,7 +121,26 @@ PARKER = Scenario(
     multipliers=(("surface_drag", 1.0),), engine="parker", design_deflection_drag=True,
 )
 
-SCENARIOS: dict[str, Scenario] = {s.name: s for s in (SEED, PARKER)}
+# The surfaces scenario (issue 15): the seed's climb combined with a change of dynamic
+# pressure, from the seed's initial trim at qbar = 1800 psf to a final trim at
+# 1750 psf (inside Table I: 182.5..2200 psf), so that h_c jumps by ~640 ft at
+# t = 0 on top of the climb. Chosen among the runs of docs/surfaces.md, section 5
+# (final qbar 1500, 1700, 1750, 1850, 1900, 2000, 2200 psf, and the seed's climb
+# with omega_h = 1, 2, 3 rad/s): with the present scheme (fixed omega_h) it drives
+# the surface commands past +-20 deg and past the rate limit for several seconds
+# without choking (1700 psf saturates longer; 1850 psf and above, and 1500 psf,
+# choke within 2 s; omega_h = 2 rad/s destabilises the climb: a manoeuvre
+# no guidance of h_ref's bandwidth is needed to show). Everything else is the seed's.
+SURFACES = Scenario(
+    name="surfaces",
+    V0=SEED.V0, V_inf=SEED.V_inf, qbar=1750.0, alpha=SEED.alpha,
+    kappa_star=SEED.kappa_star, eps1=SEED.eps1, eps2=SEED.eps2, kappa0=SEED.kappa0,
+    rho0=SEED.rho0, step=SEED.step, stop_guided=SEED.stop_guided,
+    stop_unguided=SEED.stop_unguided, saturate=SEED.saturate, assess_from=SEED.assess_from,
+    qbar0=SEED.qbar, compare_deflection_guidance=True,
+)
+
+SCENARIOS: dict[str, Scenario] = {s.name: s for s in (SEED, PARKER, SURFACES)}
 
 
 def scenario(name: str) -> Scenario:

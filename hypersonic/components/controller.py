@@ -35,11 +35,13 @@ from .ports import Port
 from .units import DESCRIPTIONS, UNITS, theta_unit, v_unit
 
 THETAS = (THETA1, THETA2, THETA3)
-# The controller's parameters the guidance needs too (it evaluates law (3)'s Phi
-# and the box Theta1 itself). Declared once, here: the guidance's spec declares
+# The controller's parameters the guidance needs too (it evaluates law (3)'s Phi,
+# its delta with the deflection guidance, and the box Theta1 itself). Declared once, here: the guidance's spec declares
 # these same Port objects (shared_ports), and a system gives each one value, the
 # controller's, which shared_values() copies to every component of SHARED_WITH.
-SHARED = ("k_V", "Gamma1", "Gamma2", "Theta1_width", "Theta_eps", "deflection_drag")
+SHARED = ("k_V", "Gamma1", "Gamma2", "Theta1_width", "Theta_eps", "deflection_drag",
+          # law (3)'s delta, which the deflection guidance recomputes (docs/surfaces.md)
+          "k_h", "k_gamma", "k_theta", "k_Q")
 SHARED_WITH = ("guidance",)
 SCALAR_OUTPUTS = law.Evaluation._fields[:13]  # Phi .. Q_cmd, in Evaluation's order
 MEASURED = RIGID_STATE

@@ -39,11 +39,13 @@ from operator import itemgetter
 
 from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
-from hypersonic.design_model import RIGID_STATE, THETA1, THETA2
+from hypersonic.deflection_guidance import (DeflectionGuidance, DeflectionParams,
+                                            Evaluation as DeflectionEvaluation, SurfaceGains)
+from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
 from hypersonic.params import ENGINE_NAMES
 from hypersonic.guidance import (B0, KAPPA_MAX_FACTOR, SIGMA2, AdaptiveGuidance, GuidanceParams,
                                  InfeasibleSetpoint, check_setpoints)
-from hypersonic.params import ENVELOPE
+from hypersonic.params import DELTA_MAX, DELTA_RATE_MAX, ENVELOPE
 from hypersonic.plant import VehicleSystem
 from hypersonic.reference import SIGNALS, Reference
 from hypersonic.sampling import AGE_TOL, UNKNOWN_TIME, StaleInput, input_age
@@ -76,10 +78,11 @@ def _inputs():
     ports = [Port(n, "input", unit=UNITS[n], start=starts[n],
                   description=f"{DESCRIPTIONS[n]} (plant output; adaptive mode)")
              for n in MEASURED]
-    for i, names in enumerate((THETA1, THETA2)):
+    for i, names in enumerate((THETA1, THETA2, THETA3)):
+        mode = "deflection guidance" if i == 2 else "adaptive mode"
         ports += [Port(f"theta{i + 1}_{n}", "input", unit=theta_unit(i, n),
                        start=law.NOMINAL[i][j],
-                       description=f"controller estimate of theta{i + 1} (adaptive mode)")
+                       description=f"controller estimate of theta{i + 1} ({mode})")
                   for j, n in enumerate(names)]
     ports += [Port("delta_c", "input", unit="rad", start=_TRIM.delta_c,
                    description="applied canard deflection (adaptive mode)"),
@@ -122,7 +125,32 @@ def _outputs():
     ports += [Port(n, "output", unit=u, depends_on=(), description=d) for n, (u, d) in text.items()]
     ports.append(Port("barrier_inside", "output", type="Boolean", depends_on=(),
                       description="Phi_0 < Phi_guidance < Phi_ch (false with fixed kappa)"))
+    off = "; without deflection_guidance"
+    deflection = {
+        "kappa_h": ("rad/s", "h_ref filter bandwidth (the fixed omega_h" + off + ")"),
+        "rho_h": ("1", "multiplier of the deflection barrier (0" + off + ")"),
+        "kappa_h_dot": ("rad/s2", "rate of kappa_h over the last step (0" + off + ")"),
+        "rho_h_dot": ("1/s", "rate of rho_h the last step used (0" + off + ")"),
+        "b_h": ("1", "deflection barrier b_h (NaN" + off + ", +inf outside)"),
+        "l0_h": ("1/s", "l_0h of the split of b_h_dot (NaN" + off + " or at the start)"),
+        "l_kappa_h": ("s/rad", "l_kh = d b_h / d kappa_h (NaN" + off + ")"),
+        "delta_c_guidance": ("rad", "law (3)'s delta_c at this reference (NaN" + off + ")"),
+        "delta_e_guidance": ("rad", "law (3)'s delta_e at this reference (NaN" + off + ")"),
+        "delta_c_rate_guidance": ("rad/s", "backward difference of delta_c_guidance over "
+                                           "the step (NaN" + off + " or at the start)"),
+        "delta_e_rate_guidance": ("rad/s", "backward difference of delta_e_guidance over "
+                                           "the step (NaN" + off + " or at the start)"),
+    }
+    ports += [Port(n, "output", unit=u, depends_on=(), description=d)
+              for n, (u, d) in deflection.items()]
+    ports.append(Port("deflection_inside", "output", type="Boolean", depends_on=(),
+                      description="the recomputed deflections and rates inside their limits "
+                                  "(false" + off + ")"))
     return ports
+
+
+DEFLECTION_OUTPUTS = ("kappa_h", "rho_h", "kappa_h_dot", "rho_h_dot", "b_h", "l0_h",
+                      "l_kappa_h")
 
 
 def _parameters():
@@ -175,7 +203,27 @@ def _parameters():
         Port("engine", "parameter", type="Integer", start=0, min=0, max=len(ENGINE_NAMES) - 1,
              description="engine variant of the choking limit Phi_ch (the plant's): "
                          + ", ".join(f"{i} {n}" for i, n in enumerate(ENGINE_NAMES))),
-        # the controller's own ports: its k_V, Gamma1, Gamma2, Theta1_width, Theta_eps
+        Port("qbar0_star", "parameter", unit="lbf/ft2", start=0.0, min=0.0,
+             max=_range("qbar")[1],
+             description="dynamic pressure of the initial altitude: h_ref(0) = h(qbar0_star, "
+                         "V0_star), the plant's initial altitude (0: qbar_star)"),
+        # the deflection guidance (docs/surfaces.md; constants: the seed's eps1, eps2, rho0)
+        Port("deflection_guidance", "parameter", type="Boolean", start=False,
+             description="adapt the h_ref filter's bandwidth kappa_h to keep law (3)'s "
+                         "deflections and their rates inside the limits (needs fixed_kappa "
+                         "false)"),
+        Port("eps1_h", "parameter", unit="1", start=GUIDED.eps1, min=1e-9,
+             description="epsilon_1 of the kappa_h law"),
+        Port("eps2_h", "parameter", unit="1", start=GUIDED.eps2, min=1e-9,
+             description="epsilon_2 of the rho_h law"),
+        Port("rho0_h", "parameter", unit="1", start=GUIDED.rho0, min=1e-9,
+             description="rho_h(0) > 0"),
+        Port("delta_max", "parameter", unit="rad", start=DELTA_MAX, min=1e-6,
+             description="deflection limit of the barrier, both surfaces (Table I)"),
+        Port("delta_rate_max", "parameter", unit="rad/s", start=DELTA_RATE_MAX, min=1e-6,
+             description="deflection-rate limit of the barrier, both surfaces (chosen)"),
+        # the controller's own ports: its k_V, Gamma1, Gamma2, Theta1_width, Theta_eps,
+        # deflection_drag, k_h, k_gamma, k_theta, k_Q
         *shared_ports(),
     ]
 
@@ -195,24 +243,40 @@ class Guidance(Component):
     description = ("Reference generator and adaptive guidance (Serrani et al., eqs. 6-11; "
                    "fixed-kappa mode for the first simulation)")
     PORTS = tuple(_inputs() + _outputs() + _parameters())
-    state_names = ("state", "evaluation", "_inputs_arrived", "_warned_t_x")
+    # kappa_h, rho_h are outputs (ports are in the state already)
+    state_names = ("state", "evaluation", "_inputs_arrived", "_warned_t_x",
+                   "deflection_evaluation")
+    state_records = (DeflectionEvaluation,)
 
     def setup(self):
         self.t_ref = self.start_time
         self.ref = Reference(self.Vinf_star, self.qbar_star, self.alpha_star,
                              self.omega_h, self.omega_alpha, self.zeta_alpha)
-        self.state = self.ref.initial_state(self.V0_star, self.alpha0_star)
+        self._h0 = (None if not self.qbar0_star
+                    else altitude(self.qbar0_star, self.V0_star))   # h_ref(0)
+        self.state = self.ref.initial_state(self.V0_star, self.alpha0_star, self._h0)
         self.evaluation = None
+        self.deflection = self.deflection_evaluation = None
+        self.kappa_h, self.rho_h = self.omega_h, 0.0
+        nan = math.nan
+        for name in DEFLECTION_OUTPUTS[2:] + ("delta_c_guidance", "delta_e_guidance",
+                                              "delta_c_rate_guidance", "delta_e_rate_guidance"):
+            setattr(self, name, 0.0 if name.endswith("_dot") else nan)
+        self.deflection_inside = False
         # C-level readers of the input groups (hot path: every communication step)
         self._read_x = itemgetter(*MEASURED)
         self._read_th1 = itemgetter(*(f"theta1_{n}" for n in THETA1))
         self._read_th2 = itemgetter(*(f"theta2_{n}" for n in THETA2))
         self._read_delta = itemgetter("delta_c", "delta_e")
+        self._read_th3 = itemgetter(*(f"theta3_{n}" for n in THETA3))
         self._read_u = itemgetter("Phi", "delta_c", "delta_e")
         self._inputs_arrived = False   # a valid input reached a doStep (see _inputs)
         self._warned_t_x = False
         self._v_outputs = tuple(f"v1_{n}" for n in THETA1) + tuple(f"v2_{n}" for n in THETA2)
         if self.fixed_kappa:
+            if self.deflection_guidance:
+                raise ComponentError("deflection_guidance needs the adaptive guidance "
+                                     "(fixed_kappa = false)")
             self.guide = None
             self.kappa = self.kappa_star
             self.rho = self.kappa_dot = self.rho_dot = 0.0
@@ -242,7 +306,19 @@ class Guidance(Component):
                                       law.NOMINAL_DEFLECTION_DRAG if self.deflection_drag
                                       else None)
         self.state, self.kappa, self.rho = self.guide.initial_state(self.alpha0_star)
+        if self._h0 is not None:
+            self.state = self.ref.initial_state(self.V0_star, self.alpha0_star, self._h0)
         self._start_values = self.input_starts()
+        if self.deflection_guidance:
+            try:
+                dp = DeflectionParams(kappa_h_star=self.omega_h, eps1=self.eps1_h,
+                                      eps2=self.eps2_h, rho0=self.rho0_h,
+                                      b0=self.b0, delta_max=self.delta_max,
+                                      rate_max=self.delta_rate_max)
+            except ValueError as e:
+                raise ComponentError(str(e)) from e
+            self.deflection = DeflectionGuidance(
+                dp, self.ref, SurfaceGains(self.k_h, self.k_gamma, self.k_theta, self.k_Q))
 
     def _held_inputs(self):
         d = self.__dict__
@@ -312,13 +388,26 @@ class Guidance(Component):
                 x, th1, th2, delta = self._inputs(self.start_time, "initialisation")
                 self.kappa, self.evaluation = self.guide.start(self.state, self.kappa, self.rho,
                                                                x, th1, th2, delta)
+                if self.deflection is not None:
+                    self.kappa_h, self.rho_h, self.deflection_evaluation = \
+                        self.deflection.start(self.state, self.kappa, self.evaluation.kappa_dot,
+                                              x, th2, self._read_th3(d), self.evaluation.phi)
             ev = self.evaluation
             kappa_dot = ev.kappa_dot
             d["kappa_dot"], d["rho_dot"], d["b"], d["J"] = kappa_dot, ev.rho_dot, ev.b, ev.J
             d["Phi_guidance"], d["l0"], d["l_kappa"] = ev.phi, ev.l0, ev.l_kappa
             d["barrier_inside"] = ev.inside
             d.update(zip(self._v_outputs, chain(ev.v1, ev.v2)))
-        d.update(zip(SIGNALS, self.ref.signals(self.state, self.kappa, kappa_dot)))
+        dev = self.deflection_evaluation
+        if dev is None:
+            kh = None
+        else:
+            kh = dev.kappa_h
+            d.update(zip(DEFLECTION_OUTPUTS, dev[:7]))
+            d["delta_c_guidance"], d["delta_e_guidance"] = dev.delta
+            d["delta_c_rate_guidance"], d["delta_e_rate_guidance"] = dev.rate
+            d["deflection_inside"] = dev.inside
+        d.update(zip(SIGNALS, self.ref.signals(self.state, self.kappa, kappa_dot, kh)))
         self.h_ref_law = self.ref.h_command(self.state[0])
 
     def step(self, t, dt):
@@ -329,6 +418,14 @@ class Guidance(Component):
             x, th1, th2, delta = self._inputs(t, "doStep")
             age = self._input_age(t, dt)
             u = self._read_u(self.__dict__) if age > 0.0 else None   # for the prediction
+            kh = None if self.deflection is None else self.kappa_h
             self.state, self.kappa, self.rho, self.evaluation = self.guide.advance(
-                self.state, self.kappa, self.rho, x, th1, th2, delta, dt, age, u)
+                self.state, self.kappa, self.rho, x, th1, th2, delta, dt, age, u, kh)
+            if self.deflection is not None:
+                # at the held x (under Jacobi one step old: not predicted, docs/surfaces.md)
+                ev = self.evaluation
+                self.kappa_h, self.rho_h, self.deflection_evaluation = self.deflection.advance(
+                    self.state, self.kappa, ev.kappa_dot, self.kappa_h, self.rho_h,
+                    self.deflection_evaluation, x, th2, self._read_th3(self.__dict__), ev.phi,
+                    dt)
         self.compute_outputs()

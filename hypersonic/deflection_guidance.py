@@ -1,0 +1,364 @@
+"""Deflection guidance: the h_ref filter's bandwidth adapted to keep the surfaces inside.
+
+The seed (Sec. IV) says the surface limits "can be accomplished in a
+straightforward manner by mimicking the development of the guidance loop for
+V_ref", through h_ref and alpha_ref. This module does it for h_ref (derivation:
+docs/surfaces.md). The command filter of hypersonic.reference gets a variable
+bandwidth kappa_h in place of the fixed omega_h,
+
+    h_ref''' = u(kappa_h) = kappa_h^3 (h_c - h_ref) - 3 kappa_h^2 h_ref' - 3 kappa_h h_ref'',
+
+and kappa_h is adapted like the prefilter's kappa (eqs. 7-10 of the seed):
+
+    J_h = (kappa_h - kappa_h*)^2 / 2 + rho_h b_h + rho_h^3 / 3,   kappa_h* = omega_h,
+    b_h = b_0 - sum_j ln(1 - (delta_j / delta_max)^2) - sum_j ln(1 - (r_j / r_max)^2),
+    kappa_h_dot = -eps_1 [kappa_h - kappa_h* + rho_h l_kh],   l_kh = d b_h / d kappa_h,
+    rho_h_dot   = -rho_h [eps_2 rho_h + l_0h] / (rho_h^2 + b_h),
+
+j over (delta_c, delta_e), delta_j the controller's law (3) recomputed at the
+guidance's own reference (as Phi_guidance is), r_j its rate, b_h_dot = l_0h +
+l_kh kappa_h_dot the split (8) of the barrier's rate. With no constraint near
+(b_h's gradient small) kappa_h = omega_h and the filter is the fixed one.
+
+Why kappa_h can do it: delta is affine in h_ref''' (law (3): d rhs3 / d h_ref''' =
+1 / V_ref through Q_cmd_dot, so d delta / d h_ref''' = B_a^-1 (0, 1 / V_ref)), and
+h_ref''' is a cubic in kappa_h at the held filter state: at a held point,
+delta(kappa_h) = D + c u(kappa_h) exactly (law_point).
+
+The rate (the approximation, docs/surfaces.md section 3): r_j is the backward
+difference of the recomputed law over the communication step,
+r_j = (delta_j(kappa_h) - delta_j_prev) / dt, delta_j_prev the guidance's own
+recomputation one step before: what the surfaces study measures on the
+commands, and a function of kappa_h alone at the held point. The continuous
+rate along the design model (2) would need Phi_dot (not in the design model),
+the bending modes' effect on gamma_dot, Q_dot (not in it either) and kappa_h_dot
+itself (through u), which would put kappa_h_ddot into J_h_dot; the backward
+difference takes the measured state instead, so bending and Phi_dot enter
+through the measurements. Its error against the controller's commanded rate
+(the estimates move within the step after the guidance read them) is measured
+along the runs (studies.climb, surfaces_summary: rate_approximation_error).
+
+The split of b_h_dot is the sampled one: l_0h = [b_h(new point, kappa_h held) -
+b_h(last evaluation)] / dt (the barrier's change with kappa_h held), and
+l_kh = d b_h / d kappa_h at the new point; b_h(k+1) - b_h(k) = dt (l_0h + l_kh
+kappa_h_dot) + O(dkappa_h^2). No tuning input is added for this barrier (the
+controller's v2 and v3 are unchanged): its certainty-equivalence terms are in
+l_0h, measured.
+
+Integration: kappa_h by backward Euler, computed as the proximal step
+    kappa_h_new = argmin_k [(k - kappa_h)^2 / (2 dt eps_1) + (k - kappa_h*)^2 / 2 + rho_h b_h(k)]
+over [0, kappa_h_max], whose stationarity is exactly k = kappa_h + dt kappa_h_dot(k)
+(b_h is not convex in k: u is cubic; the global minimiser over a grid refined by
+golden section is the root taken). b_h is infinite outside the limits, so the
+step keeps every recomputed delta_j and r_j strictly inside whenever some k
+does; when none does, kappa_h minimises the largest relative excess instead
+(inside = False) and rho_h is held. rho_h by the exponential Euler step of its
+law, as rho (hypersonic.guidance).
+
+Plain floats and tuples (runs every communication step).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from .controller import commands, delta_from_regressors
+from .design_model import dot, regressor_parts, with_phi
+from .guidance import B0, RHO_LOG_STEP_MIN, rho_rate
+from .params import DELTA_MAX, DELTA_RATE_MAX, PHI_0, PHI_1
+from .scenario import SEED
+
+# kappa_h in [0, KAPPA_H_MAX_FACTOR kappa_h*] (chosen). 0 freezes the jerk (h_ref''
+# held); above kappa_h* the filter is faster than today's, which the barrier may
+# use to brake h_ref'' (u's sign follows h_c - h_ref at large kappa_h).
+KAPPA_H_MAX_FACTOR = 4.0
+# The proximal step's search (chosen): a grid of GRID intervals over [0, kappa_h_max]
+# (b_h may have several local minima in k), then golden section on the best
+# grid point's two intervals, GOLDEN iterations (0.618^60 ~ 3e-13 of an interval).
+GRID, GOLDEN = 32, 60
+_INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+@dataclass(frozen=True)
+class DeflectionParams:
+    """Constants of the deflection guidance. Defaults: the seed's constants of the
+    laws (10) reused (eps1, eps2, rho0 of Sec. V; b_0 as the Phi barrier's)."""
+
+    kappa_h_star: float                 # desired bandwidth: the fixed filter's omega_h [rad/s]
+    eps1: float = SEED.eps1
+    eps2: float = SEED.eps2
+    rho0: float = SEED.rho0
+    b0: float = B0
+    delta_max: float = DELTA_MAX        # Table I, both surfaces [rad]
+    rate_max: float = DELTA_RATE_MAX    # chosen (params) [rad/s]
+    kappa_h_max: float | None = None    # None: KAPPA_H_MAX_FACTOR kappa_h_star
+    kappa_h0: float = 0.0               # kappa_h(0), chosen: see DeflectionGuidance.start
+
+    def __post_init__(self):
+        for name in ("kappa_h_star", "eps1", "eps2", "rho0", "b0", "delta_max", "rate_max"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"deflection guidance parameter {name} = "
+                                 f"{getattr(self, name)} must be > 0")
+        if self.kappa_h_max is None:
+            object.__setattr__(self, "kappa_h_max", KAPPA_H_MAX_FACTOR * self.kappa_h_star)
+        if not self.kappa_h_max >= self.kappa_h_star:
+            raise ValueError(f"kappa_h_max = {self.kappa_h_max} must be >= kappa_h_star")
+        if not 0.0 <= self.kappa_h0 <= self.kappa_h_max:
+            raise ValueError(f"kappa_h0 = {self.kappa_h0} must be in [0, kappa_h_max]")
+
+
+class SurfaceGains(NamedTuple):
+    """The controller's gains law (3)'s delta uses (its k_h, k_gamma, k_theta, k_Q)."""
+    k_h: float
+    k_gamma: float
+    k_theta: float
+    k_Q: float
+
+
+def surface_law(x, sig, theta2_hat, theta3_hat, phi: float, g: SurfaceGains):
+    """(delta_c, delta_e, c_c, c_e): law (3)'s deflections at state x, reference
+    signals sig (reference.SIGNALS), estimates and fuel ratio phi, with the
+    controller's own functions and operations (InnerLoop.evaluate: the same value
+    to the bit), and c = d delta / d h_ref''' = B_a^-1 (0, 1 / V_ref)."""
+    parts = regressor_parts(x)
+    g_cmd, g_cmd1, _, q_cmd, q_cmd1 = commands(x, sig, g.k_h, g.k_theta)
+    r = with_phi(parts, phi)
+    e_g, e_q = x[2] - g_cmd, x[4] - q_cmd
+    dc, de = delta_from_regressors(theta2_hat, theta3_hat, r, -g.k_gamma * e_g + g_cmd1,
+                                   -g.k_Q * e_q + q_cmd1)
+    a11, a12 = dot(theta2_hat, r[3]), dot(theta2_hat, r[4])
+    a21, a22 = dot(theta3_hat, r[6]), dot(theta3_hat, r[7])
+    s = 1.0 / ((a11 * a22 - a12 * a21) * sig[0])
+    return dc, de, -a12 * s, a11 * s
+
+
+class LawPoint(NamedTuple):
+    """Law (3)'s deflections as functions of kappa_h at a held point:
+    delta(k) = D + c u(k), u(k) = k^3 e0 - 3 k^2 h1 - 3 k h2."""
+    D: tuple        # delta at h_ref''' = 0
+    c: tuple        # d delta / d h_ref'''
+    e0: float       # h_c(V_ref) - h_ref
+    h1: float       # h_ref'
+    h2: float       # h_ref''
+
+
+def jerk(k: float, e0: float, h1: float, h2: float) -> float:
+    """u(k) = k^3 e0 - 3 k^2 h1 - 3 k h2 (reference._jerk at omega_h = k)."""
+    return ((k * e0 - 3.0 * h1) * k - 3.0 * h2) * k
+
+
+def jerk_dk(k: float, e0: float, h1: float, h2: float) -> float:
+    """du/dk = 3 k^2 e0 - 6 k h1 - 3 h2."""
+    return (3.0 * k * e0 - 6.0 * h1) * k - 3.0 * h2
+
+
+def barrier_terms(values, limits, b0: float) -> float:
+    """b_0 - sum ln(1 - (v / lim)^2); inf when some |v| >= lim."""
+    b = b0
+    for v, lim in zip(values, limits):
+        z = v / lim
+        zz = z * z
+        if not zz < 1.0:
+            return math.inf
+        b -= math.log1p(-zz)
+    return b
+
+
+def barrier_slope(v: float, lim: float) -> float:
+    """d/dv of -ln(1 - (v / lim)^2) = 2 v / (lim^2 - v^2)."""
+    return 2.0 * v / (lim * lim - v * v)
+
+
+class Evaluation(NamedTuple):
+    """The deflection guidance at one instant: everything its FMU outputs."""
+    kappa_h: float
+    rho_h: float
+    kappa_h_dot: float      # over the last step (backward Euler)
+    rho_h_dot: float        # the rate the last step used (0: held)
+    b_h: float
+    l0_h: float             # NaN when not defined (first step, or outside)
+    l_kappa_h: float
+    delta: tuple            # (delta_c, delta_e) recomputed at this reference [rad]
+    rate: tuple             # their backward difference over the step [rad/s] (NaN at start)
+    inside: bool            # every |delta_j| < delta_max and |r_j| < r_max
+
+
+class DeflectionGuidance:
+    """kappa_h and rho_h of the module docstring, over a reference's h_ref filter.
+
+    gains: the controller's SurfaceGains; phi_limits: the controller's static
+    saturation of Phi (law 3 uses the applied Phi in Psi2, Psi3), or None.
+    State: (kappa_h, rho_h, delta_prev, b_prev) with the reference's state s.
+    """
+
+    __slots__ = ("p", "ref", "gains", "phi_limits")
+
+    def __init__(self, p: DeflectionParams, ref, gains: SurfaceGains,
+                 phi_limits=(PHI_0, PHI_1)):
+        self.p, self.ref, self.gains = p, ref, SurfaceGains(*gains)
+        self.phi_limits = phi_limits
+
+    # --- the law at a held point ----------------------------------------------------
+    def _phi(self, phi: float) -> float:
+        lim = self.phi_limits
+        if lim is None:
+            return phi
+        return lim[0] if phi < lim[0] else lim[1] if phi > lim[1] else phi
+
+    def law_point(self, s, kappa: float, kappa_dot: float, x, theta2_hat, theta3_hat,
+                  phi: float) -> LawPoint:
+        """The held point: reference state s (after its step), the prefilter's kappa
+        and rate, the plant's x, the controller's estimates, the guidance's Phi."""
+        sig = self.ref.signals(s, kappa, kappa_dot, 0.0)   # omega_h = 0: h_ref''' = 0
+        dc, de, cc, ce = surface_law(x, sig, theta2_hat, theta3_hat, self._phi(phi), self.gains)
+        return LawPoint((dc, de), (cc, ce), self.ref.h_command(s[0]) - s[1], s[2], s[3])
+
+    def deflections(self, pt: LawPoint, k: float) -> tuple:
+        u = jerk(k, pt.e0, pt.h1, pt.h2)
+        return pt.D[0] + pt.c[0] * u, pt.D[1] + pt.c[1] * u
+
+    def barrier(self, pt: LawPoint, k: float, prev=None, dt: float | None = None) -> float:
+        """b_h at kappa_h = k; prev, dt: the rate terms (None: positions only)."""
+        p = self.p
+        d = self.deflections(pt, k)
+        if prev is None:
+            return barrier_terms(d, (p.delta_max, p.delta_max), p.b0)
+        r = ((d[0] - prev[0]) / dt, (d[1] - prev[1]) / dt)
+        return barrier_terms(d + r, (p.delta_max, p.delta_max, p.rate_max, p.rate_max), p.b0)
+
+    def l_kappa(self, pt: LawPoint, k: float, prev=None, dt: float | None = None) -> float:
+        """l_kh = d b_h / d kappa_h at k (inside the limits)."""
+        p = self.p
+        d = self.deflections(pt, k)
+        du = jerk_dk(k, pt.e0, pt.h1, pt.h2)
+        total = 0.0
+        for j in (0, 1):
+            g = barrier_slope(d[j], p.delta_max)
+            if prev is not None:
+                g += barrier_slope((d[j] - prev[j]) / dt, p.rate_max) / dt
+            total += g * pt.c[j]
+        return total * du
+
+    def excess(self, pt: LawPoint, k: float, prev=None, dt: float | None = None) -> float:
+        """The largest |delta_j| / delta_max and |r_j| / r_max at k (>= 1: outside)."""
+        p = self.p
+        d = self.deflections(pt, k)
+        e = max(abs(d[0]), abs(d[1])) / p.delta_max
+        if prev is not None:
+            e = max(e, abs(d[0] - prev[0]) / (dt * p.rate_max),
+                    abs(d[1] - prev[1]) / (dt * p.rate_max))
+        return e
+
+    # --- the laws -------------------------------------------------------------------
+    def kappa_rate(self, k: float, rho_h: float, l_kh: float) -> float:
+        """kappa_h_dot = -eps_1 [kappa_h - kappa_h* + rho_h l_kh]."""
+        p = self.p
+        return -p.eps1 * (k - p.kappa_h_star + rho_h * l_kh)
+
+    def proximal_step(self, k_n: float, h: float, rho_h: float, pt: LawPoint, prev=None,
+                      dt: float | None = None) -> tuple[float, bool]:
+        """(kappa_h_new, inside): the backward-Euler step of the kappa_h law over h
+        (h = inf: its slow manifold) as the proximal minimisation of the module
+        docstring; outside (no k keeps the limits): the k of least excess."""
+        p = self.p
+        w = 0.0 if math.isinf(h) else 1.0 / (2.0 * h * p.eps1)
+        ks = p.kappa_h_star
+
+        def G(k):
+            b = self.barrier(pt, k, prev, dt)
+            if math.isinf(b):
+                return math.inf
+            dk, dn = k - ks, k - k_n
+            return w * dn * dn + 0.5 * dk * dk + rho_h * b
+
+        k = _minimise(G, 0.0, p.kappa_h_max, k_n)
+        if k is not None:
+            return k, True
+        return _minimise(lambda k: self.excess(pt, k, prev, dt), 0.0, p.kappa_h_max, k_n), False
+
+    def start(self, s, kappa: float, kappa_dot: float, x, theta2_hat, theta3_hat,
+              phi: float):
+        """(kappa_h, rho_h, evaluation) at t = 0: kappa_h(0) = kappa_h0, rho_h(0) = rho0.
+
+        kappa_h0 = 0 (chosen; not the slow manifold, unlike the prefilter's kappa,
+        hypersonic.guidance.AdaptiveGuidance.start): the filter starts with zero
+        jerk, so law (3)'s command at t = 0 is the one of the fixed filter at rest
+        (the trim's, on a trim start), and the first step's rate barrier is taken
+        from it. The slow manifold at t = 0 has no rate term to weigh (there is no
+        command before it) and puts kappa_h where the position barrier alone
+        wants it: a jerk step whose first-step rate no kappa_h can then undo
+        (the h_ref'' it builds is in the filter's state)."""
+        p = self.p
+        pt = self.law_point(s, kappa, kappa_dot, x, theta2_hat, theta3_hat, phi)
+        k = p.kappa_h0
+        inside = math.isfinite(self.barrier(pt, k))
+        return k, p.rho0, self._evaluation(pt, k, 0.0, p.rho0, 0.0, math.nan, None, None, inside)
+
+    def advance(self, s, kappa: float, kappa_dot: float, kappa_h: float, rho_h: float,
+                last: Evaluation, x, theta2_hat, theta3_hat, phi: float, dt: float):
+        """(kappa_h, rho_h, evaluation) after a step dt: s the reference's state after
+        it (advanced with kappa_h held), last the previous evaluation (its delta is
+        delta_prev, its b_h the barrier then); 1. rho_h by the exponential Euler step
+        at the held kappa_h, 2. kappa_h by the proximal (backward-Euler) step."""
+        pt = self.law_point(s, kappa, kappa_dot, x, theta2_hat, theta3_hat, phi)
+        prev = last.delta
+        b_held = self.barrier(pt, kappa_h, prev, dt)
+        l0, r_dot = math.nan, 0.0
+        if math.isfinite(b_held) and math.isfinite(last.b_h) and last.rate[0] == last.rate[0]:
+            l0 = (b_held - last.b_h) / dt
+            r_dot = rho_rate(rho_h, b_held, l0, (), (), (), (), self.p.eps2)
+            rho_h = rho_h * math.exp(max(dt * r_dot / rho_h, RHO_LOG_STEP_MIN))
+        k, inside = self.proximal_step(kappa_h, dt, rho_h, pt, prev, dt)
+        return k, rho_h, self._evaluation(pt, k, (k - kappa_h) / dt, rho_h, r_dot, l0, prev,
+                                          dt, inside)
+
+    def _evaluation(self, pt, k, k_dot, rho_h, r_dot, l0, prev, dt, inside) -> Evaluation:
+        d = self.deflections(pt, k)
+        if prev is None:
+            b = self.barrier(pt, k) if inside else math.inf
+            rate = (math.nan, math.nan)
+            lk = self.l_kappa(pt, k) if inside else math.nan
+        else:
+            b = self.barrier(pt, k, prev, dt) if inside else math.inf
+            rate = ((d[0] - prev[0]) / dt, (d[1] - prev[1]) / dt)
+            lk = self.l_kappa(pt, k, prev, dt) if inside else math.nan
+        inside = inside and math.isfinite(b)
+        return Evaluation(k, rho_h, k_dot, r_dot, b, l0, lk, d, rate, inside)
+
+
+def _minimise(f, lo: float, hi: float, k0: float):
+    """The minimiser of f over [lo, hi] (f may be inf): the best of a grid of GRID
+    intervals and k0, refined by golden section on its neighbouring intervals;
+    None if f is inf everywhere it was evaluated."""
+    step = (hi - lo) / GRID
+    pts = [lo + i * step for i in range(GRID + 1)]
+    vals = [f(k) for k in pts]
+    i = min(range(len(vals)), key=vals.__getitem__)
+    best_k, best_v = pts[i], vals[i]
+    k0 = lo if k0 < lo else hi if k0 > hi else k0
+    v0 = f(k0)
+    if v0 < best_v:
+        best_k, best_v = k0, v0
+        i = min(int((k0 - lo) / step), GRID)
+    if math.isinf(best_v):
+        return None
+    a, b = pts[max(i - 1, 0)], pts[min(i + 1, GRID)]
+    if best_k == k0 and not a <= k0 <= b:
+        a, b = max(lo, k0 - step), min(hi, k0 + step)
+    c = b - _INV_PHI * (b - a)
+    d = a + _INV_PHI * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(GOLDEN):
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - _INV_PHI * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + _INV_PHI * (b - a)
+            fd = f(d)
+    for k, v in ((c, fc), (d, fd)):
+        if v < best_v:
+            best_k, best_v = k, v
+    return best_k
