@@ -651,7 +651,9 @@ def command_climb(args) -> int:
 
 
 STALE = ("guided.csv", "unguided.csv", "guided.parquet", "unguided.parquet", "summary.json",
-         "summary.txt", "unguided_continued.csv")
+         "summary.txt", "unguided_continued.csv", "with_deflection_guidance.csv",
+         "without_deflection_guidance.csv", "with_deflection_guidance.parquet",
+         "without_deflection_guidance.parquet")
 
 
 def _multiplier(text: str) -> float:
@@ -665,6 +667,8 @@ def _multiplier(text: str) -> float:
 
 
 def climb_command(args, multipliers, extra, stop, scenario: Scenario = SEED) -> int:
+    if scenario.compare_deflection_guidance and not args.no_guidance:
+        return surfaces_command(args, multipliers, extra, stop, scenario)
     common = dict(v_initial=args.v_initial, qbar=args.qbar, alpha=args.alpha,
                   saturate=scenario.saturate and not args.no_saturation,
                   multipliers=multipliers, keep_going=args.keep_going, build_dir=args.build,
@@ -707,6 +711,99 @@ def climb_command(args, multipliers, extra, stop, scenario: Scenario = SEED) -> 
     for e in errors:
         print(f"error: {e}", file=sys.stderr)
     return 1 if errors else 0
+
+
+# --- the surfaces scenario: the guided climb without and with the deflection guidance ---
+DEFLECTION_RUNS = (("without_deflection_guidance", False), ("with_deflection_guidance", True))
+
+
+def surfaces_command(args, multipliers, extra, stop, scenario: Scenario) -> int:
+    """A scenario with compare_deflection_guidance (hypersonic.scenario.SURFACES):
+    the guided climb twice, without and with guidance.deflection_guidance; writes
+    out/<run>.csv, .parquet, .ssp for each, summary.json {run: run_summary plus
+    surfaces_summary}, summary.txt and the figures (studies.figures.surfaces_figures)."""
+    common = dict(v_initial=args.v_initial, qbar=args.qbar, alpha=args.alpha,
+                  saturate=scenario.saturate and not args.no_saturation,
+                  multipliers=multipliers, keep_going=args.keep_going, build_dir=args.build,
+                  record_every=args.record_every, quiet=args.quiet, scenario=scenario,
+                  record=args.record)
+    runs, frames = {}, {}
+    for name, on in DEFLECTION_RUNS:
+        frame, summary = run_guided(
+            args.out, stop, args.step, v_final=args.v_final, kappa_star=args.kappa,
+            extra={"guidance.deflection_guidance": on, **extra}, name=name, **common)
+        summary.update(surfaces_summary(frame))
+        frames[name], runs[name] = frame, summary
+    write_text(args.out / "summary.json", json.dumps(runs, indent=2, default=float) + "\n")
+    table = summary_table(runs, TABLE_ROWS + SURFACE_ROWS)
+    write_text(args.out / "summary.txt", table + "\n")
+    print(table)
+    print(f"wrote {args.out}/: {', '.join(runs)} .csv, .parquet and .ssp, summary.json, "
+          f"summary.txt (this table)")
+    if not args.no_figures:
+        from .figures import surfaces_figures
+        paths = surfaces_figures(args.out, frames["without_deflection_guidance"],
+                                 frames["with_deflection_guidance"])
+        print("figures: " + ", ".join(str(p) for p in paths))
+    errors = [f"{name}: {r['error']}" for name, r in runs.items() if r.get("error")]
+    for e in errors:
+        print(f"error: {e}", file=sys.stderr)
+    return 1 if errors else 0
+
+
+def surfaces_summary(frame) -> dict:
+    """The surface numbers of one run, on the controller's commands (law (3) before
+    any saturation or actuator: controller.delta_c_cmd, delta_e_cmd).
+
+    saturated_time_s: the sum of the communication steps (t_k-1, t_k] at whose end
+    a commanded position is outside +-DELTA_MAX or over which the commanded rate
+    (the backward difference of consecutive commands over the step) exceeds
+    DELTA_RATE_MAX. With the deflection guidance on, also its rate approximation's
+    error: the guidance's recomputed law (3) and its backward difference against
+    the commands' (max over the run) and the steps its barrier was outside."""
+    import numpy as np
+
+    from hypersonic.params import DELTA_MAX, DELTA_RATE_MAX
+
+    t = frame["time"].to_numpy()
+    dt = np.diff(t)
+    dc = frame["controller.delta_c_cmd"].to_numpy()
+    de = frame["controller.delta_e_cmd"].to_numpy()
+    rc, re = np.diff(dc) / dt, np.diff(de) / dt
+    position = (np.abs(dc) > DELTA_MAX) | (np.abs(de) > DELTA_MAX)
+    rate = (np.abs(rc) > DELTA_RATE_MAX) | (np.abs(re) > DELTA_RATE_MAX)
+    out = {"max_abs_delta_c_deg": float(np.max(np.abs(dc)) / DEG),
+           "max_abs_delta_e_deg": float(np.max(np.abs(de)) / DEG),
+           "max_abs_delta_rate_deg_s": float(max(np.max(np.abs(rc), initial=0.0),
+                                                 np.max(np.abs(re), initial=0.0)) / DEG),
+           "saturated_time_s": float(np.sum(dt[position[1:] | rate])),
+           "position_outside_time_s": float(np.sum(dt[position[1:]])),
+           "rate_outside_time_s": float(np.sum(dt[rate])),
+           "delta_max_deg": DELTA_MAX / DEG, "delta_rate_max_deg_s": DELTA_RATE_MAX / DEG}
+    if "guidance.kappa_h" in frame:
+        kh = frame["guidance.kappa_h"].to_numpy()
+        out.update({"kappa_h_min": float(kh.min()), "kappa_h_max": float(kh.max()),
+                    "final_kappa_h": float(kh[-1]),
+                    "rho_h_peak": float(frame["guidance.rho_h"].max())})
+    if "guidance.delta_c_guidance" in frame and frame["guidance.delta_c_guidance"].notna().all():
+        gc = frame["guidance.delta_c_guidance"].to_numpy()
+        ge = frame["guidance.delta_e_guidance"].to_numpy()
+        out["rate_approximation_error"] = {
+            "max_abs_position_error_deg": float(max(np.max(np.abs(gc - dc)),
+                                                    np.max(np.abs(ge - de))) / DEG),
+            "max_abs_rate_error_deg_s": float(max(
+                np.max(np.abs(np.diff(gc) / dt - rc), initial=0.0),
+                np.max(np.abs(np.diff(ge) / dt - re), initial=0.0)) / DEG),
+            "deflection_outside_steps": int((~frame["guidance.deflection_inside"]
+                                             .astype(bool)).sum())}
+    return out
+
+
+SURFACE_ROWS = (("max |delta_c_cmd| [deg]", "max_abs_delta_c_deg", "{:.3f}"),
+                ("max |delta_e_cmd| [deg]", "max_abs_delta_e_deg", "{:.3f}"),
+                ("max |d delta_cmd/dt| [deg/s]", "max_abs_delta_rate_deg_s", "{:.3f}"),
+                ("saturated time [s]", "saturated_time_s", "{:.2f}"),
+                ("min kappa_h [rad/s]", "kappa_h_min", "{:.4f}"))
 
 
 FIGURE_CONTINUED = 10.0   # s: how long the figures show the unguided run past its choke (chosen)
@@ -755,16 +852,18 @@ TABLE_ROWS = (("choked", "choked", "{}"), ("choke time [s]", "choke_time", "{:.3
               ("real-time factor", "real_time_factor", "{:.1f}"))
 
 
-def summary_table(runs: dict) -> str:
+def summary_table(runs: dict, rows=TABLE_ROWS) -> str:
     """The per-run numbers side by side (plain text)."""
     names = list(runs)
-    lines = [f"{'':26s}" + "".join(f"{n:>14s}" for n in names)]
-    for label, key, fmt in TABLE_ROWS:
+    w = max([14] + [len(n) + 2 for n in names])
+    lw = max([26] + [len(label) + 1 for label, _, _ in rows])
+    lines = [" " * lw + "".join(f"{n:>{w}s}" for n in names)]
+    for label, key, fmt in rows:
         cells = []
         for n in names:
             v = runs[n].get(key)
             cells.append("-" if v is None else fmt.format(v))
-        lines.append(f"{label:26s}" + "".join(f"{c:>14s}" for c in cells))
+        lines.append(f"{label:{lw}s}" + "".join(f"{c:>{w}s}" for c in cells))
     return "\n".join(lines)
 
 

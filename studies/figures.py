@@ -189,3 +189,113 @@ def climb_figures(out, guided=None, unguided=None, qbar: float = SEED.qbar,
     if guided is not None:
         paths.append(fig4_kappa_rho(out / "fig4_kappa_rho.png", guided))
     return paths
+
+
+# --- the surfaces scenario: the guided climb without and with the deflection guidance ---
+WITHOUT_STYLE = dict(color="tab:red", ls="-", lw=1.0)
+WITH_STYLE = dict(color="tab:blue", ls="--", lw=1.2)
+SURFACES_ZOOM = 20.0   # s: the right-hand panels' window (the saturation is in it)
+
+
+def _surface_runs(without, with_):
+    return [(f, label, style) for f, label, style in (
+        (without, "without deflection guidance", WITHOUT_STYLE),
+        (with_, "with deflection guidance", WITH_STYLE)) if f is not None]
+
+
+def surfaces_fig2_inputs(path: Path, without, with_) -> Path:
+    """Seed Fig. 2 for both runs: Phi with Phi_ch, the surface commands with the
+    +-DELTA_MAX bounds, their rates (backward difference over the step) with
+    +-DELTA_RATE_MAX; left the whole climb, right its first SURFACES_ZOOM s."""
+    import numpy as np
+
+    from hypersonic.params import DELTA_MAX, DELTA_RATE_MAX
+
+    plt = _plt()
+    fig, axes = plt.subplots(4, 2, figsize=(11.0, 12.0))
+    for frame, label, style in _surface_runs(without, with_):
+        t = frame["time"].to_numpy()
+        for col in (0, 1):
+            axes[0][col].plot(t, frame["plant.Phi"], label=f"Phi, {label}", **style)
+            axes[0][col].plot(t, frame["plant.Phi_ch"], label=f"Phi_ch, {label}",
+                              **{**style, "lw": 0.7, "ls": ":"})
+            for row, name in ((1, "delta_c"), (2, "delta_e")):
+                axes[row][col].plot(t, frame[f"controller.{name}_cmd"] / DEG,
+                                    label=f"{name}_cmd, {label}", **style)
+            for name, mark in (("delta_c", "-"), ("delta_e", ":")):
+                d = frame[f"controller.{name}_cmd"].to_numpy()
+                axes[3][col].plot(t[1:], np.diff(d) / np.diff(t) / DEG,
+                                  label=f"d {name}_cmd/dt, {label}", **{**style, "ls": mark})
+    for col in (0, 1):
+        axes[0][col].axhline(PHI_0, color="0.5", lw=0.8, ls=":", label=f"Phi_0 = {PHI_0:g}")
+        axes[0][col].set_ylabel("fuel-to-air ratio Phi [-]")
+        for row, name in ((1, "canard delta_c"), (2, "elevator delta_e")):
+            for s in (-1.0, 1.0):
+                axes[row][col].axhline(s * DELTA_MAX / DEG, color="k", lw=0.8, ls="-.")
+            axes[row][col].set_ylabel(f"{name} command [deg]")
+        for s in (-1.0, 1.0):
+            axes[3][col].axhline(s * DELTA_RATE_MAX / DEG, color="k", lw=0.8, ls="-.")
+        axes[3][col].set_ylabel("command rate [deg/s]")
+        axes[3][col].set_ylim(-3.0 * DELTA_RATE_MAX / DEG, 3.0 * DELTA_RATE_MAX / DEG)
+        axes[0][col].set_title("whole climb" if col == 0 else f"first {SURFACES_ZOOM:g} s",
+                               fontsize=9)
+    for row in range(4):
+        axes[row][1].set_xlim(0.0, SURFACES_ZOOM)
+        _below(axes[row][0])
+    fig.suptitle(f"Control inputs (commands of law 3) without and with the deflection "
+                 f"guidance; limits +-{DELTA_MAX / DEG:g} deg, +-{DELTA_RATE_MAX / DEG:g} deg/s "
+                 f"(after seed Fig. 2)", fontsize=10)
+    return _save(fig, [ax for row in axes for ax in row], path)
+
+
+def surfaces_fig3_velocity(path: Path, without, with_) -> Path:
+    """Seed Fig. 3 for both runs: V and V_ref; h and h_ref (the climb changes qbar)."""
+    plt = _plt()
+    fig, ((v, v_zoom), (h, h_zoom)) = plt.subplots(2, 2, figsize=(11.0, 7.0))
+    for frame, label, style in _surface_runs(without, with_):
+        for ax in (v, v_zoom):
+            ax.plot(frame["time"], frame["plant.V"], label=f"V, {label}", **style)
+            ax.plot(frame["time"], frame["guidance.V_ref"], label=f"V_ref, {label}",
+                    **{**style, "lw": 0.7, "ls": ":"})
+        for ax in (h, h_zoom):
+            ax.plot(frame["time"], frame["plant.h"], label=f"h, {label}", **style)
+            ax.plot(frame["time"], frame["guidance.h_ref"], label=f"h_ref, {label}",
+                    **{**style, "lw": 0.7, "ls": ":"})
+    v.set_ylabel("velocity [ft/s]")
+    v_zoom.set_ylabel("velocity [ft/s]")
+    h.set_ylabel("altitude [ft]")
+    h_zoom.set_ylabel("altitude [ft]")
+    for ax in (v_zoom, h_zoom):
+        ax.set_xlim(0.0, SURFACES_ZOOM)
+    v.legend(fontsize=7, loc="lower right")
+    h.legend(fontsize=7, loc="lower right")
+    fig.suptitle("Velocity and altitude with their references (after seed Fig. 3)",
+                 fontsize=10)
+    return _save(fig, (v, v_zoom, h, h_zoom), path)
+
+
+def surfaces_fig4_kappa_rho(path: Path, without, with_) -> Path:
+    """Seed Fig. 4 for both runs: kappa and rho of the prefilter's guidance; kappa_h
+    and rho_h of the deflection guidance (without it kappa_h is the fixed omega_h)."""
+    plt = _plt()
+    fig, axes = plt.subplots(4, 1, figsize=(7.5, 10.0))
+    for frame, label, style in _surface_runs(without, with_):
+        t = frame["time"]
+        for ax, column in zip(axes, ("guidance.kappa", "guidance.rho", "guidance.kappa_h",
+                                     "guidance.rho_h")):
+            if column in frame:
+                ax.plot(t, frame[column], label=label, **style)
+    for ax, text in zip(axes, ("kappa [1/s]", "rho [-]", "kappa_h [rad/s]", "rho_h [-]")):
+        ax.set_ylabel(text)
+        ax.legend(fontsize=7, loc="best")
+    axes[0].set_title("Parameters of the guidance (after seed Fig. 4)")
+    return _save(fig, axes, path)
+
+
+def surfaces_figures(out, without=None, with_=None) -> list[Path]:
+    """The surfaces scenario's figures into out (both runs in each); their paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return [surfaces_fig2_inputs(out / "surfaces_fig2_inputs.png", without, with_),
+            surfaces_fig3_velocity(out / "surfaces_fig3_velocity.png", without, with_),
+            surfaces_fig4_kappa_rho(out / "surfaces_fig4_kappa_rho.png", without, with_)]
