@@ -108,11 +108,12 @@ COLUMNS = plant_columns(Plant) + LOOP_COLUMNS
 GUIDED_COLUMNS = ("guidance.rho", "guidance.kappa_dot", "guidance.rho_dot", "guidance.b",
                   "guidance.Phi_guidance", "guidance.l_kappa", "guidance.barrier_inside")
 # ... and, with the deflection guidance (guidance.deflection_guidance), its states, its
-# recomputed law (3) and the controller's commands it is measured against
+# recomputed law (3)
 DEFLECTION_COLUMNS = ("guidance.kappa_h", "guidance.rho_h", "guidance.b_h",
                       "guidance.delta_c_guidance", "guidance.delta_e_guidance",
-                      "guidance.deflection_inside", "controller.delta_c_cmd",
-                      "controller.delta_e_cmd")
+                      "guidance.deflection_inside")
+# the controller's commands before saturation (SampledLoop.run(commands=True))
+COMMAND_COLUMNS = ("controller.delta_c_cmd", "controller.delta_e_cmd")
 
 
 # --- parameters -------------------------------------------------------------------
@@ -187,12 +188,14 @@ class Parts:
         self.ev_start = self.loop.evaluate(controller._start_x, controller._start_ref,
                                            self.theta0)
 
-    def columns(self) -> tuple[str, ...]:
+    def columns(self, commands: bool = False) -> tuple[str, ...]:
         """The recorded columns (but time): the plant's ports, the loop's signals and,
-        guided, the guidance's."""
+        guided, the guidance's (and the deflection guidance's); commands: the
+        controller's delta commands after them."""
         spec = self.specs["plant"]
         return (plant_columns(spec) + LOOP_COLUMNS + (GUIDED_COLUMNS if self.guided else ())
-                + (DEFLECTION_COLUMNS if self.deflection is not None else ()))
+                + (DEFLECTION_COLUMNS if self.deflection is not None else ())
+                + (COMMAND_COLUMNS if commands else ()))
 
 
 class PlantRecord:
@@ -235,13 +238,14 @@ class SampledLoop:
         self.parts = Parts(values, specs)
 
     def run(self, stop: float, step: float, record_every: int = 1,
-            stop_when_choked: bool = False):
+            stop_when_choked: bool = False, commands: bool = False):
         """Step from t = 0 to stop; return a DataFrame of Parts.columns() (attrs: wall
         time, events).
 
         Times t_k = k * step, as the master computes them; stop_when_choked stops
         at the first communication point where plant.choked is true (the
-        climb's stop_when="plant.choked")."""
+        climb's stop_when="plant.choked"); commands: record the controller's
+        delta_c_cmd, delta_e_cmd too (COMMAND_COLUMNS)."""
         import numpy as np
         import pandas as pd
 
@@ -273,7 +277,7 @@ class SampledLoop:
                                             theta[2], gev.phi)
             sig = guide.signals(s, kappa, gev.kappa_dot, kh)
             v1, v2 = gev.v1, gev.v2
-        columns = P.columns()
+        columns = P.columns(commands)
         ev = loop.evaluate(vehicle.x[:5], sig, theta)
         u = plant.inputs(ev)
         end = max(0, math.ceil(stop / dt - 1e-9))
@@ -288,7 +292,8 @@ class SampledLoop:
         def row(t, measured, u, ev, sig, kappa, rho, gev):
             r = (t,) + measured + u + _loop_row(ev, sig, kappa)
             r = r if gev is None else r + _guided_row(rho, gev)
-            return r if dev is None else r + _deflection_row(dev, ev)
+            r = r if dev is None else r + _deflection_row(dev)
+            return (r + (ev.delta_c_cmd, ev.delta_e_cmd)) if commands else r
 
         n = 0
         data[n] = row(0.0, measured, u, ev, sig, kappa, rho, gev)
@@ -355,9 +360,8 @@ def _guided_row(rho, gev):
     return (rho, gev.kappa_dot, gev.rho_dot, gev.b, gev.phi, gev.l_kappa, float(gev.inside))
 
 
-def _deflection_row(dev, ev):
-    return (dev.kappa_h, dev.rho_h, dev.b_h, dev.delta[0], dev.delta[1], float(dev.inside),
-            ev.delta_c_cmd, ev.delta_e_cmd)
+def _deflection_row(dev):
+    return (dev.kappa_h, dev.rho_h, dev.b_h, dev.delta[0], dev.delta[1], float(dev.inside))
 
 
 def _booleans(frame, plant_spec=Plant):

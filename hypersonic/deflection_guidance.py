@@ -75,8 +75,9 @@ from .scenario import SEED
 KAPPA_H_MAX_FACTOR = 4.0
 # The proximal step's search (chosen): a grid of GRID intervals over [0, kappa_h_max]
 # (b_h may have several local minima in k), then golden section on the best
-# grid point's two intervals, GOLDEN iterations (0.618^60 ~ 3e-13 of an interval).
-GRID, GOLDEN = 32, 60
+# grid point's two intervals, GOLDEN iterations (0.618^60 ~ 3e-13 of an interval),
+# then at most POLISH regula-falsi steps on the derivative (the stationarity itself).
+GRID, GOLDEN, POLISH = 32, 60, 30
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
 
 
@@ -272,7 +273,10 @@ class DeflectionGuidance:
             dk, dn = k - ks, k - k_n
             return w * dn * dn + 0.5 * dk * dk + rho_h * b
 
-        k = _minimise(G, 0.0, p.kappa_h_max, k_n)
+        def dG(k):   # G'(k) = 2 w (k - k_n) + k - kappa_h* + rho_h l_kh(k)
+            return 2.0 * w * (k - k_n) + (k - ks) + rho_h * self.l_kappa(pt, k, prev, dt)
+
+        k = _minimise(G, 0.0, p.kappa_h_max, k_n, dG)
         if k is not None:
             return k, True
         return _minimise(lambda k: self.excess(pt, k, prev, dt), 0.0, p.kappa_h_max, k_n), False
@@ -327,10 +331,12 @@ class DeflectionGuidance:
         return Evaluation(k, rho_h, k_dot, r_dot, b, l0, lk, d, rate, inside)
 
 
-def _minimise(f, lo: float, hi: float, k0: float):
+def _minimise(f, lo: float, hi: float, k0: float, df=None):
     """The minimiser of f over [lo, hi] (f may be inf): the best of a grid of GRID
-    intervals and k0, refined by golden section on its neighbouring intervals;
-    None if f is inf everywhere it was evaluated."""
+    intervals and k0, refined by golden section on its neighbouring intervals,
+    then (df: f's derivative) polished by secant steps on df = 0 that stay in the
+    final bracket (golden section alone resolves a minimum only to about
+    sqrt(machine epsilon) relative); None if f is inf everywhere it was evaluated."""
     step = (hi - lo) / GRID
     pts = [lo + i * step for i in range(GRID + 1)]
     vals = [f(k) for k in pts]
@@ -346,6 +352,7 @@ def _minimise(f, lo: float, hi: float, k0: float):
     a, b = pts[max(i - 1, 0)], pts[min(i + 1, GRID)]
     if best_k == k0 and not a <= k0 <= b:
         a, b = max(lo, k0 - step), min(hi, k0 + step)
+    a0, b0 = a, b
     c = b - _INV_PHI * (b - a)
     d = a + _INV_PHI * (b - a)
     fc, fd = f(c), f(d)
@@ -361,4 +368,25 @@ def _minimise(f, lo: float, hi: float, k0: float):
     for k, v in ((c, fc), (d, fd)):
         if v < best_v:
             best_k, best_v = k, v
+    span = 1e-6 * (b0 - a0)   # golden section is off by ~sqrt(eps) of f's curvature scale
+    k1, k2 = max(a0, best_k - span), min(b0, best_k + span)
+    if df is not None and k1 < best_k < k2 and math.isfinite(f(k1)) and math.isfinite(f(k2)):
+        a, b = k1, k2
+        g1, g2 = df(k1), df(k2)
+        for _ in range(POLISH):
+            if not g1 < 0.0 < g2 or g2 == g1:
+                break
+            k = k2 - g2 * (k2 - k1) / (g2 - g1)
+            if not a < k < b:
+                break
+            g = df(k)
+            if g < 0.0:
+                k1, g1 = k, g
+                g2 *= 0.5   # Illinois: a kept end's value halved, so both ends move
+            else:
+                k2, g2 = k, g
+                g1 *= 0.5
+            best_k = k
+            if g == 0.0 or k2 - k1 <= 1e-15 * max(1.0, abs(k)):
+                break
     return best_k

@@ -1,0 +1,323 @@
+"""The deflection guidance (hypersonic.deflection_guidance, docs/surfaces.md): its
+recomputation of law (3) against the controller's, every partial derivative and
+the split against finite differences, the backward-Euler (proximal) step of
+kappa_h, the variable-bandwidth filter, a short closed loop of the surfaces
+scenario (default suite), and the surfaces climb's acceptance (slow)."""
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings, strategies as st
+
+from hypersonic import params
+from hypersonic.atmosphere import altitude
+from hypersonic.closed_loop import SampledLoop
+from hypersonic.controller import DEFAULT_GAINS, make_inner_loop
+from hypersonic.deflection_guidance import (DeflectionGuidance, DeflectionParams, SurfaceGains,
+                                            barrier_slope, barrier_terms, jerk, jerk_dk,
+                                            surface_law)
+from hypersonic.design_model import theta_true
+from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX
+from hypersonic.reference import Reference
+from hypersonic.scenario import SEED, SURFACES
+
+GROUPS = [g for g in params.GROUPS if g not in ("surface_drag", "flex")]
+GAINS = SurfaceGains(DEFAULT_GAINS.k_h, DEFAULT_GAINS.k_gamma, DEFAULT_GAINS.k_theta,
+                     DEFAULT_GAINS.k_Q)
+OMEGA_H = 0.5
+DT = SEED.step
+
+multipliers = st.fixed_dictionaries({g: st.floats(0.9, 1.1) for g in GROUPS})
+# flight near the surfaces climb, and a reference state near it
+point = dict(V=st.floats(8800, 10600), qbar=st.floats(1600, 1900),
+             gamma=st.floats(-1 * DEG, 1 * DEG), alpha=st.floats(1.5 * DEG, 2.5 * DEG),
+             Q=st.floats(-1 * DEG, 1 * DEG), dV=st.floats(-5, 5), dh=st.floats(-500, 500),
+             hr1=st.floats(-60, 60), hr2=st.floats(-5, 5), kappa=st.floats(0.0, 2.0),
+             kappa_dot=st.floats(-0.1, 0.1), phi=st.floats(0.2, 0.8), m=multipliers)
+
+
+def central(f, x0, h):
+    return (f(x0 + h) - f(x0 - h)) / (2 * h)
+
+
+def setup(V, qbar, gamma, alpha, Q, dV, dh, hr1, hr2, kappa, kappa_dot, phi, m):
+    h = altitude(qbar, V)
+    x = (V, h, gamma, gamma + alpha, Q)
+    th = theta_true(params.perturbed(m))
+    ref = Reference(SEED.V_inf, qbar, SEED.alpha, OMEGA_H, 1.0, 0.9)
+    s = (V + dV, h + dh, hr1, hr2, SEED.alpha, 0.0)
+    return x, th, ref, s
+
+
+def guidance(ref, **kw):
+    return DeflectionGuidance(DeflectionParams(kappa_h_star=OMEGA_H, **kw), ref, GAINS, None)
+
+
+# --- law (3) recomputed ---------------------------------------------------------------
+@settings(max_examples=150, deadline=None)
+@given(**point, hr3=st.floats(-50, 50))
+def test_surface_law_is_the_controllers_and_c_its_partial_in_the_jerk(hr3, **kw):
+    x, th, ref, s = setup(**kw)
+    loop = make_inner_loop()            # no saturation, no deflection drag: law (3) itself
+    sig = list(ref.signals(s, kw["kappa"], kw["kappa_dot"]))
+    sig[6] = hr3
+    ev = loop.evaluate(x, tuple(sig), th)
+    dc, de, cc, ce = surface_law(x, tuple(sig), th[1], th[2], ev.Phi, GAINS)
+    assert (dc, de) == (ev.delta_c_cmd, ev.delta_e_cmd)      # the same value, to the bit
+
+    def law(u, j):
+        sig2 = list(sig)
+        sig2[6] = u
+        e = loop.evaluate(x, tuple(sig2), th)
+        return (e.delta_c_cmd, e.delta_e_cmd)[j]
+    for j, c in enumerate((cc, ce)):
+        assert c == pytest.approx(central(lambda u: law(u, j), hr3, 1.0), rel=1e-6, abs=1e-12)
+
+
+@settings(max_examples=150, deadline=None)
+@given(**point, k=st.floats(0.0, 2.0))
+def test_law_point_is_law_3_at_each_bandwidth(k, **kw):
+    """delta(k) = D + c u(k) at the held point equals law (3) at the signals of the
+    filter with bandwidth k (the affine split in h_ref''')."""
+    x, th, ref, s = setup(**kw)
+    g = guidance(ref)
+    pt = g.law_point(s, kw["kappa"], kw["kappa_dot"], x, th[1], th[2], kw["phi"])
+    sig = ref.signals(s, kw["kappa"], kw["kappa_dot"], k)
+    want = surface_law(x, sig, th[1], th[2], kw["phi"], GAINS)[:2]
+    got = g.deflections(pt, k)
+    for a, b in zip(got, want):
+        assert a == pytest.approx(b, rel=1e-10, abs=1e-12)
+
+
+@given(k=st.floats(0.0, 3.0), e0=st.floats(-2000, 2000), h1=st.floats(-100, 100),
+       h2=st.floats(-10, 10))
+def test_jerk_and_its_k_derivative(k, e0, h1, h2):
+    w = k
+    assert jerk(k, e0, h1, h2) == pytest.approx(w ** 3 * e0 - 3 * w * w * h1 - 3 * w * h2,
+                                                rel=1e-12, abs=1e-9)
+    assert jerk_dk(k, e0, h1, h2) == pytest.approx(
+        central(lambda v: jerk(v, e0, h1, h2), k, 1e-5), rel=1e-7, abs=1e-6)
+
+
+@given(v=st.floats(-0.99, 0.99), lim=st.floats(0.01, 1.0))
+def test_barrier_slope_and_domain(v, lim):
+    v = v * lim
+    assert barrier_slope(v, lim) == pytest.approx(
+        central(lambda y: barrier_terms((y,), (lim,), 0.0), v, 1e-7 * lim), rel=1e-5, abs=1e-6)
+    assert math.isinf(barrier_terms((lim,), (lim,), 0.0))
+    assert barrier_terms((0.0,), (lim,), 0.3) == 0.3
+
+
+@settings(max_examples=150, deadline=None)
+@given(**point, k=st.floats(0.02, 1.9), r=st.tuples(st.floats(-0.8, 0.8), st.floats(-0.8, 0.8)))
+def test_l_kappa_h_is_the_barriers_k_derivative(k, r, **kw):
+    """l_kh = d b_h / d kappa_h, the coefficient of kappa_h_dot in the split of b_h_dot,
+    with the rate terms (prev: a command one step before, at r of the limit)."""
+    x, th, ref, s = setup(**kw)
+    g = guidance(ref)
+    pt = g.law_point(s, kw["kappa"], kw["kappa_dot"], x, th[1], th[2], kw["phi"])
+    d = g.deflections(pt, k)
+    prev = tuple(dj - DT * rj * DELTA_RATE_MAX for dj, rj in zip(d, r))
+    assume(math.isfinite(g.barrier(pt, k, prev, DT)))
+    step = 1e-6
+    assume(all(math.isfinite(g.barrier(pt, k + e, prev, DT)) for e in (-step, step)))
+    got = g.l_kappa(pt, k, prev, DT)
+    want = central(lambda v: g.barrier(pt, v, prev, DT), k, step)
+    assert got == pytest.approx(want, rel=1e-4, abs=1e-6)
+    # positions only (the start's barrier)
+    assume(math.isfinite(g.barrier(pt, k)))
+    assert g.l_kappa(pt, k) == pytest.approx(central(lambda v: g.barrier(pt, v), k, step),
+                                             rel=1e-4, abs=1e-6)
+
+
+# --- the kappa_h step --------------------------------------------------------------------
+@settings(max_examples=100, deadline=None)
+@given(**point, k_n=st.floats(0.0, 1.9), rho=st.floats(0.01, 2.0),
+       r=st.tuples(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5)))
+def test_proximal_step_is_the_backward_euler_step_and_keeps_the_limits(k_n, rho, r, **kw):
+    x, th, ref, s = setup(**kw)
+    g = guidance(ref)
+    p = g.p
+    pt = g.law_point(s, kw["kappa"], kw["kappa_dot"], x, th[1], th[2], kw["phi"])
+    d = g.deflections(pt, k_n)
+    prev = tuple(dj - DT * rj * DELTA_RATE_MAX for dj, rj in zip(d, r))
+    k, inside = g.proximal_step(k_n, DT, rho, pt, prev, DT)
+    assert 0.0 <= k <= p.kappa_h_max
+    if not inside:   # no k keeps the limits: k minimises the excess, which is >= 1
+        assert g.excess(pt, k, prev, DT) >= 1.0
+        return
+    dk = g.deflections(pt, k)
+    assert all(abs(v) < DELTA_MAX for v in dk)
+    assert all(abs(a - b) / DT < DELTA_RATE_MAX for a, b in zip(dk, prev))
+    assume(1e-6 < k < p.kappa_h_max - 1e-6)
+    # interior: k = k_n + dt kappa_h_dot(k), the backward-Euler equation of the law
+    lk = g.l_kappa(pt, k, prev, DT)
+    residual = k - k_n - DT * g.kappa_rate(k, rho, lk)
+    assert abs(residual) <= 1e-7 * (1.0 + DT * p.eps1 * rho * abs(lk))
+
+
+def test_without_a_lever_kappa_h_relaxes_to_omega_h():
+    """At rest (h_ref = h_c, no rates) u = 0 for every k: b_h does not depend on
+    kappa_h, and the step is backward Euler of kappa_h_dot = -eps1 (kappa_h - omega_h)."""
+    V, q = SEED.V0, SEED.qbar
+    ref = Reference(SEED.V_inf, q, SEED.alpha, OMEGA_H, 1.0, 0.9)
+    x = (V, altitude(q, V), 0.0, SEED.alpha, 0.0)
+    th = theta_true(params.perturbed())
+    g = guidance(ref)
+    s = ref.initial_state(V, SEED.alpha)
+    pt = g.law_point(s, 0.0, 0.0, x, th[1], th[2], 0.4)
+    prev = g.deflections(pt, 0.0)
+    k_n = 0.1
+    k, inside = g.proximal_step(k_n, DT, 1.0, pt, prev, DT)
+    eps = g.p.eps1
+    assert inside and g.l_kappa(pt, k, prev, DT) == 0.0
+    assert k == pytest.approx((k_n + DT * eps * OMEGA_H) / (1.0 + DT * eps), rel=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(**point)
+def test_sampled_split_of_the_barriers_rate(**kw):
+    """b_h(k+1) - b_h(k) = dt (l_0h + l_kh kappa_h_dot) + O(dkappa_h^2): l_0h is the
+    barrier's change with kappa_h held, l_kh its k-derivative at the new point."""
+    x, th, ref, s = setup(**kw)
+    g = guidance(ref)
+    kappa, kdot, phi = kw["kappa"], kw["kappa_dot"], kw["phi"]
+    kh, rho, ev = g.start(s, kappa, kdot, x, th[1], th[2], phi)
+    assume(ev.inside)
+    for _ in range(2):   # the first step has no rate before it: l_0h from the second
+        last = ev
+        s = ref.advance(s, kappa, DT, 0.05, kh)
+        k_n = kh
+        kh, rho, ev = g.advance(s, kappa, kdot, kh, rho, last, x, th[1], th[2], phi, DT)
+        assume(ev.inside)
+    pt = g.law_point(s, kappa, kdot, x, th[1], th[2], phi)
+    assert ev.l0_h == (g.barrier(pt, k_n, last.delta, DT) - last.b_h) / DT
+    assert ev.l_kappa_h == g.l_kappa(pt, kh, last.delta, DT)
+    dk = kh - k_n
+    residual = ev.b_h - last.b_h - DT * (ev.l0_h + ev.l_kappa_h * ev.kappa_h_dot)
+    curvature = abs(central(lambda v: g.l_kappa(pt, v, last.delta, DT), kh, 1e-6)) \
+        if 1e-6 < kh else 0.0
+    assert abs(residual) <= curvature * dk * dk + 1e-9 * (1.0 + abs(ev.b_h))
+
+
+# --- the variable-bandwidth filter ------------------------------------------------------
+@settings(max_examples=60, deadline=None)
+@given(w=st.floats(0.05, 2.0), dh=st.floats(-800, 800), kappa=st.floats(0.0, 1.0))
+def test_variable_bandwidth_filter_is_the_fixed_filter_at_that_bandwidth(w, dh, kappa):
+    fixed = Reference(SEED.V_inf, SEED.qbar, SEED.alpha, w, 1.0, 0.9)
+    today = Reference(SEED.V_inf, SEED.qbar, SEED.alpha, OMEGA_H, 1.0, 0.9)
+    s = today.initial_state(SEED.V0, SEED.alpha, altitude(SEED.qbar, SEED.V0) + dh)
+    assert today.advance(s, kappa, DT, 0.05, w) == fixed.advance(s, kappa, DT, 0.05)
+    assert today.signals(s, kappa, 0.0, w) == fixed.signals(s, kappa, 0.0)
+    assert today.advance(s, kappa, DT, 0.05, None) == today.advance(s, kappa, DT, 0.05)
+    assert today.signals(s, kappa, 0.0, None) == today.signals(s, kappa, 0.0)
+
+
+# --- the closed loop ----------------------------------------------------------------------
+def surface_numbers(frame):
+    t = frame["time"].to_numpy()
+    dt = np.diff(t)
+    d = [frame[f"controller.delta_{n}_cmd"].to_numpy() for n in ("c", "e")]
+    pos = np.zeros(len(t) - 1, bool)
+    rate = np.zeros(len(t) - 1, bool)
+    for v in d:
+        pos |= np.abs(v[1:]) > DELTA_MAX
+        rate |= np.abs(np.diff(v) / dt) > DELTA_RATE_MAX
+    return (float(np.sum(dt[pos | rate])), max(float(np.max(np.abs(v))) for v in d),
+            max(float(np.max(np.abs(np.diff(v) / dt))) for v in d))
+
+
+def surfaces_run(on: bool, stop: float):
+    from studies.parameter_sets import scenario_parameters
+
+    values = scenario_parameters(SURFACES, True, extra={**SURFACES.vehicle_parameters(),
+                                                        "guidance.deflection_guidance": on})
+    return SampledLoop(values).run(stop, SURFACES.step, stop_when_choked=True, commands=True)
+
+
+def test_short_surfaces_climb_saturates_without_and_not_with_the_deflection_guidance():
+    """The surfaces scenario's first 8 s (its saturation is in them), monolithic."""
+    without, with_ = surfaces_run(False, 8.0), surfaces_run(True, 8.0)
+    sat, pos, _ = surface_numbers(without)
+    assert sat > 1.0 and pos > DELTA_MAX
+    sat, pos, rate = surface_numbers(with_)
+    assert sat == 0.0 and pos < DELTA_MAX and rate < DELTA_RATE_MAX
+    assert not with_["plant.choked"].any() and with_["guidance.deflection_inside"].all()
+    assert (with_["plant.Phi_ch"] - with_["plant.Phi"]).min() > 0.0
+    # the guidance's recomputed law is the command it steers, within the rate
+    # approximation's error (the estimates move within the step)
+    err = (with_["guidance.delta_e_guidance"] - with_["controller.delta_e_cmd"]).abs().max()
+    assert err < 0.01 * DELTA_MAX
+
+
+def test_deflection_guidance_off_is_todays_loop():
+    """Parameter false: the loop is today's (the same columns equal, to the bit)."""
+    from studies.parameter_sets import scenario_parameters
+
+    values = scenario_parameters(SEED, True)
+    a = SampledLoop(values).run(3.0, DT)
+    b = SampledLoop({**values, "guidance.deflection_guidance": False}).run(3.0, DT)
+    assert a.equals(b)
+
+
+def test_deflection_guidance_needs_the_adaptive_guidance():
+    from hypersonic.components.base import ComponentError
+    from studies.parameter_sets import scenario_parameters
+
+    values = scenario_parameters(SEED, False)
+    with pytest.raises(ComponentError, match="deflection_guidance needs"):
+        SampledLoop({**values, "guidance.deflection_guidance": True})
+
+
+# --- the FMU -------------------------------------------------------------------------------
+def test_fmu_with_deflection_guidance_restores_and_serializes_its_state(project_fmus):
+    from fmi_run import SingleFmu
+
+    parameters = {"fixed_kappa": False, "deflection_guidance": True,
+                  "qbar0_star": SEED.qbar, "qbar_star": SURFACES.qbar}
+    fmu = SingleFmu(project_fmus["guidance"], parameters)
+    names = ["kappa_h", "rho_h", "b_h", "h_ref_dddot", "delta_c_guidance", "delta_e_guidance",
+             "delta_e_rate_guidance"]
+    try:
+        for _ in range(10):
+            fmu.step(DT)
+        assert fmu.get("kappa_h")[0] != OMEGA_H
+        state = fmu.fmu.getFMUstate()
+        blob = fmu.fmu.serializeFMUstate(state)
+        for _ in range(5):
+            fmu.step(DT)
+        after = fmu.get(*names)
+        fmu.fmu.setFMUstate(fmu.fmu.deSerializeFMUstate(blob))
+        fmu.t = 10 * DT
+        for _ in range(5):
+            fmu.step(DT)
+        assert fmu.get(*names) == after
+        fmu.fmu.freeFMUstate(state)
+    finally:
+        fmu.close()
+
+
+@pytest.mark.slow
+def test_surfaces_climb_acceptance(tmp_path):
+    """`python -m orchestrator climb --scenario surfaces` (co-simulation, ~15 s)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "surfaces"
+    rc = subprocess.run([sys.executable, "-m", "orchestrator", "climb", "--scenario", "surfaces",
+                         "--out", str(out), "--build", str(tmp_path / "build"), "--quiet"],
+                        capture_output=True, text=True)
+    assert rc.returncode == 0, rc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    without, with_ = summary["without_deflection_guidance"], summary["with_deflection_guidance"]
+    assert without["saturated_time_s"] > 1.0
+    assert with_["saturated_time_s"] == 0.0
+    assert with_["max_abs_delta_c_deg"] < DELTA_MAX / DEG
+    assert with_["max_abs_delta_e_deg"] < DELTA_MAX / DEG
+    assert with_["max_abs_delta_rate_deg_s"] < DELTA_RATE_MAX / DEG
+    assert not with_["choked"] and with_["min_phi_margin"] > 0.0
+    assert abs(with_["final_V"] - SURFACES.V_inf) < 1.0     # the manoeuvre completed
+    for name in ("surfaces_fig2_inputs.png", "surfaces_fig3_velocity.png",
+                 "surfaces_fig4_kappa_rho.png"):
+        assert (out / name).stat().st_size > 0
