@@ -197,6 +197,24 @@ WITH_STYLE = dict(color="tab:blue", ls="--", lw=1.2)
 SURFACES_ZOOM = 20.0   # s: the right-hand panels' window (the saturation is in it)
 
 
+def _zoom(ax, end: float = SURFACES_ZOOM):
+    """x from 0 to end, y fitted to the curves drawn there (limit lines included)."""
+    import numpy as np
+
+    ax.set_xlim(0.0, end)
+    lo, hi = math.inf, -math.inf
+    for line in ax.get_lines():
+        x, y = (np.asarray(v, float) for v in line.get_data())
+        if x.size == 2 and x[0] == 0.0 and x[1] == 1.0:   # axhline (axes coordinates)
+            continue
+        y = y[(x >= 0.0) & (x <= end) & np.isfinite(y)]
+        if y.size:
+            lo, hi = min(lo, float(y.min())), max(hi, float(y.max()))
+    if lo < hi:
+        pad = 0.05 * (hi - lo)
+        ax.set_ylim(lo - pad, hi + pad)
+
+
 def _surface_runs(without, with_):
     return [(f, label, style) for f, label, style in (
         (without, "without deflection guidance", WITHOUT_STYLE),
@@ -240,7 +258,10 @@ def surfaces_fig2_inputs(path: Path, without, with_) -> Path:
         axes[0][col].set_title("whole climb" if col == 0 else f"first {SURFACES_ZOOM:g} s",
                                fontsize=9)
     for row in range(4):
-        axes[row][1].set_xlim(0.0, SURFACES_ZOOM)
+        if row < 3:
+            _zoom(axes[row][1])
+        else:
+            axes[row][1].set_xlim(0.0, SURFACES_ZOOM)
         _below(axes[row][0])
     fig.suptitle(f"Control inputs (commands of law 3) without and with the deflection "
                  f"guidance; limits +-{DELTA_MAX / DEG:g} deg, +-{DELTA_RATE_MAX / DEG:g} deg/s "
@@ -266,7 +287,7 @@ def surfaces_fig3_velocity(path: Path, without, with_) -> Path:
     h.set_ylabel("altitude [ft]")
     h_zoom.set_ylabel("altitude [ft]")
     for ax in (v_zoom, h_zoom):
-        ax.set_xlim(0.0, SURFACES_ZOOM)
+        _zoom(ax)
     v.legend(fontsize=7, loc="lower right")
     h.legend(fontsize=7, loc="lower right")
     fig.suptitle("Velocity and altitude with their references (after seed Fig. 3)",
