@@ -298,6 +298,46 @@ def test_fmu_with_deflection_guidance_restores_and_serializes_its_state(project_
         fmu.close()
 
 
+def test_fmu_predicts_the_state_for_the_deflection_barrier_as_for_phis(project_fmus):
+    """x sampled at the step's start (Jacobi, guidance before plant): the FMU
+    predicts it to the step's end once and evaluates both barriers there, so its
+    outputs equal, to the bit, those of the same FMU given the predicted x as
+    sampled at the step's end (the schedule in which it needs no prediction)."""
+    from fmi_run import SingleFmu
+    from hypersonic.design_model import RIGID_STATE, THETA1, THETA2
+    from hypersonic.sampling import predict_measured
+
+    parameters = {"fixed_kappa": False, "deflection_guidance": True,
+                  "qbar0_star": SEED.qbar, "qbar_star": SURFACES.qbar}
+    names = ["kappa_h", "rho_h", "b_h", "l_kappa_h", "delta_c_guidance", "delta_e_guidance",
+             "delta_c_rate_guidance", "delta_e_rate_guidance", "h_ref_dddot", "kappa", "rho",
+             "Phi_guidance", "deflection_inside"]
+    late, fresh = SingleFmu(project_fmus["guidance"], parameters), \
+        SingleFmu(project_fmus["guidance"], parameters)
+    try:
+        x = late.get(*RIGID_STATE)
+        # off the trim, so that the prediction moves every state it predicts
+        x = (x[0] + 5.0, x[1] - 20.0, x[2] + 0.2 * DEG, x[3] + 0.1 * DEG, x[4] + 0.3 * DEG)
+        th1 = late.get(*(f"theta1_{n}" for n in THETA1))
+        th2 = late.get(*(f"theta2_{n}" for n in THETA2))
+        u = late.get("Phi", "delta_c", "delta_e")
+        moved = 0.0
+        for _ in range(15):
+            t = late.t
+            age = (t + DT) - t      # the FMU's age of t_x = t, to the bit
+            xp = predict_measured(x, th1, th2, u, age)
+            late.set({"t_x": t, **dict(zip(RIGID_STATE, x))})
+            fresh.set({"t_x": t + DT, **dict(zip(RIGID_STATE, xp))})
+            late.step(DT)
+            fresh.step(DT)
+            assert list(map(repr, late.get(*names))) == list(map(repr, fresh.get(*names)))
+            moved = max(moved, abs(xp[2] - x[2]))
+        assert moved > 0.0 and late.get("deflection_inside") == [True]
+    finally:
+        late.close()
+        fresh.close()
+
+
 @pytest.mark.slow
 def test_surfaces_climb_acceptance(tmp_path):
     """`python -m orchestrator climb --scenario surfaces` (co-simulation, ~15 s)."""

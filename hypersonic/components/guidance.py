@@ -48,7 +48,8 @@ from hypersonic.guidance import (B0, KAPPA_MAX_FACTOR, SIGMA2, AdaptiveGuidance,
 from hypersonic.params import DELTA_MAX, DELTA_RATE_MAX, ENVELOPE
 from hypersonic.plant import VehicleSystem
 from hypersonic.reference import SIGNALS, Reference
-from hypersonic.sampling import AGE_TOL, UNKNOWN_TIME, StaleInput, input_age
+from hypersonic.sampling import (AGE_TOL, UNKNOWN_TIME, StaleInput, input_age,
+                                 predict_measured)
 from hypersonic.scenario import SEED
 
 from .base import Component, ComponentError
@@ -417,12 +418,18 @@ class Guidance(Component):
         else:
             x, th1, th2, delta = self._inputs(t, "doStep")
             age = self._input_age(t, dt)
-            u = self._read_u(self.__dict__) if age > 0.0 else None   # for the prediction
+            if age > 0.0:
+                # x sampled before the step's end (Jacobi, guidance before plant):
+                # predicted to it with the plant's held inputs, once, for both
+                # barriers, so that each evaluates its law where the controller
+                # will (docs/guidance.md 4b; AdaptiveGuidance.advance with this
+                # age predicts the same x by the same call)
+                x = predict_measured(x, th1, th2, self._read_u(self.__dict__), age)
             kh = None if self.deflection is None else self.kappa_h
             self.state, self.kappa, self.rho, self.evaluation = self.guide.advance(
-                self.state, self.kappa, self.rho, x, th1, th2, delta, dt, age, u, kh)
+                self.state, self.kappa, self.rho, x, th1, th2, delta, dt, 0.0, None, kh)
             if self.deflection is not None:
-                # at the held x (under Jacobi one step old: not predicted, docs/surfaces.md)
+                # at the same (predicted) x as the Phi barrier
                 ev = self.evaluation
                 self.kappa_h, self.rho_h, self.deflection_evaluation = self.deflection.advance(
                     self.state, self.kappa, ev.kappa_dot, self.kappa_h, self.rho_h,
