@@ -793,9 +793,16 @@ def surfaces_summary(frame) -> dict:
                                                     np.max(np.abs(ge - de))) / DEG),
             "max_abs_rate_error_deg_s": float(max(
                 np.max(np.abs(np.diff(gc) / dt - rc), initial=0.0),
-                np.max(np.abs(np.diff(ge) / dt - re), initial=0.0)) / DEG),
-            "deflection_outside_steps": int((~frame["guidance.deflection_inside"]
-                                             .astype(bool)).sum())}
+                np.max(np.abs(np.diff(ge) / dt - re), initial=0.0)) / DEG)}
+        # a host that records Reals only (libcosim) has b_h: +inf outside
+        if "guidance.deflection_inside" in frame:
+            outside = ~frame["guidance.deflection_inside"].astype(bool)
+        elif "guidance.b_h" in frame:
+            outside = ~np.isfinite(frame["guidance.b_h"].to_numpy(float))
+        else:
+            outside = None
+        if outside is not None:
+            out["rate_approximation_error"]["deflection_outside_steps"] = int(outside.sum())
     return out
 
 
