@@ -52,7 +52,12 @@ over [0, kappa_h_max], whose stationarity is exactly k = kappa_h + dt kappa_h_do
 golden section is the root taken). b_h is infinite outside the limits, so the
 step keeps every recomputed delta_j and r_j strictly inside whenever some k
 does; when none does, kappa_h minimises the largest relative excess instead
-(inside = False) and rho_h is held. rho_h by the exponential Euler step of its
+(inside = False) and rho_h is held. The step first tries the certified step
+(DeflectionGuidance.certified_step): b_h >= b_0 bounds where the minimiser can
+be, and b_h = beta(u(kappa_h)) with beta convex in u and u the cubic bounds G''
+from below there; when that proves G strictly convex on the bracket, safeguarded
+Newton on G' finds the same minimiser in a few evaluations (on the surfaces
+climb, at every step); otherwise the search above (proximal_search) runs. rho_h by the exponential Euler step of its
 law, as rho (hypersonic.guidance).
 
 Plain floats and tuples (runs every communication step).
@@ -78,6 +83,9 @@ KAPPA_H_MAX_FACTOR = 4.0
 # grid point's two intervals, GOLDEN iterations (0.618^60 ~ 3e-13 of an interval),
 # then at most POLISH regula-falsi steps on the derivative (the stationarity itself).
 GRID, GOLDEN, POLISH = 32, 60, 30
+# The certified step's safeguarded Newton iterations at most (a bisection at worst
+# halves the bracket: 60 reach the double's resolution on [0, kappa_h_max])
+NEWTON = 60
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
 
 
@@ -261,7 +269,22 @@ class DeflectionGuidance:
                       dt: float | None = None) -> tuple[float, bool]:
         """(kappa_h_new, inside): the backward-Euler step of the kappa_h law over h
         (h = inf: its slow manifold) as the proximal minimisation of the module
-        docstring; outside (no k keeps the limits): the k of least excess."""
+        docstring; outside (no k keeps the limits): the k of least excess.
+
+        The certified step (certified_step: a few evaluations) when its exact test
+        proves where the minimiser is, else the search (proximal_search: ~130
+        evaluations); both give the same minimiser, to the search's tolerance
+        (tests/test_deflection_guidance.py)."""
+        k = self.certified_step(k_n, h, rho_h, pt, prev, dt)
+        if k is not None:
+            return k, True
+        return self.proximal_search(k_n, h, rho_h, pt, prev, dt)
+
+    def proximal_search(self, k_n: float, h: float, rho_h: float, pt: LawPoint, prev=None,
+                        dt: float | None = None) -> tuple[float, bool]:
+        """proximal_step by search (the readable version, and the fallback): the
+        global minimiser of G over [0, kappa_h_max] by a grid, golden section and a
+        regula-falsi polish (_minimise), with no assumption on G's shape."""
         p = self.p
         w = 0.0 if math.isinf(h) else 1.0 / (2.0 * h * p.eps1)
         ks = p.kappa_h_star
@@ -280,6 +303,115 @@ class DeflectionGuidance:
         if k is not None:
             return k, True
         return _minimise(lambda k: self.excess(pt, k, prev, dt), 0.0, p.kappa_h_max, k_n), False
+
+    def beta_slope(self, pt: LawPoint, u: float, prev=None, dt: float | None = None):
+        """d b_h / d u at u = h_ref''' (b_h is a function of u alone at a held point:
+        l_kh = beta_slope * du/dk); None outside the limits."""
+        p = self.p
+        total = 0.0
+        for j in (0, 1):
+            d = pt.D[j] + pt.c[j] * u
+            if not abs(d) < p.delta_max:
+                return None
+            g = barrier_slope(d, p.delta_max)
+            if prev is not None:
+                r = (d - prev[j]) / dt
+                if not abs(r) < p.rate_max:
+                    return None
+                g += barrier_slope(r, p.rate_max) / dt
+            total += g * pt.c[j]
+        return total
+
+    def certified_step(self, k_n: float, h: float, rho_h: float, pt: LawPoint, prev=None,
+                       dt: float | None = None) -> float | None:
+        """The proximal step's minimiser when an exact test proves where it is; None
+        when the test fails (then proximal_search decides).
+
+        G(k) = a (k - k_q)^2 + rho_h b_h(k) + const, a = w + 1/2, k_q = (2 w k_n +
+        kappa_h*) / (2 a) (w = 1 / (2 h eps_1)). 1. Radius: b_h >= b_0, so any k
+        with G(k) <= G(k_c) (k_c: k_q clamped to [0, kappa_h_max]) has
+        a (k - k_q)^2 <= a (k_c - k_q)^2 + rho_h (b_h(k_c) - b_0): the global
+        minimiser is in that bracket B. 2. Convexity on B: b_h = beta(u(k)) with
+        beta convex in u (a sum of -ln(1 - z^2) of affine functions of u: the
+        deflections and their backward differences are affine in u) and u the
+        cubic jerk, so G'' = 2 a + rho_h (beta'' u'^2 + beta' u'') >= 2 a - rho_h
+        max|beta'| max|u''|. beta' is monotone, so its largest magnitude over u(B)
+        is at u(B)'s ends (u's extremes on B: B's ends and the cubic's stationary
+        points in it), where beta must be finite (its domain is an interval: all of
+        u(B) is then inside the limits); |u''| = 6 |e0 k - h1| is largest at B's
+        ends. If that bound keeps G'' >= a on B, G is strictly convex there and its
+        minimiser is the root of the increasing G' (or an end of B), found by
+        safeguarded Newton."""
+        p = self.p
+        w = 0.0 if math.isinf(h) else 1.0 / (2.0 * h * p.eps1)
+        a = w + 0.5
+        ks, top = p.kappa_h_star, p.kappa_h_max
+        kq = (2.0 * w * k_n + ks) / (2.0 * a)
+        kc = 0.0 if kq < 0.0 else top if kq > top else kq
+        bc = self.barrier(pt, kc, prev, dt)
+        if not math.isfinite(bc):
+            return None
+        # the radius, widened by rounding's share
+        r = math.sqrt((kc - kq) ** 2 + rho_h * (bc - p.b0) / a) * (1.0 + 1e-9) + 1e-12
+        lo, up = max(0.0, kq - r), min(top, kq + r)
+        e0, h1, h2 = pt.e0, pt.h1, pt.h2
+        us = [jerk(lo, e0, h1, h2), jerk(up, e0, h1, h2)]
+        for k in _quadratic_roots(e0, -2.0 * h1, -h2):   # u' = 3 (e0 k^2 - 2 h1 k - h2)
+            if lo < k < up:
+                us.append(jerk(k, e0, h1, h2))
+        s_lo = self.beta_slope(pt, min(us), prev, dt)
+        s_hi = self.beta_slope(pt, max(us), prev, dt)
+        if s_lo is None or s_hi is None:
+            return None
+        u2 = 6.0 * max(abs(e0 * lo - h1), abs(e0 * up - h1))
+        if not rho_h * max(abs(s_lo), abs(s_hi)) * u2 <= a:
+            return None
+
+        def dG(k):
+            return 2.0 * w * (k - k_n) + (k - ks) + rho_h * self.l_kappa(pt, k, prev, dt)
+
+        if dG(lo) >= 0.0:
+            return lo
+        if dG(up) <= 0.0:
+            return up
+        k = min(max(kc, lo), up)
+        for _ in range(NEWTON):
+            g = dG(k)
+            if g == 0.0:
+                return k
+            if g < 0.0:
+                lo = k
+            else:
+                up = k
+            k_new = k - g / self._d2G(pt, k, w, rho_h, prev, dt)
+            if abs(k_new - k) <= 1e-15 * max(1.0, abs(k)):
+                return k_new                   # converged (the search's tolerance)
+            if not lo < k_new < up:
+                k_new = 0.5 * (lo + up)        # bisection keeps the bracket
+            if up - lo <= 1e-15 * max(1.0, up):
+                return k_new
+            k = k_new
+        return k
+
+    def _d2G(self, pt: LawPoint, k: float, w: float, rho_h: float, prev, dt) -> float:
+        """G''(k) = 2 w + 1 + rho_h (beta''(u) u'^2 + beta'(u) u'')."""
+        p = self.p
+        e0, h1, h2 = pt.e0, pt.h1, pt.h2
+        u = jerk(k, e0, h1, h2)
+        du = jerk_dk(k, e0, h1, h2)
+        d2u = 6.0 * (e0 * k - h1)
+        L2, R2 = p.delta_max * p.delta_max, p.rate_max * p.rate_max
+        s1 = s2 = 0.0
+        for j in (0, 1):
+            c = pt.c[j]
+            d = pt.D[j] + c * u
+            s1 += c * 2.0 * d / (L2 - d * d)
+            s2 += c * c * 2.0 * (L2 + d * d) / (L2 - d * d) ** 2
+            if prev is not None:
+                rr = (d - prev[j]) / dt
+                s1 += c * 2.0 * rr / (R2 - rr * rr) / dt
+                s2 += (c / dt) ** 2 * 2.0 * (R2 + rr * rr) / (R2 - rr * rr) ** 2
+        return 2.0 * w + 1.0 + rho_h * (s2 * du * du + s1 * d2u)
 
     def start(self, s, kappa: float, kappa_dot: float, x, theta2_hat, theta3_hat,
               phi: float):
@@ -329,6 +461,17 @@ class DeflectionGuidance:
             lk = self.l_kappa(pt, k, prev, dt) if inside else math.nan
         inside = inside and math.isfinite(b)
         return Evaluation(k, rho_h, k_dot, r_dot, b, l0, lk, d, rate, inside)
+
+
+def _quadratic_roots(a: float, b: float, c: float) -> tuple:
+    """The real roots of a x^2 + b x + c (a may be 0)."""
+    if a == 0.0:
+        return () if b == 0.0 else (-c / b,)
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return ()
+    q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
+    return (q / a, c / q) if q != 0.0 else (0.0,)
 
 
 def _minimise(f, lo: float, hi: float, k0: float, df=None):

@@ -157,6 +157,47 @@ def test_proximal_step_is_the_backward_euler_step_and_keeps_the_limits(k_n, rho,
     assert abs(residual) <= 1e-7 * (1.0 + DT * p.eps1 * rho * abs(lk))
 
 
+@settings(max_examples=300, deadline=None)
+@given(**point, k_n=st.floats(0.0, 1.9), rho=st.floats(0.01, 2.0),
+       r=st.tuples(st.floats(-0.9, 0.9), st.floats(-0.9, 0.9)))
+def test_certified_step_is_the_searchs_minimiser(k_n, rho, r, **kw):
+    """Where the certified step's test passes, its k is the search's (the readable
+    proximal_search), to the search's tolerance; where it fails the step is the
+    search's itself."""
+    x, th, ref, s = setup(**kw)
+    g = guidance(ref)
+    pt = g.law_point(s, kw["kappa"], kw["kappa_dot"], x, th[1], th[2], kw["phi"])
+    d = g.deflections(pt, k_n)
+    prev = tuple(dj - DT * rj * DELTA_RATE_MAX for dj, rj in zip(d, r))
+    certified = g.certified_step(k_n, DT, rho, pt, prev, DT)
+    searched = g.proximal_search(k_n, DT, rho, pt, prev, DT)
+    if certified is None:
+        assert g.proximal_step(k_n, DT, rho, pt, prev, DT) == searched
+        return
+    assert searched[1]
+    assert certified == pytest.approx(searched[0], abs=1e-12)
+    assert g.proximal_step(k_n, DT, rho, pt, prev, DT) == (certified, True)
+
+
+@settings(max_examples=100, deadline=None)
+@given(k_n=st.floats(0.0, 1.9), rho=st.floats(0.01, 2.0), h=st.sampled_from([DT, math.inf]))
+def test_certified_step_at_rest_is_the_closed_form(k_n, rho, h):
+    """At rest (u = 0 for every k) G is the quadratic alone: the certified step is its
+    minimiser (k_n + h eps1 omega_h) / (1 + h eps1), the slow manifold omega_h at h = inf."""
+    V, q = SEED.V0, SEED.qbar
+    ref = Reference(SEED.V_inf, q, SEED.alpha, OMEGA_H, 1.0, 0.9)
+    x = (V, altitude(q, V), 0.0, SEED.alpha, 0.0)
+    th = theta_true(params.perturbed())
+    g = guidance(ref)
+    pt = g.law_point(s := ref.initial_state(V, SEED.alpha), 0.0, 0.0, x, th[1], th[2], 0.4)
+    assert s[2] == s[3] == 0.0
+    prev = g.deflections(pt, 0.0)
+    k = g.certified_step(k_n, h, rho, pt, prev, DT)
+    e = g.p.eps1
+    want = OMEGA_H if math.isinf(h) else (k_n + h * e * OMEGA_H) / (1.0 + h * e)
+    assert k == pytest.approx(want, rel=1e-12)
+
+
 def test_without_a_lever_kappa_h_relaxes_to_omega_h():
     """At rest (h_ref = h_c, no rates) u = 0 for every k: b_h does not depend on
     kappa_h, and the step is backward Euler of kappa_h_dot = -eps1 (kappa_h - omega_h)."""
@@ -249,6 +290,29 @@ def test_short_surfaces_climb_saturates_without_and_not_with_the_deflection_guid
     # approximation's error (the estimates move within the step)
     err = (with_["guidance.delta_e_guidance"] - with_["controller.delta_e_cmd"]).abs().max()
     assert err < 0.01 * DELTA_MAX
+
+
+def test_certified_step_along_the_surfaces_climb_is_the_search(monkeypatch):
+    """The first 8 s of the surfaces climb (its saturation is in them): every step
+    certified, and the run with the search alone the same to ~1e-12."""
+    from hypersonic import deflection_guidance as dg
+
+    declined = []
+    certified_step = dg.DeflectionGuidance.certified_step
+
+    def counted(self, *args):
+        k = certified_step(self, *args)
+        declined.append(k is None)
+        return k
+
+    monkeypatch.setattr(dg.DeflectionGuidance, "certified_step", counted)
+    fast = surfaces_run(True, 8.0)
+    assert len(declined) == len(fast) - 1 and not any(declined)
+    monkeypatch.setattr(dg.DeflectionGuidance, "certified_step", lambda self, *a: None)
+    searched = surfaces_run(True, 8.0)
+    for name, tol in (("guidance.kappa_h", 1e-11), ("controller.delta_c_cmd", 1e-11),
+                      ("controller.delta_e_cmd", 1e-11), ("plant.h", 1e-8)):
+        assert np.max(np.abs(fast[name].to_numpy() - searched[name].to_numpy())) < tol, name
 
 
 def test_deflection_guidance_off_is_todays_loop():
