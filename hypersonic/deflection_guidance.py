@@ -57,8 +57,8 @@ does; when none does, kappa_h minimises the largest relative excess instead
 be, and b_h = beta(u(kappa_h)) with beta convex in u and u the cubic bounds G''
 from below there; when that proves G strictly convex on the bracket, safeguarded
 Newton on G' finds the same minimiser in a few evaluations (on the surfaces
-climb, at every step); otherwise the search above (proximal_search) runs. rho_h by the exponential Euler step of its
-law, as rho (hypersonic.guidance).
+climb, at every step); otherwise the search above (proximal_search) runs.
+rho_h by the exponential Euler step of its law, as rho (hypersonic.guidance).
 
 Plain floats and tuples (runs every communication step).
 """

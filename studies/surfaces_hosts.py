@@ -48,7 +48,7 @@ from orchestrator import hosts
 from orchestrator.simulation import simulate
 
 from .climb import surfaces_summary
-from .host_table import ORDERS, common, reorder  # noqa: F401 (common: the tests')
+from .host_table import ORDERS, reorder
 from .parameter_sets import COMPONENTS, scenario_parameters
 
 STOP, STEP = SURFACES.stop_guided, SURFACES.step
@@ -57,8 +57,9 @@ HOSTS = ("ecos", "libcosim")
 CASES = (("without_deflection_guidance", False), ("with_deflection_guidance", True))
 # Real outputs only: libcosim records Reals (the choke is then Phi >= Phi_ch)
 RECORD = ("plant.V", "plant.Phi", "plant.Phi_ch", "controller.delta_c_cmd",
-          "controller.delta_e_cmd", "plant.delta_c", "plant.delta_e", "guidance.kappa_h", "guidance.rho_h",
-          "guidance.delta_c_guidance", "guidance.delta_e_guidance", "guidance.b_h")
+          "controller.delta_e_cmd", "plant.delta_c", "plant.delta_e", "guidance.kappa_h",
+          "guidance.rho_h", "guidance.delta_c_guidance", "guidance.delta_e_guidance",
+          "guidance.b_h")
 
 
 def parameter_set(on: bool) -> dict[str, object]:

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from studies import surfaces_hosts as S
+from studies.host_table import common
 
 pytestmark = pytest.mark.slow
 
@@ -75,7 +76,7 @@ def test_surfaces_acceptance_in_third_party_hosts(systems, jacobi_runs, host):
     # a Jacobi host computes what our Jacobi master does
     case = S.CASES[1][0]
     ours, theirs = jacobi_runs[case].frame, runs[case].commands(jacobi_runs[case].frame.iloc[0])
-    ia, ib = S.common(ours["time"].to_numpy(float), theirs["time"].to_numpy(float))
+    ia, ib = common(ours["time"].to_numpy(float), theirs["time"].to_numpy(float))
     for name in ("controller.delta_c_cmd", "controller.delta_e_cmd"):
         diff = np.abs(ours[name].to_numpy(float)[ia] - theirs[name].to_numpy(float)[ib])
         assert np.degrees(diff.max()) < HOSTS_DDELTA_DEG, (host, name, diff.max())
