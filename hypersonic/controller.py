@@ -228,18 +228,23 @@ class InnerLoop:
         self._memo = (tuple(x), tuple(ref), prep)
         return prep
 
-    def evaluate(self, x, ref, theta, regressors: bool = True) -> Evaluation:
+    def evaluate(self, x, ref, theta, regressors: bool = True, applied=None) -> Evaluation:
         """Law (3) at plant state x, reference signals ref, estimates theta.
 
         regressors=False leaves reg1..reg3 (what the update laws need) as None: an
-        evaluation made only for its outputs."""
+        evaluation made only for its outputs. applied: None (the seed's law), or the
+        inputs (Phi, delta_c, delta_e) the plant applies (after a limiter or
+        actuators the law does not model): the delta law's thrust terms Psi2, Psi3
+        and the regressors of the update laws (4) are then evaluated at them, as
+        pseudo-control hedging's adaptive element is (Johnson and Calise;
+        docs/hedging.md), instead of at the law's own Phi, delta."""
         k_V, k_h, k_gamma, k_theta, k_Q = self.gains
         th1, th2, th3 = theta
         V_ref, V_ref_dot = ref[0], ref[1]
         parts, (g_cmd, g_cmd1, th_ref, q_cmd, q_cmd1) = self._prepared(x, ref)
         phi_c = phi_from_regressors(th1, parts[0], parts[1], x[0], V_ref, V_ref_dot, k_V)
         phi = phi_c if self.limits is None else _clip(phi_c, *self.limits[0])
-        r = with_phi(parts, phi)
+        r = with_phi(parts, phi if applied is None else applied[0])
         e_g, e_q = x[2] - g_cmd, x[4] - q_cmd
         dc_c, de_c = delta_from_regressors(th2, th3, r, -k_gamma * e_g + g_cmd1,
                                            -k_Q * e_q + q_cmd1)
@@ -250,7 +255,7 @@ class InnerLoop:
                 phi_c = phi_from_regressors(th1, parts[0], parts[1], x[0], V_ref,
                                             V_ref_dot - d1, k_V)
                 phi = phi_c if self.limits is None else _clip(phi_c, *self.limits[0])
-                r = with_phi(parts, phi)
+                r = with_phi(parts, phi if applied is None else applied[0])
                 dc_c, de_c = delta_from_regressors(th2, th3, r, -k_gamma * e_g + g_cmd1,
                                                    -k_Q * e_q + q_cmd1)
                 if abs(phi_c - previous) <= self.DRAG_TOL * max(1.0, abs(phi_c)):
@@ -259,9 +264,10 @@ class InnerLoop:
         if self.limits is not None:
             dc, de = _clip(dc_c, *self.limits[1]), _clip(de_c, *self.limits[2])
         if regressors:
-            reg1 = tuple([p + b * phi for p, b in zip(r[0], r[1])])
-            reg2 = _surface_regressor(r[2], r[3], r[4], (dc, de))
-            reg3 = _surface_regressor(r[5], r[6], r[7], (dc, de))
+            pa, da = (phi, (dc, de)) if applied is None else (applied[0], applied[1:])
+            reg1 = tuple([p + b * pa for p, b in zip(r[0], r[1])])
+            reg2 = _surface_regressor(r[2], r[3], r[4], da)
+            reg3 = _surface_regressor(r[5], r[6], r[7], da)
         else:
             reg1 = reg2 = reg3 = None
         return Evaluation(phi, dc, de, phi_c, dc_c, de_c, x[0] - V_ref, x[1] - ref[3], e_g,

@@ -48,10 +48,11 @@ _H_LOOP = ("h", "h_ref", "h_ref_dot", "V_ref")
 _THETA_LOOP = ("theta", "alpha_ref", "h_ref_dot", "V_ref")
 _Q_LOOP = ("Q", "alpha_ref_dot", "h_ref_ddot", "V_ref_dot") + _THETA_LOOP
 _V_LOOP = ("V", "h", "gamma", "theta", "V_ref", "V_ref_dot")
+# (with applied_inputs, the delta law's thrust terms read Phi_applied)
+_DELTA = MEASURED + SIGNALS + ("Phi_applied",)
 DEPENDS = {
     "Phi": _V_LOOP, "Phi_cmd": _V_LOOP,
-    "delta_c": MEASURED + SIGNALS, "delta_e": MEASURED + SIGNALS,
-    "delta_c_cmd": MEASURED + SIGNALS, "delta_e_cmd": MEASURED + SIGNALS,
+    "delta_c": _DELTA, "delta_e": _DELTA, "delta_c_cmd": _DELTA, "delta_e_cmd": _DELTA,
     "V_tilde": ("V", "V_ref"), "h_tilde": ("h", "h_ref"),
     "gamma_tilde": ("gamma",) + _H_LOOP, "gamma_cmd": _H_LOOP,
     "theta_tilde": _THETA_LOOP, "Q_tilde": _Q_LOOP, "Q_cmd": _Q_LOOP[1:],
@@ -76,6 +77,11 @@ def _inputs():
              for names, source in ((MEASURED, "measured: plant output"),
                                    (SIGNALS, "guidance output"))
              for n in names]
+    trim = law_trim()
+    ports += [Port(f"{n}_applied", "input", unit=UNITS[n], start=v,
+                   description=f"{n} the plant applied (its output; used only with "
+                               f"applied_inputs)")
+              for n, v in zip(("Phi", "delta_c", "delta_e"), trim)]
     ports += [Port(n, "input", unit="s", start=UNKNOWN_TIME,
                    description=f"time at which the {what} inputs were sampled (the {src}'s "
                                f"{n}); before the start time (unconnected): taken as the "
@@ -86,6 +92,13 @@ def _inputs():
                        description=f"guidance tuning input v{i + 1} (eq. 11)")
                   for n in THETAS[i]]
     return ports
+
+
+def law_trim():
+    """(Phi, delta_c, delta_e) of the initial trim of the seed's climb (start values)."""
+    from hypersonic.plant import VehicleSystem
+
+    return tuple(VehicleSystem.trimmed(SEED.V0, SEED.qbar, SEED.alpha)[1].u)
 
 
 def _outputs():
@@ -113,7 +126,7 @@ def _outputs():
         ports += [Port(f, "output", unit=theta_unit(i, n), depends_on=(),
                        description=f"estimate of theta{i + 1} component {n}")
                   for f, n in zip(theta_names(i), THETAS[i])]
-    ports.append(Port("saturated", "output", type="Boolean", depends_on=MEASURED + SIGNALS,
+    ports.append(Port("saturated", "output", type="Boolean", depends_on=_DELTA,
                       description="a static saturation is active at this instant"))
     return ports
 
@@ -136,6 +149,12 @@ def _parameters():
                                   "seed's D = qbar S C_D(alpha))"))
     ports.append(Port("saturate", "parameter", type="Boolean", start=False,
                       description="static saturation at the Table I limits of Phi, delta"))
+    ports.append(Port("applied_inputs", "parameter", type="Boolean", start=False,
+                      description="the delta law's thrust terms and the update laws' "
+                                  "regressors at the plant's applied inputs (Phi_applied, "
+                                  "delta_c_applied, delta_e_applied, as held) instead of "
+                                  "the law's own: pseudo-control hedging's adaptive element "
+                                  "(docs/hedging.md); off: the seed's law"))
     for i in range(3):
         ports += [Port(f"{f}_init", "parameter", unit=theta_unit(i, n), start=v,
                        description="initial estimate (default: nominal)")
@@ -189,6 +208,7 @@ class Controller(Component):
         # C-level readers of the input groups (hot path: every communication step)
         self._read_x = itemgetter(*MEASURED)
         self._read_ref = itemgetter(*SIGNALS)
+        self._read_applied = itemgetter("Phi_applied", "delta_c_applied", "delta_e_applied")
         self._read_v1 = itemgetter(*(f"v1_{n}" for n in THETA1))
         self._read_v2 = itemgetter(*(f"v2_{n}" for n in THETA2))
         self._theta_names = tuple(n for i in range(3) for n in theta_names(i))
@@ -216,9 +236,13 @@ class Controller(Component):
             return x, ref
         return self._placeholder_inputs(x[0], ref[0])
 
+    def _applied(self):
+        """The plant's applied inputs as held (applied_inputs), or None (the seed's law)."""
+        return self._read_applied(self.__dict__) if self.applied_inputs else None
+
     def _evaluate(self, regressors: bool):
         x, ref = self._inputs()
-        return self.loop.evaluate(x, ref, self.estimates, regressors)
+        return self.loop.evaluate(x, ref, self.estimates, regressors, self._applied())
 
     def _evaluate_at_end(self, t: float, dt: float, estimates):
         """Law (3) for t + dt with the new estimates. Inputs sampled before t + dt
@@ -228,13 +252,13 @@ class Controller(Component):
         x, ref = self._inputs()
         d, end, tol = self.__dict__, t + dt, AGE_TOL * dt
         if -tol <= end - d["t_x"] <= tol and -tol <= end - d["t_ref"] <= tol:  # fast path
-            return self.loop.evaluate(x, ref, self.estimates, False)
+            return self.loop.evaluate(x, ref, self.estimates, False, self._applied())
         age_x, age_r = self._age(t, dt, "t_x"), self._age(t, dt, "t_ref")
         if age_x > 0.0:
             x = predict_measured(x, estimates[0], estimates[1], self.held, age_x)
         if age_r > 0.0:
             ref = predict_reference(ref, age_r)
-        return self.loop.evaluate(x, ref, self.estimates, False)
+        return self.loop.evaluate(x, ref, self.estimates, False, self._applied())
 
     def _age(self, t: float, dt: float, name: str) -> float:
         try:
