@@ -28,12 +28,13 @@ from hypersonic.scenario import SEED
 from orchestrator.outdir import build_lock
 from orchestrator.system_file import write_system
 
-from .parameter_sets import COMPONENTS, ClimbError, scenario_parameters
+from .parameter_sets import (ALTERNATIVES, COMPONENTS, ClimbError, hedging_parameters,
+                             scenario_parameters)
 
 BUILD_DIR = Path("build")  # relative to the working folder, like `python build_fmus.py`'s
 
 
-def ensure_fmus(build_dir: Path = BUILD_DIR) -> dict[str, Path]:
+def ensure_fmus(build_dir: Path = BUILD_DIR, names=COMPONENTS) -> dict[str, Path]:
     """{component: FMU} from build_dir, (re)building the missing or stale ones,
     and build_dir/system.ssp when it is missing or older than an FMU.
 
@@ -45,9 +46,9 @@ def ensure_fmus(build_dir: Path = BUILD_DIR) -> dict[str, Path]:
         build_dir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise ClimbError(f"cannot create the FMU folder {build_dir}: {e.strerror or e}") from None
-    scripts, fmus = sources(COMPONENTS), {}
+    scripts, fmus = sources(tuple(names)), {}
     with build_lock(build_dir):
-        for name in COMPONENTS:
+        for name in names:
             fmu = build_dir / f"{name}.fmu"
             if is_stale(fmu, name):
                 built, problems = build_one(name, scripts[name], build_dir)
@@ -55,8 +56,8 @@ def ensure_fmus(build_dir: Path = BUILD_DIR) -> dict[str, Path]:
                     raise ClimbError(f"cannot build {name}.fmu: {'; '.join(problems)}")
             fmus[name] = fmu
         system = build_dir / "system.ssp"
-        if not system.is_file() or any(system.stat().st_mtime < f.stat().st_mtime
-                                       for f in fmus.values()):
+        if not system.is_file() or any(system.stat().st_mtime < fmus[n].stat().st_mtime
+                                       for n in COMPONENTS if n in fmus):
             write_system_file(build_dir, fmus)
     return fmus
 
@@ -68,9 +69,21 @@ def write_system_file(out: Path, fmus: dict[str, Path]) -> Path:
     breaks the ties of the Gauss-Seidel order, so it must not depend on that."""
     guided = scenario_parameters(SEED, guided=True)
     unguided = scenario_parameters(SEED, guided=False)
-    fmus = {**{n: fmus[n] for n in COMPONENTS if n in fmus}, **fmus}
+    fmus = {**{n: fmus[n] for n in COMPONENTS if n in fmus},
+            **{n: f for n, f in fmus.items() if n not in ALTERNATIVES}}
     return write_system(out, fmus, guided, (0.0, SEED.stop_guided, SEED.step),
                         parameter_set="guided", more_sets={"unguided": unguided})
+
+
+def write_hedging_file(out: Path, fmus: dict[str, Path]) -> Path:
+    """out/hedging.ssp: the climb with the hedging FMU in the guidance's place (the
+    instance "guidance"), the seed's climb with the plant's fuel limiter as its
+    parameter set "hedging" (studies.parameter_sets.hedging_parameters)."""
+    system = {n: fmus[n] for n in COMPONENTS}
+    system["guidance"] = fmus["hedging"]
+    return write_system(out, system, hedging_parameters(SEED),
+                        (0.0, SEED.stop_guided, SEED.step), parameter_set="hedging",
+                        name="hedging")
 
 
 FMI3_DIR = "fmi3"  # OUT/fmi3/: the FMI 3.0 variants and their system.ssp
@@ -99,6 +112,8 @@ def build(out: Path, only=None, fmi3: bool = True) -> int:
     if not only:
         for folder, built in systems:
             print(f"wrote {shown(write_system_file(folder, built))}")
+            if "hedging" in built and all(n in built for n in COMPONENTS):
+                print(f"wrote {shown(write_hedging_file(folder, built))}")
     return 0
 
 

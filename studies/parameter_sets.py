@@ -14,6 +14,10 @@ from hypersonic.scenario import SEED, Scenario
 from orchestrator.errors import OrchestratorError
 
 COMPONENTS = ("plant", "controller", "guidance")
+# FMUs built beside the components that replace one of them in a system (the
+# instance keeps the component's name): {FMU: the component it replaces}. They
+# are left out of system.ssp (two producers of the reference would be ambiguous).
+ALTERNATIVES = {"hedging": "guidance"}
 STEP = SEED.step                  # the seed's climb (hypersonic.scenario)
 GUIDED_STOP = SEED.stop_guided
 
@@ -82,3 +86,19 @@ def scenario_parameters(scenario: Scenario, guided: bool,
                                  s.kappa_star, extra=extra, scenario=s)
     return parameters(s.kappa_star if kappa is None else kappa, s.V0, s.V_inf, s.qbar, s.alpha,
                       s.saturate, multipliers, extra)
+
+
+# The guidance's parameters the hedging FMU declares only so that the fixed-kappa
+# parameter sets apply to it unchanged; hedging_parameters adds the plant's fuel limiter.
+def hedging_parameters(scenario: Scenario, multipliers: dict[str, float] | None = None,
+                       extra: dict[str, object] | None = None) -> dict[str, object]:
+    """The parameter set of the scenario's climb with the hedging FMU as "guidance"
+    (hypersonic.components.hedging: the fixed-kappa reference, hedged): the
+    unguided run's set (kappa = kappa_star) with the plant's fuel limiter on, the
+    controller's adaptive element and delta law at the plant's applied inputs
+    (controller.applied_inputs: Johnson and Calise's construction, docs/hedging.md),
+    the controller's saturation as the scenario's, and the scenario's vehicle
+    variant and actuators (Scenario.vehicle_parameters)."""
+    values = {**scenario.vehicle_parameters(), "plant.fuel_limiter": True,
+              "controller.applied_inputs": True, **(extra or {})}
+    return scenario_parameters(scenario, guided=False, multipliers=multipliers, extra=values)

@@ -7,6 +7,8 @@
     controller  the adaptive inner loop, eqs. (3)-(4)    (hypersonic.controller)
     guidance    the reference and the adaptive guidance (hypersonic.reference,
                 hypersonic.guidance)
+    hedging     the reference with pseudo-control hedging, a baseline that
+                replaces the guidance                  (hypersonic.hedging)
 
 A spec declares its ports, parameters and state and implements setup(),
 compute_outputs() and step(t, dt). The FMUs (fmus/*/*.py, over

@@ -1,0 +1,221 @@
+"""The hedging guidance: the seed's reference model with pseudo-control hedging,
+specified once (a baseline from the literature, docs/hedging.md).
+
+Over hypersonic.reference.Reference (kappa = kappa_star fixed) and
+hypersonic.hedging (Johnson and Calise's PCH). It replaces the guidance: its
+outputs carry the names the controller reads from the guidance (the reference
+SIGNALS, t_ref, the tuning inputs v1_*, v2_*, which are zero here), so that it
+is swapped in by SSP or `--fmu guidance=build/hedging.fmu` with the instance
+still named "guidance", and its reference parameters carry the guidance's names
+(V0_star, Vinf_star, qbar_star, alpha0_star, alpha_star, kappa_star, the
+filter constants).
+
+Inputs, connected by port name: the plant's V, h, gamma, theta, Q (the design
+model's state, for B1, B2, B3) and the inputs it applied, Phi_applied,
+delta_c_applied, delta_e_applied (after its fuel limiter and actuators); the
+controller's commands Phi_cmd, delta_c_cmd, delta_e_cmd (law (3) before any
+saturation), its Phi (at which its delta law was evaluated) and its estimates
+theta1_*, theta2_*, theta3_*.
+
+A step hedges the reference over [t, t + dt] by the deficits of the inputs
+held at t (hypersonic.hedging.deficits), held over the step; the outputs at
+t + dt are the reference model's own rates at the hedged state. No output
+depends directly on an input. Until a valid input (V > 0) has reached a
+doStep, an invalid one (hosts that start every input at 0) gives no hedge,
+with a warning; after that it is an error.
+"""
+from operator import itemgetter
+
+from hypersonic import controller as law
+from hypersonic.atmosphere import altitude
+from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
+from hypersonic.hedging import HEDGES, ZERO, Hedge, advance, deficits, hedged_v_rate
+from hypersonic.params import ENGINE_NAMES, ENVELOPE
+from hypersonic.plant import VehicleSystem
+from hypersonic.reference import SIGNALS, Reference
+
+from .base import Component, ComponentError
+from .controller import shared_ports
+from .experiment import SEED_CLIMB
+from .guidance import ALPHA, GUIDED, OMEGA_A, OMEGA_H, QBAR, SUBSTEP, V0, V_INF, ZETA_A
+from .ports import Port
+from .units import DESCRIPTIONS, UNITS, theta_unit, v_unit
+
+MEASURED = RIGID_STATE
+THETAS = (THETA1, THETA2, THETA3)
+COMMANDED = ("Phi_cmd", "delta_c_cmd", "delta_e_cmd")
+APPLIED = ("Phi_applied", "delta_c_applied", "delta_e_applied")
+_TRIM = VehicleSystem.trimmed(V0, QBAR, ALPHA)[1]   # input start values: the initial trim
+
+
+def _range(name):
+    return ENVELOPE[name][0], ENVELOPE[name][1]
+
+
+def _inputs():
+    starts = {"V": V0, "h": altitude(QBAR, V0), "gamma": 0.0, "theta": ALPHA, "Q": 0.0}
+    ports = [Port(n, "input", unit=UNITS[n], start=starts[n],
+                  description=f"{DESCRIPTIONS[n]} (plant output: B1, B2, B3 of the design model)")
+             for n in MEASURED]
+    for i, names in enumerate(THETAS):
+        ports += [Port(f"theta{i + 1}_{n}", "input", unit=theta_unit(i, n),
+                       start=law.NOMINAL[i][j],
+                       description=f"controller estimate of theta{i + 1}")
+                  for j, n in enumerate(names)]
+    trim = {"Phi": _TRIM.Phi, "delta_c": _TRIM.delta_c, "delta_e": _TRIM.delta_e}
+    for base, cmd, applied in zip(("Phi", "delta_c", "delta_e"), COMMANDED, APPLIED):
+        ports.append(Port(cmd, "input", unit=UNITS[base], start=trim[base],
+                          description=f"{base} of the controller's law (3) before saturation"))
+        ports.append(Port(applied, "input", unit=UNITS[base], start=trim[base],
+                          description=f"{base} the plant applied over its last step (after "
+                                      f"its limiter or actuator)"))
+    ports.append(Port("Phi", "input", unit=UNITS["Phi"], start=_TRIM.Phi,
+                      description="the controller's Phi (the fuel ratio at which its delta "
+                                  "law was evaluated: the thrust terms of Psi2, Psi3)"))
+    return ports
+
+
+def _outputs():
+    ports = [Port(n, "output", unit=UNITS[n], depends_on=(),
+                  description=f"{DESCRIPTIONS[n]} (the reference model's own rate at the "
+                              f"hedged state)" if n.endswith("dot") else DESCRIPTIONS[n])
+             for n in SIGNALS]
+    ports.append(Port("h_ref_law", "output", unit="ft", depends_on=(),
+                      description="the seed's constant-qbar altitude at V_ref (filter input)"))
+    ports.append(Port("t_ref", "output", unit="s", depends_on=(),
+                      description="time for which the reference outputs hold (the end of "
+                                  "the last step; the start time before the first)"))
+    ports.append(Port("kappa", "output", unit="1/s", depends_on=(),
+                      description="prefilter gain of eq. (6): kappa_star, fixed"))
+    for i, names in enumerate((THETA1, THETA2)):
+        ports += [Port(f"v{i + 1}_{n}", "output", depends_on=(), unit=v_unit(i, n),
+                       description=f"tuning input v{i + 1} of eq. (11): zero (no adaptive "
+                                   f"guidance)")
+                  for n in names]
+    text = {"nu_V": ("ft/s2", "hedge of V_ref: th1^T B1 (Phi_cmd - Phi_applied), held over "
+                              "the last step"),
+            "nu_gamma": ("rad/s", "hedge of gamma_ref (through h_ref_dot's rate): the "
+                                  "design model's gamma_dot not delivered, held over the "
+                                  "last step"),
+            "nu_Q": ("rad/s2", "hedge of the attitude reference (through alpha_ref_dot's "
+                               "rate): the design model's Q_dot not delivered, held over "
+                               "the last step"),
+            "V_ref_rate": ("ft/s2", "the rate of V_ref under the hedge: "
+                                    "-kappa (V_ref - V_inf) - nu_V")}
+    ports += [Port(n, "output", unit=u, depends_on=(), description=d)
+              for n, (u, d) in text.items()]
+    ports.append(Port("hedging", "output", type="Boolean", depends_on=(),
+                      description="a hedge was nonzero over the last step"))
+    return ports
+
+
+def _parameters():
+    v_lo, v_hi = _range("V")
+    a_lo, a_hi = _range("alpha")
+    return [
+        Port("V0_star", "parameter", unit="ft/s", start=V0, min=v_lo, max=v_hi,
+             description="initial velocity set-point (V_ref at the start)"),
+        Port("Vinf_star", "parameter", unit="ft/s", start=V_INF, min=v_lo, max=v_hi,
+             description="final velocity set-point (V_ref's limit)"),
+        Port("qbar_star", "parameter", unit="lbf/ft2", start=QBAR, min=_range("qbar")[0],
+             max=_range("qbar")[1],
+             description="dynamic pressure held by the altitude reference (constant-qbar climb)"),
+        Port("alpha0_star", "parameter", unit="rad", start=ALPHA, min=a_lo, max=a_hi,
+             description="initial angle-of-attack set-point (alpha_ref at the start)"),
+        Port("alpha_star", "parameter", unit="rad", start=ALPHA, min=a_lo, max=a_hi,
+             description="final angle-of-attack set-point (alpha_ref's limit)"),
+        Port("kappa_star", "parameter", unit="1/s", start=GUIDED.kappa_star, min=0.0,
+             description="prefilter gain of eq. (6), held fixed"),
+        Port("omega_alpha", "parameter", unit="rad/s", start=OMEGA_A, min=1e-3,
+             description="alpha_ref filter natural frequency"),
+        Port("zeta_alpha", "parameter", unit="1", start=ZETA_A, min=1e-3,
+             description="alpha_ref filter damping"),
+        Port("omega_h", "parameter", unit="rad/s", start=OMEGA_H, min=1e-3,
+             description="h_ref command filter: triple pole at -omega_h"),
+        Port("substep", "parameter", unit="s", start=SUBSTEP, min=1e-5, max=1.0,
+             description="largest RK4 substep of the reference filters"),
+        # the guidance's parameters that do not apply here, accepted so that the
+        # guidance's fixed-kappa parameter sets (SSP "unguided") apply as they are
+        Port("fixed_kappa", "parameter", type="Boolean", start=True,
+             description="must be true: the hedging guidance holds kappa at kappa_star "
+                         "(the guidance's parameter; false is refused)"),
+        Port("engine", "parameter", type="Integer", start=0, min=0, max=len(ENGINE_NAMES) - 1,
+             description="the guidance's engine variant (not used: the hedge needs no "
+                         "Phi_ch)"),
+        # the controller's shared parameters (its Port objects): deflection_drag puts the
+        # design model's deflection drag into nu_V; the others are not used here
+        *shared_ports(),
+        Port("hedge_fuel", "parameter", type="Boolean", start=True,
+             description="hedge the reference by the fuel ratio's deficit (V_ref; the "
+                         "thrust terms of gamma_ref and the attitude reference)"),
+        Port("hedge_surfaces", "parameter", type="Boolean", start=True,
+             description="hedge the reference by the deflections' deficits (h_ref, "
+                         "alpha_ref)"),
+    ]
+
+
+class Hedging(Component):
+    """The seed's reference model (kappa fixed) with pseudo-control hedging."""
+
+    default_experiment = SEED_CLIMB  # the FMU's <DefaultExperiment>
+    description = ("Reference generator with pseudo-control hedging (Johnson and Calise), "
+                   "a baseline for the adaptive guidance of Serrani et al.")
+    PORTS = tuple(_inputs() + _outputs() + _parameters())
+    state_names = ("state", "hedge", "_inputs_arrived", "_warned")
+    state_records = (Hedge,)
+
+    def setup(self):
+        if not self.fixed_kappa:
+            raise ComponentError("fixed_kappa = false: the hedging guidance holds kappa at "
+                                 "kappa_star (use the guidance FMU for the adaptive guidance)")
+        self._drag = law.NOMINAL_DEFLECTION_DRAG if self.deflection_drag else None
+        self.t_ref = self.start_time
+        self.ref = Reference(self.Vinf_star, self.qbar_star, self.alpha_star,
+                             self.omega_h, self.omega_alpha, self.zeta_alpha)
+        self.state = self.ref.initial_state(self.V0_star, self.alpha0_star)
+        self.kappa = self.kappa_star
+        self.hedge = Hedge(*ZERO)
+        self._inputs_arrived = False
+        self._warned = False
+        self._read_x = itemgetter(*MEASURED)
+        self._read_theta = tuple(itemgetter(*(f"theta{i + 1}_{n}" for n in names))
+                                 for i, names in enumerate(THETAS))
+        self._read_cmd = itemgetter(*COMMANDED)
+        self._read_applied = itemgetter(*APPLIED)
+
+    def _deficits(self, t: float) -> Hedge:
+        """The deficits of the inputs as held (see the module docstring)."""
+        d = self.__dict__
+        x = self._read_x(d)
+        if not x[0] > 0.0:
+            if self._inputs_arrived:
+                raise ComponentError(f"input V = {x[0]} must be positive (t = {t:.6g} s)")
+            if not self._warned:
+                self._warned = True
+                self.warn(f"input V = {x[0]} at t = {t:.6g} s, before any valid input: "
+                          f"no hedge until one arrives")
+            return Hedge(*ZERO)
+        self._inputs_arrived = True
+        theta = tuple(read(d) for read in self._read_theta)
+        return deficits(theta, x, d["Phi"], self._read_cmd(d), self._read_applied(d),
+                        bool(self.hedge_fuel), bool(self.hedge_surfaces), self._drag)
+
+    def compute_outputs(self):
+        d = self.__dict__
+        d.update(zip(SIGNALS, self.ref.signals(self.state, self.kappa, 0.0)))
+        d.update(zip(HEDGES, self.hedge))
+        self.h_ref_law = self.ref.h_command(self.state[0])
+        self.V_ref_rate = hedged_v_rate(self.ref, self.state, self.kappa, self.hedge)
+        self.hedging = any(v != 0.0 for v in self.hedge)
+
+    def step(self, t, dt):
+        self.check_inputs()
+        self.hedge = self._deficits(t)
+        self.t_ref = t + dt
+        # the fuel ratio at its limit: the deficit follows V_ref through law (3)'s
+        # Phi_cmd within the step (hypersonic.hedging.advance, k_V)
+        limited = self.hedge.nu_V != 0.0 and self.Phi_applied != self.Phi_cmd
+        self.state = advance(self.ref, self.state, self.kappa, dt, self.substep, self.hedge,
+                             self.k_V if limited else None)
+        self.compute_outputs()
+
