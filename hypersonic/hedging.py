@@ -27,11 +27,16 @@ reference model's own rates at the hedged state (nu_crm in Johnson and
 Calise): the hedge enters through the integration only, so the loop
 reference -> controller -> hedge has no algebraic part.
 
-Sampled data: the deficits are those of the inputs held at the step's start
-(the command held over the step and the inputs the plant applied over it) and
-are held over the step (zero-order hold); V_ref is then exact, the filters take
-Reference.advance's RK4 substeps. Zero deficits give Reference.advance itself,
-bit for bit.
+Sampled data: the deficits are those of a command and the inputs the plant
+applied for it, and are held over the step (zero-order hold); V_ref is then
+exact, the filters take Reference.advance's RK4 substeps. One exception: while
+the fuel ratio is at its limit (Phi_applied fixed), nu_V follows V_ref within
+the step through law (3)'s Phi_cmd, d nu_V / d V_ref = k_V - kappa, so that the
+rate of V_ref is r0 - k_V (V_ref - V_ref(t_k)), r0 the hedged rate at t_k
+(advance's k_V): holding nu_V instead would under-integrate V_ref when
+kappa dt is not small (kappa = 75 1/s, dt = 0.02 s: by half); if the deficit so
+modelled would vanish within the step, it is held instead. Zero deficits give
+Reference.advance itself, bit for bit.
 """
 from __future__ import annotations
 
@@ -121,6 +126,11 @@ def advance(ref: Reference, s, kappa: float, dt: float, h_max: float, hedge=ZERO
     n = substeps(dt, h_max)
     e0 = s[0] - V_inf
     e_end = _error_after(e0, kappa, nu_V, dt, k_V)
+    if k_V is not None and nu_V * (nu_V + (k_V - kappa) * (e_end - e0)) < 0.0:
+        # the deficit would vanish within the step (the command comes back inside
+        # the limit): the model of a fuel ratio at its limit does not hold; the hedge held
+        k_V = None
+        e_end = _error_after(e0, kappa, nu_V, dt)
     # the substeps Reference.advance takes for its input h_c(V_ref(t)): V_ref - V_inf
     # is e* + (e0 - e*) exp(-kappa t) (e* = -nu_V / kappa), whose amplitude in h_c is
     # the change over the step over 1 - exp(-kappa dt)
@@ -164,7 +174,10 @@ def advance(ref: Reference, s, kappa: float, dt: float, h_max: float, hedge=ZERO
     return (V_inf + e_end, hr, hr1, hr2, ar, ar1)
 
 
-def hedged_rates(ref: Reference, s, kappa: float, hedge=ZERO) -> tuple[float, ...]:
-    """ds/dt of STATE under the hedge (the rates advance integrates)."""
+def hedged_rates(ref: Reference, s, kappa: float, hedge=ZERO,
+                 v_held: float | None = None) -> tuple[float, ...]:
+    """ds/dt of STATE under the hedge (the rates advance integrates, with v_held the
+    V_ref at the step's start, which scales nu_gamma; None: s's V_ref)."""
     r = ref.rates(s, kappa)
-    return (r[0] - hedge[0], r[1], r[2] - s[0] * hedge[1], r[3], r[4], r[5] - hedge[2])
+    v = s[0] if v_held is None else v_held
+    return (r[0] - hedge[0], r[1], r[2] - v * hedge[1], r[3], r[4], r[5] - hedge[2])

@@ -561,6 +561,10 @@ def register(subparsers) -> None:
     p.add_argument("--actuators", action="store_true",
                    help="the surfaces behind their actuators (rate and position limits, "
                         "first-order lag: docs/actuators.md), both runs")
+    p.add_argument("--hedging", action="store_true",
+                   help="one run with the hedging FMU in the guidance's place (pseudo-control "
+                        "hedging, the baseline of docs/hedging.md) and the plant's fuel "
+                        "limiter: DIR/hedged.csv, .parquet, .ssp, summary.json")
     p.add_argument("--perturb", action="append", default=[], metavar="GROUP=M",
                    help="multiply the plant's coefficient group GROUP by M (repeatable)")
     p.add_argument("--uncertainty", type=finite, default=0.0, metavar="LEVEL",
@@ -635,6 +639,7 @@ def apply_scenario(args) -> Scenario:
 
 def command_climb(args) -> int:
     try:
+        kappa_given = args.kappa   # None unless --kappa (--hedging: its own default)
         scenario = apply_scenario(args)
         multipliers = {**uncertainty_draw(args.uncertainty, args.seed),
                        **_pairs(args.perturb, _multiplier)}
@@ -647,6 +652,9 @@ def command_climb(args) -> int:
         with claim(args.out):  # checked writable and locked before anything runs
             for name in STALE:  # an earlier climb's results: never beside this one's
                 (args.out / name).unlink(missing_ok=True)
+            if args.hedging:
+                from .hedging_compare import hedging_command
+                return hedging_command(args, scenario, multipliers, extra, kappa_given)
             return climb_command(args, multipliers, extra, stop, scenario)
     except OrchestratorError as e:
         print(f"error: {e}", file=sys.stderr)

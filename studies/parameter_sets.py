@@ -88,17 +88,27 @@ def scenario_parameters(scenario: Scenario, guided: bool,
                       s.saturate, multipliers, extra)
 
 
-# The guidance's parameters the hedging FMU declares only so that the fixed-kappa
-# parameter sets apply to it unchanged; hedging_parameters adds the plant's fuel limiter.
+# The hedging baseline's prefilter gain (chosen, docs/hedging.md, section 4): the
+# seed's kappa_star = 75 1/s keeps the reference model's own rate -kappa (V_ref -
+# V_inf), which the controller reads as V_ref_dot, near 1e5 ft/s^2 for as long as
+# the hedge holds V_ref back, and the climb departs within 4 s (the controller
+# uses V_ref_dot in gamma_ref's derivatives too). Of the gains tried on the seed's
+# climb, 0.05, 0.2, 1 and 3 1/s complete it, 10 1/s departs at 8 s and 75 1/s at
+# 3.3 s; 1 1/s is a factor 3 below the largest that completed.
+HEDGING_KAPPA = 1.0
+
+
 def hedging_parameters(scenario: Scenario, multipliers: dict[str, float] | None = None,
-                       extra: dict[str, object] | None = None) -> dict[str, object]:
+                       extra: dict[str, object] | None = None,
+                       kappa: float = HEDGING_KAPPA) -> dict[str, object]:
     """The parameter set of the scenario's climb with the hedging FMU as "guidance"
     (hypersonic.components.hedging: the fixed-kappa reference, hedged): the
-    unguided run's set (kappa = kappa_star) with the plant's fuel limiter on, the
+    unguided run's set at the prefilter gain kappa (HEDGING_KAPPA) with the plant's fuel limiter on, the
     controller's adaptive element and delta law at the plant's applied inputs
     (controller.applied_inputs: Johnson and Calise's construction, docs/hedging.md),
     the controller's saturation as the scenario's, and the scenario's vehicle
     variant and actuators (Scenario.vehicle_parameters)."""
     values = {**scenario.vehicle_parameters(), "plant.fuel_limiter": True,
               "controller.applied_inputs": True, **(extra or {})}
-    return scenario_parameters(scenario, guided=False, multipliers=multipliers, extra=values)
+    return scenario_parameters(scenario, guided=False, multipliers=multipliers, extra=values,
+                               kappa=kappa)

@@ -33,6 +33,7 @@ from hypersonic.hedging import HEDGES, ZERO, Hedge, advance, deficits, hedged_v_
 from hypersonic.params import ENGINE_NAMES, ENVELOPE
 from hypersonic.plant import VehicleSystem
 from hypersonic.reference import SIGNALS, Reference
+from hypersonic.sampling import AGE_TOL, UNKNOWN_TIME
 
 from .base import Component, ComponentError
 from .controller import shared_ports
@@ -69,6 +70,11 @@ def _inputs():
         ports.append(Port(applied, "input", unit=UNITS[base], start=trim[base],
                           description=f"{base} the plant applied over its last step (after "
                                       f"its limiter or actuator)"))
+    ports.append(Port("t_x", "input", unit="s", start=UNKNOWN_TIME,
+                      description="time at which the plant's outputs were sampled (its t_x): "
+                                  "the end of this step when the plant stepped first (the "
+                                  "applied inputs then answer the commands held), else the "
+                                  "applied inputs answer the commands of the step before"))
     ports.append(Port("Phi", "input", unit=UNITS["Phi"], start=_TRIM.Phi,
                       description="the controller's Phi (the fuel ratio at which its delta "
                                   "law was evaluated: the thrust terms of Psi2, Psi3)"))
@@ -161,7 +167,7 @@ class Hedging(Component):
     description = ("Reference generator with pseudo-control hedging (Johnson and Calise), "
                    "a baseline for the adaptive guidance of Serrani et al.")
     PORTS = tuple(_inputs() + _outputs() + _parameters())
-    state_names = ("state", "hedge", "_inputs_arrived", "_warned")
+    state_names = ("state", "hedge", "_previous", "_inputs_arrived", "_warned")
     state_records = (Hedge,)
 
     def setup(self):
@@ -182,10 +188,18 @@ class Hedging(Component):
                                  for i, names in enumerate(THETAS))
         self._read_cmd = itemgetter(*COMMANDED)
         self._read_applied = itemgetter(*APPLIED)
+        self._previous = self._read_cmd(self.__dict__)   # the commands of the step before
 
-    def _deficits(self, t: float) -> Hedge:
-        """The deficits of the inputs as held (see the module docstring)."""
+    def _deficits(self, t: float, dt: float) -> Hedge:
+        """The deficits of the inputs as held (see the module docstring). The applied
+        inputs are paired with the commands they answer: those held now when the
+        plant stepped first (t_x = t + dt), else those of the step before (the
+        plant's outputs are of t: Jacobi, or this FMU stepped before the plant)."""
         d = self.__dict__
+        current = self._read_cmd(d)
+        tol = AGE_TOL * dt
+        commanded = current if -tol <= t + dt - d["t_x"] <= tol else self._previous
+        self._previous = current
         x = self._read_x(d)
         if not x[0] > 0.0:
             if self._inputs_arrived:
@@ -197,7 +211,8 @@ class Hedging(Component):
             return Hedge(*ZERO)
         self._inputs_arrived = True
         theta = tuple(read(d) for read in self._read_theta)
-        return deficits(theta, x, d["Phi"], self._read_cmd(d), self._read_applied(d),
+        self._fuel_limited = bool(self.hedge_fuel) and commanded[0] != d["Phi_applied"]
+        return deficits(theta, x, d["Phi"], commanded, self._read_applied(d),
                         bool(self.hedge_fuel), bool(self.hedge_surfaces), self._drag)
 
     def compute_outputs(self):
@@ -210,11 +225,12 @@ class Hedging(Component):
 
     def step(self, t, dt):
         self.check_inputs()
-        self.hedge = self._deficits(t)
         self.t_ref = t + dt
         # the fuel ratio at its limit: the deficit follows V_ref through law (3)'s
         # Phi_cmd within the step (hypersonic.hedging.advance, k_V)
-        limited = self.hedge.nu_V != 0.0 and self.Phi_applied != self.Phi_cmd
+        self._fuel_limited = False
+        self.hedge = self._deficits(t, dt)
+        limited = self._fuel_limited and self.hedge.nu_V != 0.0
         self.state = advance(self.ref, self.state, self.kappa, dt, self.substep, self.hedge,
                              self.k_V if limited else None)
         self.compute_outputs()
