@@ -652,9 +652,17 @@ def command_climb(args) -> int:
         with claim(args.out):  # checked writable and locked before anything runs
             for name in STALE:  # an earlier climb's results: never beside this one's
                 (args.out / name).unlink(missing_ok=True)
-            if args.hedging:
-                from .hedging_compare import hedging_command
-                return hedging_command(args, scenario, multipliers, extra, kappa_given)
+            if args.hedging:   # the baseline of docs/hedging.md: one run
+                from .hedging_run import hedged_climb, hedged_table
+                frame, summary = hedged_climb(args, scenario, multipliers, extra, kappa_given)
+                summary.update(run_summary(frame, args.v_final, args.qbar))
+                write_text(args.out / "summary.json",
+                           json.dumps({"hedged": summary}, indent=2, default=float) + "\n")
+                print(hedged_table(summary) + f"\nwrote {args.out}/: hedged.csv, .parquet, "
+                      f".ssp, summary.json")
+                if summary["error"]:
+                    print(f"error: {summary['error']}", file=sys.stderr)
+                return 1 if summary["error"] else 0
             return climb_command(args, multipliers, extra, stop, scenario)
     except OrchestratorError as e:
         print(f"error: {e}", file=sys.stderr)

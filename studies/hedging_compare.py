@@ -34,56 +34,14 @@ import math
 import sys
 from pathlib import Path
 
-from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX, PHI_0
 from hypersonic.scenario import SCENARIOS, SEED, Scenario
 
 from orchestrator.errors import OrchestratorError
-from orchestrator.outdir import claim, write_text
+from orchestrator.outdir import write_text
 
-from .parameter_sets import HEDGING_KAPPA, COMPONENTS, ClimbError, hedging_parameters
-
-# (studies.build and the FMU build step are imported where they are used: a
-# campaign's worker processes import this module again as their main module)
-BUILD_DIR = Path("build")
-
-
-def ensure_fmus(build_dir: Path, names=COMPONENTS) -> dict[str, Path]:
-    from .build import ensure_fmus as ensure
-
-    return ensure(build_dir, names)
-
-V_BAND = 1.0              # ft/s: "reached V_inf" (the issue's 1 ft/s)
-FUEL_LIMITER = {"plant.fuel_limiter": True}
-RUNS = ("adaptive", "hedging")
-
-
-def hedging_fmus(build_dir: Path = BUILD_DIR) -> dict[str, Path]:
-    """{instance: FMU} of the hedged climb: the hedging FMU as "guidance"."""
-    fmus = ensure_fmus(build_dir, COMPONENTS + ("hedging",))
-    return {"plant": fmus["plant"], "controller": fmus["controller"],
-            "guidance": fmus["hedging"]}
-
-
-def run_hedged(out, scenario: Scenario = SEED, *, kappa: float | None = None,
-               stop: float | None = None, multipliers=None, extra=None,
-               build_dir: Path = BUILD_DIR, keep_going: bool = False, quiet: bool = True,
-               record: str = "figures", name: str = "hedged"):
-    """The scenario's climb with the hedging FMU in the guidance's place: write
-    out/<name>.csv, .parquet, .ssp; return (frame, error text or None)."""
-    from orchestrator.system_file import write_system
-
-    from .climb import check_setpoints, simulate_climb
-
-    s = scenario
-    stop = s.stop_guided if stop is None else stop
-    check_setpoints(s.V0, s.V_inf, s.qbar, s.alpha, s)
-    values = hedging_parameters(s, multipliers, extra,
-                                kappa=HEDGING_KAPPA if kappa is None else kappa)
-    out = Path(out)
-    with claim(out):
-        ssp = write_system(out, hedging_fmus(build_dir), values, (0.0, stop, s.step), name=name)
-        return simulate_climb(ssp, out / f"{name}.csv", stop, s.step, keep_going, quiet, 1,
-                              record)
+from .hedging_run import (BUILD_DIR, FUEL_LIMITER, HEDGING_KAPPA, ROWS, RUNS, _cell,
+                          ensure_fmus, metrics, run_hedged)
+from .parameter_sets import COMPONENTS, ClimbError
 
 
 def run_adaptive(out, scenario: Scenario = SEED, *, build_dir: Path = BUILD_DIR,
@@ -94,53 +52,6 @@ def run_adaptive(out, scenario: Scenario = SEED, *, build_dir: Path = BUILD_DIR,
     frame, summary = run_guided(out, scenario=scenario, extra=dict(FUEL_LIMITER),
                                 build_dir=build_dir, quiet=quiet, name="adaptive")
     return frame, summary.get("error")
-
-
-def metrics(frame, scenario: Scenario = SEED, rate_max: float = DELTA_RATE_MAX,
-            delta_max: float = DELTA_MAX) -> dict:
-    """The comparison's numbers of one run (module docstring)."""
-    import numpy as np
-
-    from .sweep import settling_time
-
-    t = frame["time"].to_numpy()
-    dt = float(np.median(np.diff(t))) if len(t) > 1 else scenario.step
-    cmd = frame["controller.Phi_cmd"].to_numpy()
-    ch = frame["plant.Phi_ch"].to_numpy()
-    d = np.vstack([frame["controller.delta_c_cmd"].to_numpy(),
-                   frame["controller.delta_e_cmd"].to_numpy()])
-    rate = np.zeros_like(d)
-    rate[:, 1:] = np.diff(d, axis=1) / np.diff(t)
-    fuel_bad = (cmd >= ch) | (cmd <= PHI_0)
-    pos_bad = np.any(np.abs(d) > delta_max, axis=0)
-    rate_bad = np.any(np.abs(rate) > rate_max, axis=0)
-    V = frame["plant.V"].to_numpy()
-    vt = np.abs(frame["controller.V_tilde"].to_numpy())
-    ht = np.abs(frame["controller.h_tilde"].to_numpy())
-    late = t >= scenario.assess_from
-    m_fuel = float(np.min(np.minimum(ch - cmd, cmd - PHI_0) / (ch - PHI_0)))
-    m_pos = float(np.min((delta_max - np.abs(d)) / delta_max))
-    m_rate = float(np.min((rate_max - np.abs(rate)) / rate_max))
-    applied = frame.get("plant.Phi_applied", frame["plant.Phi"]).to_numpy()
-    band = V_BAND / abs(scenario.V_inf - scenario.V0)
-    return {
-        "end_time": float(t[-1]),
-        "choked": bool(frame["plant.choked"].astype(bool).any()),
-        # each communication point after the start stands for the step ending there
-        "fuel_violation_s": float(np.count_nonzero(fuel_bad[1:]) * dt),
-        "surface_violation_s": float(np.count_nonzero((pos_bad | rate_bad)[1:]) * dt),
-        "max_abs_delta_c_cmd_deg": float(np.max(np.abs(d[0])) / DEG),
-        "max_abs_delta_e_cmd_deg": float(np.max(np.abs(d[1])) / DEG),
-        "max_abs_delta_rate_cmd_deg_s": float(np.max(np.abs(rate)) / DEG),
-        "time_to_V_inf_s": settling_time(t, V, scenario.V0, scenario.V_inf, band),
-        "max_abs_V_tilde": float(np.max(vt)),
-        "max_abs_h_tilde": float(np.max(ht)),
-        "max_abs_V_tilde_late": float(np.max(vt[late])) if late.any() else math.nan,
-        "max_abs_h_tilde_late": float(np.max(ht[late])) if late.any() else math.nan,
-        "min_phi_applied_margin": float(np.min(ch - applied)),
-        "margin_fuel": m_fuel, "margin_position": m_pos, "margin_rate": m_rate,
-        "margin_sum": m_fuel + m_pos + m_rate,
-    }
 
 
 def run_campaigns(out: Path, scenario: Scenario, samples: int, workers: int, kappa: float,
@@ -192,57 +103,7 @@ def campaign_summary(table, scenario: Scenario) -> dict:
     }
 
 
-def hedging_command(args, scenario: Scenario, multipliers, extra,
-                    kappa: float | None = None) -> int:
-    """`climb --hedging`: the scenario's climb (with the options' set-points) with the
-    hedging FMU (kappa: --kappa, else HEDGING_KAPPA), its summary.json
-    {"hedged": ...} and table."""
-    import dataclasses
-
-    from .climb import run_summary
-
-    if args.no_guidance:
-        raise ClimbError("--hedging and --no-guidance exclude each other (--hedging runs "
-                         "one climb, with the hedging FMU)")
-    kappa = HEDGING_KAPPA if kappa is None else kappa
-    scenario = dataclasses.replace(
-        scenario, V0=args.v_initial, V_inf=args.v_final, qbar=args.qbar, alpha=args.alpha,
-        step=args.step, assess_from=args.assess_from,
-        saturate=scenario.saturate and not args.no_saturation)
-    frame, error = run_hedged(args.out, scenario, kappa=kappa, stop=args.stop,
-                              multipliers=multipliers, extra=extra, build_dir=args.build,
-                              keep_going=args.keep_going, quiet=args.quiet, record=args.record)
-    summary = {**run_summary(frame, scenario.V_inf, scenario.qbar), **metrics(frame, scenario),
-               "error": error,
-               "scenario": {"name": scenario.name, "case": "hedged", "kappa": kappa,
-                            "stop": args.stop, "step": scenario.step}}
-    write_text(Path(args.out) / "summary.json",
-               json.dumps({"hedged": summary}, indent=2, default=float) + "\n")
-    for label, key, fmt in ROWS:
-        print(f"{label:48s} {_cell(fmt, summary.get(key)):>12s}")
-    print(f"wrote {args.out}/: hedged.csv, hedged.parquet, hedged.ssp, summary.json")
-    if error:
-        print(f"error: {error}", file=sys.stderr)
-    return 1 if error else 0
-
-
 # --- the table ---------------------------------------------------------------------
-ROWS = (("end time [s]", "end_time", "{:.2f}"), ("choked", "choked", "{}"),
-        ("time Phi_cmd >= Phi_ch or <= Phi_0 [s]", "fuel_violation_s", "{:.2f}"),
-        ("time delta_cmd or its rate past a limit [s]", "surface_violation_s", "{:.2f}"),
-        ("max abs delta_c_cmd [deg]", "max_abs_delta_c_cmd_deg", "{:.2f}"),
-        ("max abs delta_e_cmd [deg]", "max_abs_delta_e_cmd_deg", "{:.2f}"),
-        ("max abs commanded rate [deg/s]", "max_abs_delta_rate_cmd_deg_s", "{:.2f}"),
-        ("time to V_inf (1 ft/s) [s]", "time_to_V_inf_s", "{:.2f}"),
-        ("max abs V - V_ref [ft/s]", "max_abs_V_tilde", "{:.3g}"),
-        ("max abs h - h_ref [ft]", "max_abs_h_tilde", "{:.3g}"),
-        ("max abs V - V_ref after the transient [ft/s]", "max_abs_V_tilde_late", "{:.3g}"),
-        ("max abs h - h_ref after the transient [ft]", "max_abs_h_tilde_late", "{:.3g}"),
-        ("min Phi_ch - Phi_applied", "min_phi_applied_margin", "{:.4f}"),
-        ("fuel margin (relative)", "margin_fuel", "{:.4g}"),
-        ("position margin (relative)", "margin_position", "{:.4f}"),
-        ("rate margin (relative)", "margin_rate", "{:.4f}"),
-        ("sum of the margins", "margin_sum", "{:.4g}"))
 CAMPAIGN_ROWS = (("samples", "samples", "{}"), ("failed", "failed", "{}"),
                  ("choked", "choked", "{}"),
                  ("with Phi_cmd >= Phi_ch or <= Phi_0", "with_fuel_violation", "{}"),
@@ -252,12 +113,6 @@ CAMPAIGN_ROWS = (("samples", "samples", "{}"), ("failed", "failed", "{}"),
                  ("settling time (1%), max [s]", "max_settling_time_s", "{:.2f}"),
                  ("max abs final V - V_inf [ft/s]", "max_abs_final_V_error", "{:.3g}"))
 START, END = "<!-- hedging-table:start -->", "<!-- hedging-table:end -->"
-
-
-def _cell(fmt: str, value) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "-"
-    return fmt.format(value)
 
 
 def table_text(document: dict) -> str:

@@ -240,7 +240,10 @@ def test_a_new_plant_output_is_one_edit_to_the_spec(tmp_path, project_fmus, monk
     assert continuous["plant.t_x"].tolist() == [0.0, 0.1]
 
     # the co-simulation with the variant FMU records it too, equal to (a)'s
-    ssp = write_system(tmp_path / "system", {**project_fmus, "plant": fmu}, values,
+    from studies.parameter_sets import COMPONENTS   # (not the alternatives: hedging)
+
+    ssp = write_system(tmp_path / "system", {**{n: project_fmus[n] for n in COMPONENTS},
+                                             "plant": fmu}, values,
                        (0.0, 0.2, 0.02))
     cosim = simulate(ssp, stop=0.2, step=0.02)
     assert np.array_equal(cosim[new].to_numpy(float), sampled[new].to_numpy(float))
