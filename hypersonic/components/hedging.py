@@ -126,6 +126,10 @@ def _parameters():
         Port("qbar_star", "parameter", unit="lbf/ft2", start=QBAR, min=_range("qbar")[0],
              max=_range("qbar")[1],
              description="dynamic pressure held by the altitude reference (constant-qbar climb)"),
+        Port("qbar0_star", "parameter", unit="lbf/ft2", start=0.0, min=0.0,
+             max=_range("qbar")[1],
+             description="dynamic pressure of the initial altitude: h_ref(0) = h(qbar0_star, "
+                         "V0_star) (0: qbar_star, the constant-qbar climb), as the guidance's"),
         Port("alpha0_star", "parameter", unit="rad", start=ALPHA, min=a_lo, max=a_hi,
              description="initial angle-of-attack set-point (alpha_ref at the start)"),
         Port("alpha_star", "parameter", unit="rad", start=ALPHA, min=a_lo, max=a_hi,
@@ -178,7 +182,8 @@ class Hedging(Component):
         self.t_ref = self.start_time
         self.ref = Reference(self.Vinf_star, self.qbar_star, self.alpha_star,
                              self.omega_h, self.omega_alpha, self.zeta_alpha)
-        self.state = self.ref.initial_state(self.V0_star, self.alpha0_star)
+        h0 = altitude(self.qbar0_star, self.V0_star) if self.qbar0_star else None
+        self.state = self.ref.initial_state(self.V0_star, self.alpha0_star, h0)
         self.kappa = self.kappa_star
         self.hedge = Hedge(*ZERO)
         self._inputs_arrived = False
