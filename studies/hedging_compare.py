@@ -44,12 +44,22 @@ from .hedging_run import (BUILD_DIR, FUEL_LIMITER, HEDGING_KAPPA, ROWS, RUNS, _c
 from .parameter_sets import COMPONENTS, ClimbError
 
 
+def adaptive_extra(scenario: Scenario) -> dict[str, object]:
+    """The adaptive run's parameters beyond the scenario's guided set: the fuel
+    limiter, and the deflection guidance (docs/surfaces.md) on a scenario made for
+    it (compare_deflection_guidance: the surfaces scenario)."""
+    extra = dict(FUEL_LIMITER)
+    if scenario.compare_deflection_guidance:
+        extra["guidance.deflection_guidance"] = True
+    return extra
+
+
 def run_adaptive(out, scenario: Scenario = SEED, *, build_dir: Path = BUILD_DIR,
                  quiet: bool = True):
     """The scenario's guided climb (the adaptive guidance) with the fuel limiter on."""
     from .climb import run_guided
 
-    frame, summary = run_guided(out, scenario=scenario, extra=dict(FUEL_LIMITER),
+    frame, summary = run_guided(out, scenario=scenario, extra=adaptive_extra(scenario),
                                 build_dir=build_dir, quiet=quiet, name="adaptive")
     return frame, summary.get("error")
 
@@ -63,7 +73,7 @@ def run_campaigns(out: Path, scenario: Scenario, samples: int, workers: int, kap
                   alpha_deg=scenario.alpha_deg, stop=scenario.stop_guided)
     variant = scenario.vehicle_parameters()
     adaptive = Campaign(guided=True, kappa=scenario.kappa_star,
-                        extra={**variant, **FUEL_LIMITER}, **common)
+                        extra={**variant, **adaptive_extra(scenario)}, **common)
     # the hedging FMU takes the fixed-kappa parameter set; hedge_fuel names it in
     # campaign.json (the guidance FMU has no such parameter: a mix-up is refused)
     hedged = Campaign(guided=False, kappa=kappa,
