@@ -122,7 +122,10 @@ CAMPAIGN_ROWS = (("samples", "samples", "{}"), ("failed", "failed", "{}"),
                  ("settling time (1%), median [s]", "median_settling_time_s", "{:.2f}"),
                  ("settling time (1%), max [s]", "max_settling_time_s", "{:.2f}"),
                  ("max abs final V - V_inf [ft/s]", "max_abs_final_V_error", "{:.3g}"))
-START, END = "<!-- hedging-table:start -->", "<!-- hedging-table:end -->"
+def markers(scenario: str) -> tuple[str, str]:
+    """The start and end markers of the scenario's table block in the markdown."""
+    block = "hedging-table" if scenario == SEED.name else f"hedging-{scenario}"
+    return f"<!-- {block}:start -->", f"<!-- {block}:end -->"
 
 
 def table_text(document: dict) -> str:
@@ -148,9 +151,13 @@ def table_text(document: dict) -> str:
     return "\n".join(lines)
 
 
-def write_table(doc: Path, text: str) -> None:
-    """Replace the block between START and END of doc (ClimbError without them)."""
-    body = doc.read_text(encoding="utf-8")
+def write_table(doc: Path, text: str, scenario: str = SEED.name) -> None:
+    """Replace the scenario's block (markers) of doc (ClimbError without it)."""
+    START, END = markers(scenario)
+    try:
+        body = doc.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ClimbError(f"cannot read {doc}: {e.strerror or e}") from None
     if START not in body or END not in body:
         raise ClimbError(f"{doc} has no {START} ... {END} block for the table")
     head, rest = body.split(START, 1)
@@ -211,7 +218,7 @@ def main(argv=None) -> int:
         text = table_text(document)
         print(text)
         if args.doc is not None:
-            write_table(args.doc, text)
+            write_table(args.doc, text, scenario.name)
             print(f"wrote the table into {args.doc}")
     except OrchestratorError as e:
         print(f"error: {e}", file=sys.stderr)

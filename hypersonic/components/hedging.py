@@ -75,6 +75,11 @@ def _inputs():
                                   "the end of this step when the plant stepped first (the "
                                   "applied inputs then answer the commands held), else the "
                                   "applied inputs answer the commands of the step before"))
+    ports += [Port(n, "input", unit=UNITS[n], start=getattr(_TRIM, n),
+                   description=f"the controller's {n} (saturated if it saturates): not used "
+                               f"(the hedge reads {n}_cmd and {n}_applied); declared so that "
+                               f"the guidance's connections apply (--fmu)")
+              for n in ("delta_c", "delta_e")]
     ports.append(Port("Phi", "input", unit=UNITS["Phi"], start=_TRIM.Phi,
                       description="the controller's Phi (the fuel ratio at which its delta "
                                   "law was evaluated: the thrust terms of Psi2, Psi3)"))
