@@ -136,7 +136,8 @@ def metrics(frame, scenario: Scenario = SEED, rate_max: float = DELTA_RATE_MAX,
     m_fuel = float(np.min(np.minimum(ch - cmd, cmd - PHI_0) / (ch - PHI_0)))
     m_pos = float(np.min((delta_max - np.abs(d)) / delta_max))
     m_rate = float(np.min((rate_max - np.abs(rate)) / rate_max))
-    applied = frame.get("plant.Phi_applied", frame["plant.Phi"]).to_numpy()
+    applied = frame["plant.Phi_applied" if "plant.Phi_applied" in frame
+                    else "plant.Phi"].to_numpy()
     return {
         "end_time": float(t[-1]),
         "choked": bool(frame["plant.choked"].astype(bool).any()),

@@ -225,3 +225,53 @@ def test_the_hedged_climb_runs_in_third_party_hosts(hedging_system, host):
     assert (column("plant.Phi_applied") < column("plant.Phi_ch")).all()
     assert (column("guidance.nu_V") > 0.0).any()
     assert column("plant.V").iloc[-1] > SEED.V0 + 50.0
+
+
+def test_a_step_old_applied_input_is_paired_with_the_command_it_answers():
+    """Jacobi (the plant's outputs are of the step's start, t_x = t): the applied
+    inputs answer the commands of the step before, so a delivered command that
+    changes gives no hedge; paired with the new command it would."""
+    spec = Hedging.create({"kappa_star": 1.0})
+    spec.compute_outputs()
+    a, b = (0.40, -0.01, 0.20), (0.45, -0.02, 0.21)
+    _inputs(spec, a, a, 0.0)
+    spec.step(0.0, STEP)
+    _inputs(spec, b, a, STEP)          # t_x = t: the plant has applied a so far
+    spec.step(STEP, STEP)
+    assert spec.hedge == (0.0, 0.0, 0.0)
+    _inputs(spec, b, b, 3 * STEP)      # t_x = t + dt: the plant stepped first, with b
+    spec.step(2 * STEP, STEP)
+    assert spec.hedge == (0.0, 0.0, 0.0)
+    _inputs(spec, a, b, 4 * STEP)      # plant first, and it did not deliver a: a hedge
+    spec.step(3 * STEP, STEP)
+    assert spec.nu_V < 0.0 and spec.nu_gamma != 0.0
+
+
+def test_the_comparison_counts_violations_on_the_commands():
+    import numpy as np
+    import pandas as pd
+
+    from hypersonic.params import DEG, DELTA_MAX, PHI_0
+    from studies.hedging_run import metrics
+
+    t = np.arange(0.0, 1.0 + STEP / 2, STEP)
+    n = len(t)
+    cmd = np.full(n, 0.5)
+    cmd[10:15] = 0.9                     # 5 steps at or above Phi_ch
+    cmd[20] = PHI_0                      # 1 step at Phi_0
+    dc = np.zeros(n)
+    dc[30:33] = DELTA_MAX + 0.01         # 3 steps past delta_max (and 2 rate steps)
+    frame = pd.DataFrame({
+        "time": t, "controller.Phi_cmd": cmd, "plant.Phi_ch": np.full(n, 0.9),
+        "controller.delta_c_cmd": dc, "controller.delta_e_cmd": np.zeros(n),
+        "plant.V": np.linspace(SEED.V0, SEED.V_inf, n), "controller.V_tilde": np.zeros(n),
+        "controller.h_tilde": np.zeros(n), "plant.Phi_applied": np.full(n, 0.5),
+        "plant.choked": np.zeros(n, bool)})
+    m = metrics(frame, SEED)
+    assert m["fuel_violation_s"] == pytest.approx(6 * STEP)
+    assert m["surface_violation_s"] == pytest.approx(4 * STEP)   # 30, 31, 32 and the fall at 33
+    assert m["max_abs_delta_c_cmd_deg"] == pytest.approx((DELTA_MAX + 0.01) / DEG)
+    assert m["margin_position"] == pytest.approx(-0.01 / DELTA_MAX)
+    assert m["margin_sum"] == pytest.approx(m["margin_fuel"] + m["margin_position"]
+                                            + m["margin_rate"])
+    assert m["time_to_V_inf_s"] == pytest.approx(t[-1])
