@@ -82,7 +82,9 @@ def _inputs():
               for n in ("delta_c", "delta_e")]
     ports.append(Port("Phi", "input", unit=UNITS["Phi"], start=_TRIM.Phi,
                       description="the controller's Phi (the fuel ratio at which its delta "
-                                  "law was evaluated: the thrust terms of Psi2, Psi3)"))
+                                  "law was evaluated): read by hedging.deficits only with the "
+                                  "thrust terms of Psi2, Psi3 hedged, which this FMU does not "
+                                  "(docs/hedging.md, section 2)"))
     return ports
 
 
