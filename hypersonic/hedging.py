@@ -9,11 +9,13 @@ pseudo-control the limited inputs did not deliver, so that the tracking errors
 are those of the controller's design model (2), with the estimates:
 
     nu_V     = th1^T B1 (Phi_cmd - Phi_applied)
-    nu_gamma = th2^T [Psi2(x, Phi) - Psi2(x, Phi_applied)] + th2^T B2 (delta_cmd - delta_applied)
-    nu_Q     = th3^T [Psi3(x, Phi) - Psi3(x, Phi_applied)] + th3^T B3 (delta_cmd - delta_applied)
+    nu_gamma = th2^T B2 (delta_cmd - delta_applied)
+    nu_Q     = th3^T B3 (delta_cmd - delta_applied)
 
-(Phi: the controller's Phi, at which its law (3) computed delta_cmd; Psi2 and
-Psi3 carry the thrust terms, linear in Phi.) They hedge the reference states
+(deficits(cross=True) adds the thrust terms of Psi2, Psi3, linear in Phi, at the
+controller's Phi against Phi_applied; off by default: the surfaces can deliver
+that moment, and hedging it let the attitude reference run off, docs/hedging.md,
+section 2.) They hedge the reference states
 whose rates are the feed-forward of each pseudo-control (the derivation:
 docs/hedging.md):
 
@@ -65,7 +67,8 @@ def deficits(theta, x, phi_controller: float, commanded, applied,
     """The deficits (nu_V, nu_gamma, nu_Q) at state x with estimates theta =
     (th1, th2, th3): commanded = (Phi_cmd, delta_c_cmd, delta_e_cmd), applied =
     (Phi_applied, delta_c_applied, delta_e_applied), phi_controller the Phi at
-    which the controller evaluated its delta law. fuel / surfaces: hedge for
+    which the controller evaluated its delta law (read with cross only: the thrust
+    terms of Psi2, Psi3). fuel / surfaces: hedge for
     that input (off: its deficit is taken as zero). drag: the design model's
     deflection-drag coefficients (design_model.deflection_drag_coefficients) when
     the controller's V_dot has that term (its delta deficit then enters nu_V)."""
