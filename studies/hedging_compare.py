@@ -3,6 +3,7 @@ hedging (PCH, Johnson and Calise), a baseline from the literature (docs/hedging.
 
     python -m studies.hedging_compare [--scenario seed] [--samples 30] [--workers 1]
                                       [--kappa K] [--out results/hedging] [--doc docs/hedging.md]
+    python -m studies.hedging_compare --table-only --out DIR --doc docs/hedging.md
 
 Runs the scenario's climb twice on the same plant, with the engine's fuel
 limiter on (plant.fuel_limiter; the scenario's actuators when it has them):
@@ -12,7 +13,11 @@ controller's adaptive element at the applied inputs: controller.applied_inputs).
 Then, with --samples N > 0, the same two over an N-vehicle campaign
 (studies.sweep: the same draws, vehicle k the same in both). It writes OUT/
 (each run's records and summary, OUT/campaign-adaptive/, OUT/campaign-hedging/,
-OUT/comparison.json) and the table between the markers of --doc.
+OUT/comparison.json) and the table between the markers of --doc (the seed's
+block `hedging-table`, another scenario's `hedging-NAME`); --table-only writes
+the table of an OUT/comparison.json again without running anything. The
+campaigns run first: their worker processes start with this process's
+sys.path, and the nominal runs load FMUs into it.
 
 Measured on the controller's commands (law 3 before any saturation), as the
 issue's saturated_time_s is: the time with Phi_cmd >= Phi_ch or <= Phi_0, the
