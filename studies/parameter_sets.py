@@ -14,6 +14,10 @@ from hypersonic.scenario import SEED, Scenario
 from orchestrator.errors import OrchestratorError
 
 COMPONENTS = ("plant", "controller", "guidance")
+# FMUs built beside the components that replace one of them in a system (the
+# instance keeps the component's name): {FMU: the component it replaces}. They
+# are left out of system.ssp (two producers of the reference would be ambiguous).
+ALTERNATIVES = {"hedging": "guidance"}
 STEP = SEED.step                  # the seed's climb (hypersonic.scenario)
 GUIDED_STOP = SEED.stop_guided
 
@@ -89,3 +93,29 @@ def scenario_parameters(scenario: Scenario, guided: bool,
                                  s.kappa_star, extra=extra, scenario=s)
     return parameters(s.kappa_star if kappa is None else kappa, s.V0, s.V_inf, s.qbar, s.alpha,
                       s.saturate, multipliers, extra)
+
+
+# The hedging baseline's prefilter gain (chosen, docs/hedging.md, section 4): the
+# seed's kappa_star = 75 1/s keeps the reference model's own rate -kappa (V_ref -
+# V_inf), which the controller reads as V_ref_dot, near 1e5 ft/s^2 for as long as
+# the hedge holds V_ref back, and the climb departs within 4 s (the controller
+# uses V_ref_dot in gamma_ref's derivatives too). Of the gains tried on the seed's
+# climb, 0.05, 0.2, 1 and 3 1/s complete it, 10 1/s departs at 8 s and 75 1/s at
+# 3.3 s; 1 1/s is a factor 3 below the largest that completed.
+HEDGING_KAPPA = 1.0
+
+
+def hedging_parameters(scenario: Scenario, multipliers: dict[str, float] | None = None,
+                       extra: dict[str, object] | None = None,
+                       kappa: float = HEDGING_KAPPA) -> dict[str, object]:
+    """The parameter set of the scenario's climb with the hedging FMU as "guidance"
+    (hypersonic.components.hedging: the fixed-kappa reference, hedged): the
+    unguided run's set at the prefilter gain kappa (HEDGING_KAPPA) with the plant's fuel limiter on, the
+    controller's adaptive element and delta law at the plant's applied inputs
+    (controller.applied_inputs: Johnson and Calise's construction, docs/hedging.md),
+    the controller's saturation as the scenario's, and the scenario's vehicle
+    variant and actuators (Scenario.vehicle_parameters)."""
+    values = {**scenario.vehicle_parameters(), "plant.fuel_limiter": True,
+              "controller.applied_inputs": True, **(extra or {})}
+    return scenario_parameters(scenario, guided=False, multipliers=multipliers, extra=values,
+                               kappa=kappa)
