@@ -36,6 +36,7 @@ from hypersonic.components.plant import FUEL_LIMITER_MARGIN, Plant
 from hypersonic.params import ACTUATOR_BANDWIDTH, DEG, DELTA_MAX, DELTA_RATE_MAX
 from hypersonic.plant import H_MAX
 from hypersonic.scenario import SEED
+from hypersonic.scenario import SURFACES as SURFACES_SCENARIO
 
 from orchestrator.errors import OrchestratorError
 
@@ -199,6 +200,35 @@ def limiter(build: Path, work: Path) -> dict:
             "min_margin_end_of_step": float((ch[1:] - applied[1:]).min()) if left > 1 else None,
             "limited_steps": int(np.count_nonzero(
                 applied[1:] < part["plant.Phi"].to_numpy()[:-1]))}
+
+
+# --- 4. the surfaces scenario with the actuators ------------------------------------------
+def surfaces(stop: float, build: Path, work: Path) -> dict:
+    """The surfaces scenario (hypersonic.scenario.SURFACES) with the plant's actuators
+    on, without and with the deflection guidance, as `climb --scenario surfaces
+    --actuators` runs it: the surface figures on the commands (studies.climb.
+    surfaces_summary) and what the actuators then deliver."""
+    from .climb import DEFLECTION_RUNS, run_guided, surfaces_summary
+
+    scenario = dataclasses.replace(SURFACES_SCENARIO, actuators=True)
+    out = {}
+    for name, on in DEFLECTION_RUNS:
+        frame, summary = run_guided(work / f"surfaces-{name}", stop, scenario=scenario,
+                                    build_dir=build, keep_going=False,
+                                    extra={"guidance.deflection_guidance": on}, name=name)
+        numbers = surfaces_summary(frame)
+        applied = {sname: float(np.abs(frame[f"plant.{sname}_applied"].to_numpy()).max() / DEG)
+                   for sname in SURFACES}
+        out[name] = {
+            "choked": bool(summary["choked"]), "choke_time": summary.get("choke_time"),
+            "final_time": summary["final_time"], "final_V": summary["final_V"],
+            "min_phi_margin": summary["min_phi_margin"],
+            "min_phi_cmd_above_phi0": summary["min_phi_cmd_above_phi0"],
+            "error": summary.get("error"),
+            **{k: numbers[k] for k in ("max_abs_delta_c_deg", "max_abs_delta_e_deg",
+                                       "max_abs_delta_rate_deg_s", "saturated_time_s")},
+            "max_abs_applied_deg": applied}
+    return out
 
 
 # --- the page ---------------------------------------------------------------------------
@@ -401,7 +431,60 @@ def markdown(r: dict, command: str) -> str:
         f"rate limit is {DELTA_RATE_MAX / DEG:g} deg/s.",
         "",
     ]
+    lines += surfaces_markdown(r["surfaces"], r["stop"])
     return "\n".join(lines)
+
+
+def surfaces_markdown(surf: dict, stop: float) -> list[str]:
+    """Section: the surfaces scenario (docs/surfaces.md) with the actuators on."""
+    w, g = surf["without_deflection_guidance"], surf["with_deflection_guidance"]
+
+    def ended(x):
+        return (f"choked at {x['choke_time']:.2f} s" if x["choked"]
+                else f"no choke, t = {x['final_time']:g} s")
+
+    rows = [
+        ("run", ended(w), ended(g)),
+        ("V at the end [ft/s]", f"{w['final_V']:.2f}", f"{g['final_V']:.2f}"),
+        ("min Phi_ch - Phi", f"{w['min_phi_margin']:.4f}", f"{g['min_phi_margin']:.4f}"),
+        ("min Phi_cmd - Phi_0", f"{w['min_phi_cmd_above_phi0']:.4f}",
+         f"{g['min_phi_cmd_above_phi0']:.4f}"),
+        ("max abs commanded delta_c [deg]", f"{w['max_abs_delta_c_deg']:.2f}",
+         f"{g['max_abs_delta_c_deg']:.2f}"),
+        ("max abs commanded delta_e [deg]", f"{w['max_abs_delta_e_deg']:.2f}",
+         f"{g['max_abs_delta_e_deg']:.2f}"),
+        ("max abs commanded rate [deg/s]", f"{w['max_abs_delta_rate_deg_s']:.2f}",
+         f"{g['max_abs_delta_rate_deg_s']:.2f}"),
+        ("saturated_time_s (commands)", f"{w['saturated_time_s']:.2f}",
+         f"{g['saturated_time_s']:.2f}"),
+    ] + [(f"max abs applied {s} [deg]", f"{w['max_abs_applied_deg'][s]:.2f}",
+          f"{g['max_abs_applied_deg'][s]:.2f}") for s in SURFACES]
+    lines = [
+        "## The surfaces scenario with the actuators",
+        "",
+        "`python -m orchestrator climb --scenario surfaces --actuators`: the manoeuvre "
+        "of docs/surfaces.md (the seed's climb with the dynamic pressure going from "
+        f"{SURFACES_SCENARIO.qbar0:g} to {SURFACES_SCENARIO.qbar:g} psf) with the surfaces "
+        f"behind their actuators, over {stop:g} s. The surface figures are on the controller's commands, as in "
+        "docs/surfaces.md; the applied ones are the actuators' positions.",
+        "",
+        "| | without the deflection guidance | with it |",
+        "|---|---|---|",
+    ] + [f"| {a} | {b} | {c} |" for a, b, c in rows] + [""]
+    held = (not g["choked"] and g["saturated_time_s"] == 0.0 and g["min_phi_margin"] > 0.0)
+    if w["choked"] and held:
+        lines += ["Without the deflection guidance the commands leave their limits, the "
+                  "actuators cannot follow them, and the climb is lost (it chokes): with "
+                  "actuators the saturation of docs/surfaces.md becomes a loss of the "
+                  "vehicle. With the deflection guidance the commands stay inside both "
+                  "limits and the climb completes without choking.", ""]
+    elif held:
+        lines += ["With the deflection guidance the commands stay inside both limits and "
+                  "the climb completes without choking.", ""]
+    else:
+        lines += ["**With the deflection guidance the acceptance does not hold here** "
+                  "(see the table).", ""]
+    return lines
 
 
 def study(stop: float, build: Path) -> dict:
@@ -409,6 +492,7 @@ def study(stop: float, build: Path) -> dict:
         work = Path(tmp)
         runs = climbs(stop, build, work)
         lim = limiter(build, work)
+        surf = surfaces(stop, build, work)
     (off, s_off), (on, s_on) = runs["off"], runs["on"]
     guarded = runs["limiter"][0]
     lim["guided_climb"] = {
@@ -419,7 +503,7 @@ def study(stop: float, build: Path) -> dict:
     return {"stop": stop,
             "climb": {"acceptance": {"off": acceptance(off, s_off), "on": acceptance(on, s_on)},
                       "effect": differences(off, on, SEED.step)},
-            "limiter": lim,
+            "limiter": lim, "surfaces": surf,
             "integration": integration_error()}
 
 

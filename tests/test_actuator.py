@@ -307,3 +307,25 @@ def test_climb_actuators_records_the_applied_deflections(project_fmus, tmp_path)
                    "plant.delta_e_applied", "plant.Phi_applied"):
         np.testing.assert_allclose(mono[column], frame[column], rtol=1e-12, atol=1e-13,
                                    err_msg=column)
+
+
+def test_surfaces_scenario_with_actuators_needs_and_keeps_the_deflection_guidance(project_fmus,
+                                                                                 tmp_path):
+    """`climb --scenario surfaces --actuators` (studies.actuator_effect.surfaces, the
+    table of docs/actuators.md; ~10 s): without the deflection guidance the commands
+    saturate for more than 1 s; with it they stay inside both limits (on the
+    commands, before the actuators), the climb reaches V_inf without choking, and
+    both Phi margins stay positive."""
+    from hypersonic.scenario import SURFACES
+    from studies.actuator_effect import surfaces
+
+    build = project_fmus["plant"].parent
+    r = surfaces(SURFACES.stop_guided, build, tmp_path)
+    without, with_ = r["without_deflection_guidance"], r["with_deflection_guidance"]
+    assert without["saturated_time_s"] > 1.0
+    assert with_["error"] is None and not with_["choked"]
+    assert with_["saturated_time_s"] == 0.0
+    assert max(with_["max_abs_delta_c_deg"], with_["max_abs_delta_e_deg"]) < DELTA_MAX / DEG
+    assert with_["max_abs_delta_rate_deg_s"] < DELTA_RATE_MAX / DEG
+    assert with_["min_phi_margin"] > 0.0 and with_["min_phi_cmd_above_phi0"] > 0.0
+    assert abs(with_["final_V"] - SURFACES.V_inf) < 1.0
