@@ -42,7 +42,7 @@ from pathlib import Path
 
 from hypersonic.scenario import SEED
 
-from .parameter_sets import scenario_parameters
+from .parameter_sets import one_system, scenario_parameters
 
 GRID = 0.1            # s: comparison points, chosen: a multiple of every step studied
 STEPS = (0.1, 0.05, 0.025, 0.02, 0.01, 0.005)
@@ -94,7 +94,7 @@ def cosimulate(values: dict, stop: float, step: float, fmus: dict, workdir: Path
     from orchestrator.simulation import simulate
     from orchestrator.system_file import write_system
 
-    ssp = write_system(workdir, fmus, values, (0.0, stop, step))
+    ssp = write_system(workdir, one_system(fmus), values, (0.0, stop, step))
     return simulate(ssp, stop=stop, step=step, quiet=True)
 
 

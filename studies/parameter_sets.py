@@ -18,6 +18,14 @@ COMPONENTS = ("plant", "controller", "guidance")
 # instance keeps the component's name): {FMU: the component it replaces}. They
 # are left out of system.ssp (two producers of the reference would be ambiguous).
 ALTERNATIVES = {"hedging": "guidance"}
+
+
+def one_system(fmus: dict) -> dict:
+    """The FMUs of one closed loop from a map {instance: FMU} that may hold every
+    FMU built (ensure_fmus, a test's build of fmus/): the alternatives given under
+    their own name are left out; swapped in, they carry the replaced component's
+    instance name (`guidance`), as hedging_compare does."""
+    return {n: p for n, p in fmus.items() if n not in ALTERNATIVES}
 STEP = SEED.step                  # the seed's climb (hypersonic.scenario)
 GUIDED_STOP = SEED.stop_guided
 

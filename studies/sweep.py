@@ -77,6 +77,7 @@ from hypersonic.params import COEFFICIENTS, DEG, GROUPS
 from hypersonic.scenario import SEED
 
 from .campaign_table import CampaignTable
+from .parameter_sets import one_system
 from orchestrator.errors import OrchestratorError
 from orchestrator.outdir import claim
 
@@ -252,7 +253,7 @@ def run_climb(task: SampleTask, out: Path):
     else:
         values = climb.parameters(c.kappa, c.v_initial, c.v_final, c.qbar, alpha, SEED.saturate,
                                   task.multipliers, c.extra)
-    fmus = {n: Path(p) for n, p in task.fmus.items()}
+    fmus = {n: Path(p) for n, p in one_system(task.fmus).items()}
     ssp = write_system(out, fmus, values, (0.0, c.stop, step))
     try:
         frame = simulate(ssp, stop=c.stop, step=step, stop_when="plant.choked",

@@ -22,7 +22,7 @@ from hypersonic.params import ACTUATOR_BANDWIDTH, DEG, DELTA_MAX, DELTA_RATE_MAX
 from hypersonic.plant import held_input_step
 from hypersonic.scenario import SEED
 from orchestrator.external import ecos_executable
-from studies.parameter_sets import scenario_parameters
+from studies.parameter_sets import one_system, scenario_parameters
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = SEED.step
@@ -245,7 +245,7 @@ def actuated_system(project_fmus, tmp_path_factory):
 
     values = scenario_parameters(dataclasses.replace(SEED, actuators=True), guided=True)
     assert values["plant.actuators"] is True
-    return write_system(tmp_path_factory.mktemp("actuated"), project_fmus, values,
+    return write_system(tmp_path_factory.mktemp("actuated"), one_system(project_fmus), values,
                         (0.0, HOST_STOP, DT), parameter_set="guided")
 
 

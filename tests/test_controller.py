@@ -441,7 +441,10 @@ def test_controller_fmu_validates_and_declares_units_and_dependencies(project_fm
             for o in md.outputs}
     assert deps["Phi"] == sorted(("V", "h", "gamma", "theta", "V_ref", "V_ref_dot"))
     assert deps["theta1_CT_Phi_0"] == [] and deps["theta3_CM_de"] == []
-    assert set(deps["delta_e"]) == set(("V", "h", "gamma", "theta", "Q") + SIGNALS)
+    # Phi_applied: with applied_inputs (the hedging baseline) the delta law's thrust
+    # terms read it; a dependency declared for every parameter value
+    assert set(deps["delta_e"]) == set(("V", "h", "gamma", "theta", "Q") + SIGNALS
+                                       + ("Phi_applied",))
     by_name = {v.name: v for v in md.modelVariables}
     assert by_name["V"].unit == "ft/s" and by_name["Phi"].unit == "1"
     assert md.coSimulation.canGetAndSetFMUstate

@@ -12,6 +12,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("pythonfmu3")
@@ -43,7 +44,7 @@ def model_description(fmu: Path) -> ET.Element:
 
 
 def test_every_fmu_is_built_as_fmi3_and_validates(fmi3_fmus):
-    assert set(fmi3_fmus) == set(sources()) == {"plant", "controller", "guidance"}
+    assert set(fmi3_fmus) == set(sources()) == {"plant", "controller", "guidance", "hedging"}
     for name, fmu in fmi3_fmus.items():
         md = read_model_description(str(fmu), validate=True)
         assert md.fmiVersion == "3.0"
@@ -390,9 +391,9 @@ def test_ecos_runs_the_fmi3_system_as_the_fmi2_one(fmi3_system, built_system, tm
     fmi2, fmi3 = runs["fmi2"], runs["fmi3"]
     assert len(fmi2["plant.V"]) == len(fmi3["plant.V"]) == 501   # t = 0 .. 10 s
     assert abs(fmi2["plant.V"][-1] - fmi2["plant.V"][0]) > 10.0   # the guided climb moves
-    for key in fmi2:
+    for key in fmi2:   # NaN outputs (the deflection guidance's, off) must be NaN in both
         if key != "time":
-            assert fmi3[key] == fmi2[key], key
+            assert np.array_equal(fmi3[key], fmi2[key], equal_nan=True), key
     assert set(fmi3) - set(fmi2) == {"plant.time", "controller.time", "guidance.time"}
 
 

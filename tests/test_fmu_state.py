@@ -274,7 +274,8 @@ def test_the_guided_system_resumes_bit_exactly_and_refuses_other_runs(project_fm
     tail = full[full["time"] >= resumed["time"].iloc[0]].reset_index(drop=True)
     assert len(resumed) == len(tail) == 16
     for column in full.columns:
-        assert np.array_equal(resumed[column].to_numpy(), tail[column].to_numpy()), column
+        assert np.array_equal(resumed[column].to_numpy(), tail[column].to_numpy(),
+                              equal_nan=column.startswith("guidance.")), column
     with pytest.raises(CheckpointError, match="parameter set 'guided', this run uses 'unguided'"):
         orchestrator.simulate(ssp, parameter_set="unguided", stop=0.6, resume_from=checkpoint)
     with pytest.raises(CheckpointError, match="plant.k_thrust unset in the checkpoint, = 0.95"):
