@@ -192,8 +192,10 @@ def test_a_short_campaign_has_one_column_per_coefficient(project_fmus, tmp_path)
 # vehicle whatever the campaign's size, so these are the first 200 vehicles of
 # the 1000-vehicle campaign of docs/campaigns.md. UNCERT_CAMPAIGN_DIR reuses
 # (and resumes) that campaign's folder; otherwise it runs in a temporary one
-# (~200 x 12 s / 2 workers on a busy machine).
-ACCEPTANCE_SEED, ACCEPTANCE_SAMPLES = 20261215, 200
+# (~200 x 12 s / 2 workers on a busy machine). UNCERT_CAMPAIGN_SAMPLES=1000 with
+# the 1000-vehicle campaign's folder checks all of it (the issue's 1000 vehicles).
+ACCEPTANCE_SEED = 20261215
+ACCEPTANCE_SAMPLES = int(os.environ.get("UNCERT_CAMPAIGN_SAMPLES", "200"))
 
 
 @pytest.fixture(scope="module")
@@ -206,7 +208,7 @@ def acceptance_campaign(project_fmus, tmp_path_factory):
 
 
 @pytest.mark.slow
-def test_200_sample_campaign_has_no_failure_and_keeps_below_the_choke(acceptance_campaign):
+def test_acceptance_campaign_has_no_failure_and_keeps_below_the_choke(acceptance_campaign):
     f = acceptance_campaign
     assert len(f) == ACCEPTANCE_SAMPLES and len(Campaign().coefficients) >= 20
     assert (f["status"] == "ok").all(), f.loc[f["status"] != "ok", "error"].tolist()
@@ -215,9 +217,9 @@ def test_200_sample_campaign_has_no_failure_and_keeps_below_the_choke(acceptance
 
 
 @pytest.mark.slow
-def test_200_sample_campaign_keeps_above_phi_0(acceptance_campaign):
-    """Held by v1's step rule (docs/guidance.md, section 6b): before it, 24 of these
-    200 vehicles dipped below Phi_0 after the climb."""
+def test_acceptance_campaign_keeps_above_phi_0(acceptance_campaign):
+    """Held by v1's step rule (docs/guidance.md, section 6b): before it, 24 of the
+    first 200 vehicles dipped below Phi_0 after the climb."""
     f = acceptance_campaign
     assert (f["min_phi_cmd_above_phi0"] > 0).all()
     assert (f["steps_phi_cmd_below_phi0"] == 0).all()
