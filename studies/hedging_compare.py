@@ -177,15 +177,22 @@ def main(argv=None) -> int:
     from hypersonic.components.plant import FUEL_LIMITER_MARGIN
 
     p = argparse.ArgumentParser(prog="python -m studies.hedging_compare",
-                                description=__doc__.splitlines()[0])
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), default=SEED.name)
+                                description="The adaptive guidance against pseudo-control "
+                                            "hedging (PCH), a baseline from the literature "
+                                            "(docs/hedging.md).")
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default=SEED.name,
+                   help=f"the climb compared (hypersonic.scenario; {SEED.name})")
     p.add_argument("--samples", type=int, default=0, metavar="N",
                    help="vehicles of each campaign (0: the nominal climbs only)")
-    p.add_argument("--workers", type=int, default=1, metavar="K")
+    p.add_argument("--workers", type=int, default=1, metavar="K",
+                   help="worker processes of the campaigns' local Dask cluster (1)")
     p.add_argument("--kappa", type=float, default=HEDGING_KAPPA,
                    help=f"the hedging reference's prefilter gain [1/s] ({HEDGING_KAPPA:g})")
-    p.add_argument("--build", type=Path, default=BUILD_DIR)
-    p.add_argument("--out", type=Path, default=Path("results") / "hedging")
+    p.add_argument("--build", type=Path, default=BUILD_DIR,
+                   help="folder of the FMUs (default: ./build; built when missing)")
+    p.add_argument("--out", type=Path, default=Path("results") / "hedging",
+                   help="folder of the runs, the campaigns and comparison.json "
+                        "(results/hedging)")
     p.add_argument("--doc", type=Path, default=None,
                    help="markdown file whose table block is rewritten (e.g. docs/hedging.md)")
     p.add_argument("--table-only", action="store_true",
