@@ -157,8 +157,10 @@ def main(argv=None) -> int:
     p.add_argument("campaign", type=Path, help="campaign folder of `python -m orchestrator sweep`")
     p.add_argument("--first", type=int, default=None,
                    help="also report the samples 0..FIRST-1 on their own")
-    p.add_argument("--docs", type=Path, default=Path("docs") / "campaigns.md")
-    p.add_argument("--assets", type=Path, default=Path("docs") / "campaigns")
+    p.add_argument("--docs", type=Path, default=Path("docs") / "campaigns.md",
+                   help="markdown file whose campaign blocks are rewritten (docs/campaigns.md)")
+    p.add_argument("--assets", type=Path, default=Path("docs") / "campaigns",
+                   help="folder of the tables and figures it links (docs/campaigns)")
     p.add_argument("--name", default="coef", help="prefix of the files and markers (coef)")
     args = p.parse_args(argv)
     try:

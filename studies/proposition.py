@@ -532,7 +532,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m studies.proposition",
                                      description="Proposition 4.1, claim by claim, measured "
                                                  "along guided climbs")
-    parser.add_argument("--out", type=Path, default=Path("results") / "proposition")
+    parser.add_argument("--out", type=Path, default=Path("results") / "proposition",
+                        help="folder of the runs' records and the table (results/proposition)")
     parser.add_argument("--stop", type=float, default=STOP, help=f"stop time [s] ({STOP:g})")
     parser.add_argument("--vehicles", type=int, default=4,
                         help="perturbed vehicles (the sweep's samples 0..N-1) (4)")

@@ -213,7 +213,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sigma2", type=_sigma, nargs="+", default=None,
                     help="weights to run ('off': v2 = 0); default 1, 1e1, ..., 1e12, the "
                          "principled weights, off")
-    ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--quiet", action="store_true",
+                    help="no progress line while the climbs run")
     args = ap.parse_args(argv)
     sigmas = args.sigma2 or default_sigmas()
     if args.out is not None:
