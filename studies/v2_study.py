@@ -214,7 +214,7 @@ def main(argv=None) -> int:
                     help="weights to run ('off': v2 = 0); default 1, 1e1, ..., 1e12, the "
                          "principled weights, off")
     ap.add_argument("--quiet", action="store_true",
-                    help="no progress line while the climbs run")
+                    help="do not print each row as its climb finishes")
     args = ap.parse_args(argv)
     sigmas = args.sigma2 or default_sigmas()
     if args.out is not None:
