@@ -87,6 +87,15 @@ GRID, GOLDEN, POLISH = 32, 60, 30
 # halves the bracket: 60 reach the double's resolution on [0, kappa_h_max])
 NEWTON = 60
 _INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+# The horizon T_p of the predicted position terms (chosen; docs/surfaces.md, section 2b).
+# A jerk u held over T_p moves the deflections by (c + T_p g2) u, g2 = d delta / d h_ref''
+# (the lift and pitch-rate demand of the h_ref'' the jerk builds); c alone is the
+# instantaneous pitch-acceleration lever, whose sign on delta_e is the opposite of the
+# lasting effect's beyond T* = |c_e| / g2_e (~8 ms on the surfaces climb). 0.1 s: an
+# order of magnitude above T*, and far below the filter's time constant 1 / omega_h
+# (2 s), beyond which neither the held jerk nor the held plant is a fair prediction;
+# independent of the communication step.
+HORIZON = 0.1
 
 
 @dataclass(frozen=True)
@@ -103,12 +112,16 @@ class DeflectionParams:
     rate_max: float = DELTA_RATE_MAX    # chosen (params) [rad/s]
     kappa_h_max: float | None = None    # None: KAPPA_H_MAX_FACTOR kappa_h_star
     kappa_h0: float = 0.0               # kappa_h(0), chosen: see DeflectionGuidance.start
+    horizon: float = HORIZON            # T_p of the predicted position terms [s]; 0: none
 
     def __post_init__(self):
         for name in ("kappa_h_star", "eps1", "eps2", "rho0", "b0", "delta_max", "rate_max"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"deflection guidance parameter {name} = "
                                  f"{getattr(self, name)} must be > 0")
+        if not (math.isfinite(self.horizon) and self.horizon >= 0.0):
+            raise ValueError(f"deflection guidance parameter horizon = {self.horizon} must be "
+                             "a finite number >= 0")
         if self.kappa_h_max is None:
             object.__setattr__(self, "kappa_h_max", KAPPA_H_MAX_FACTOR * self.kappa_h_star)
         if not self.kappa_h_max >= self.kappa_h_star:
@@ -125,11 +138,18 @@ class SurfaceGains(NamedTuple):
     k_Q: float
 
 
-def surface_law(x, sig, theta2_hat, theta3_hat, phi: float, g: SurfaceGains):
+def surface_law(x, sig, theta2_hat, theta3_hat, phi: float, g: SurfaceGains,
+                sensitivity: bool = False):
     """(delta_c, delta_e, c_c, c_e): law (3)'s deflections at state x, reference
     signals sig (reference.SIGNALS), estimates and fuel ratio phi, with the
     controller's own functions and operations (InnerLoop.evaluate: the same value
-    to the bit), and c = d delta / d h_ref''' = B_a^-1 (0, 1 / V_ref)."""
+    to the bit), and c = d delta / d h_ref''' = B_a^-1 (0, 1 / V_ref).
+
+    sensitivity: also (g2_c, g2_e) = d delta / d h_ref'' after them. h_ref'' enters
+    law (3) through gamma_ref' = (h_ref'' - ...) / V_ref (in gamma_cmd' and Q_ref)
+    and gamma_ref'' (-2 h_ref'' V_ref' / V_ref^2, in Q_ref'), so d rhs2 / d h_ref'' =
+    1 / V_ref and d rhs3 / d h_ref'' = (k_Q + k_theta - 2 V_ref' / V_ref) / V_ref:
+    g2 = B_a^-1 (1, 0) / V_ref + (k_Q + k_theta - 2 V_ref' / V_ref) c."""
     parts = regressor_parts(x)
     g_cmd, g_cmd1, _, q_cmd, q_cmd1 = commands(x, sig, g.k_h, g.k_theta)
     r = with_phi(parts, phi)
@@ -139,17 +159,24 @@ def surface_law(x, sig, theta2_hat, theta3_hat, phi: float, g: SurfaceGains):
     a11, a12 = dot(theta2_hat, r[3]), dot(theta2_hat, r[4])
     a21, a22 = dot(theta3_hat, r[6]), dot(theta3_hat, r[7])
     s = 1.0 / ((a11 * a22 - a12 * a21) * sig[0])
-    return dc, de, -a12 * s, a11 * s
+    cc, ce = -a12 * s, a11 * s
+    if not sensitivity:
+        return dc, de, cc, ce
+    w = g.k_Q + g.k_theta - 2.0 * sig[1] / sig[0]
+    return dc, de, cc, ce, a22 * s + w * cc, -a21 * s + w * ce
 
 
 class LawPoint(NamedTuple):
     """Law (3)'s deflections as functions of kappa_h at a held point:
-    delta(k) = D + c u(k), u(k) = k^3 e0 - 3 k^2 h1 - 3 k h2."""
+    delta(k) = D + c u(k), u(k) = k^3 e0 - 3 k^2 h1 - 3 k h2; and the deflections
+    predicted after the jerk u(k) held over the horizon T_p (x held):
+    delta_p(k) = D + cp u(k), cp = c + T_p d delta / d h_ref'' (None: T_p = 0)."""
     D: tuple        # delta at h_ref''' = 0
     c: tuple        # d delta / d h_ref'''
     e0: float       # h_c(V_ref) - h_ref
     h1: float       # h_ref'
     h2: float       # h_ref''
+    cp: tuple | None = None   # c + T_p d delta / d h_ref''
 
 
 def jerk(k: float, e0: float, h1: float, h2: float) -> float:
@@ -220,21 +247,33 @@ class DeflectionGuidance:
         """The held point: reference state s (after its step), the prefilter's kappa
         and rate, the plant's x, the controller's estimates, the guidance's Phi."""
         sig = self.ref.signals(s, kappa, kappa_dot, 0.0)   # omega_h = 0: h_ref''' = 0
-        dc, de, cc, ce = surface_law(x, sig, theta2_hat, theta3_hat, self._phi(phi), self.gains)
-        return LawPoint((dc, de), (cc, ce), self.ref.h_command(s[0]) - s[1], s[2], s[3])
+        T = self.p.horizon
+        if T == 0.0:   # no predicted terms: the law without them, to the bit
+            dc, de, cc, ce = surface_law(x, sig, theta2_hat, theta3_hat, self._phi(phi),
+                                         self.gains)
+            return LawPoint((dc, de), (cc, ce), self.ref.h_command(s[0]) - s[1], s[2], s[3])
+        dc, de, cc, ce, gc, ge = surface_law(x, sig, theta2_hat, theta3_hat, self._phi(phi),
+                                             self.gains, True)
+        return LawPoint((dc, de), (cc, ce), self.ref.h_command(s[0]) - s[1], s[2], s[3],
+                        (cc + T * gc, ce + T * ge))
 
     def deflections(self, pt: LawPoint, k: float) -> tuple:
         u = jerk(k, pt.e0, pt.h1, pt.h2)
         return pt.D[0] + pt.c[0] * u, pt.D[1] + pt.c[1] * u
 
+    def predicted(self, pt: LawPoint, k: float) -> tuple:
+        """delta_p(k) = D + cp u(k): the deflections after u(k) held over T_p."""
+        u = jerk(k, pt.e0, pt.h1, pt.h2)
+        return pt.D[0] + pt.cp[0] * u, pt.D[1] + pt.cp[1] * u
+
     def barrier(self, pt: LawPoint, k: float, prev=None, dt: float | None = None) -> float:
         """b_h at kappa_h = k; prev, dt: the rate terms (None: positions only)."""
         p = self.p
         d = self.deflections(pt, k)
-        if prev is None:
-            return barrier_terms(d, (p.delta_max, p.delta_max), p.b0)
-        r = ((d[0] - prev[0]) / dt, (d[1] - prev[1]) / dt)
-        return barrier_terms(d + r, (p.delta_max, p.delta_max, p.rate_max, p.rate_max), p.b0)
+        r = () if prev is None else ((d[0] - prev[0]) / dt, (d[1] - prev[1]) / dt)
+        if pt.cp is not None:   # the predicted positions' terms (horizon T_p > 0)
+            d = d + self.predicted(pt, k)
+        return barrier_terms(d + r, (p.delta_max,) * len(d) + (p.rate_max,) * len(r), p.b0)
 
     def l_kappa(self, pt: LawPoint, k: float, prev=None, dt: float | None = None) -> float:
         """l_kh = d b_h / d kappa_h at k (inside the limits)."""
@@ -247,6 +286,10 @@ class DeflectionGuidance:
             if prev is not None:
                 g += barrier_slope((d[j] - prev[j]) / dt, p.rate_max) / dt
             total += g * pt.c[j]
+        if pt.cp is not None:
+            dp = self.predicted(pt, k)
+            for j in (0, 1):
+                total += barrier_slope(dp[j], p.delta_max) * pt.cp[j]
         return total * du
 
     def excess(self, pt: LawPoint, k: float, prev=None, dt: float | None = None) -> float:
@@ -254,6 +297,9 @@ class DeflectionGuidance:
         p = self.p
         d = self.deflections(pt, k)
         e = max(abs(d[0]), abs(d[1])) / p.delta_max
+        if pt.cp is not None:
+            dp = self.predicted(pt, k)
+            e = max(e, abs(dp[0]) / p.delta_max, abs(dp[1]) / p.delta_max)
         if prev is not None:
             e = max(e, abs(d[0] - prev[0]) / (dt * p.rate_max),
                     abs(d[1] - prev[1]) / (dt * p.rate_max))
@@ -320,6 +366,11 @@ class DeflectionGuidance:
                     return None
                 g += barrier_slope(r, p.rate_max) / dt
             total += g * pt.c[j]
+            if pt.cp is not None:
+                dp = pt.D[j] + pt.cp[j] * u
+                if not abs(dp) < p.delta_max:
+                    return None
+                total += barrier_slope(dp, p.delta_max) * pt.cp[j]
         return total
 
     def certified_step(self, k_n: float, h: float, rho_h: float, pt: LawPoint, prev=None,
@@ -411,6 +462,11 @@ class DeflectionGuidance:
                 rr = (d - prev[j]) / dt
                 s1 += c * 2.0 * rr / (R2 - rr * rr) / dt
                 s2 += (c / dt) ** 2 * 2.0 * (R2 + rr * rr) / (R2 - rr * rr) ** 2
+            if pt.cp is not None:
+                cp = pt.cp[j]
+                dp = pt.D[j] + cp * u
+                s1 += cp * 2.0 * dp / (L2 - dp * dp)
+                s2 += cp * cp * 2.0 * (L2 + dp * dp) / (L2 - dp * dp) ** 2
         return 2.0 * w + 1.0 + rho_h * (s2 * du * du + s1 * d2u)
 
     def start(self, s, kappa: float, kappa_dot: float, x, theta2_hat, theta3_hat,

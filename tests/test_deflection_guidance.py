@@ -14,9 +14,9 @@ from hypersonic import params
 from hypersonic.atmosphere import altitude
 from hypersonic.closed_loop import SampledLoop
 from hypersonic.controller import DEFAULT_GAINS, make_inner_loop
-from hypersonic.deflection_guidance import (DeflectionGuidance, DeflectionParams, SurfaceGains,
-                                            barrier_slope, barrier_terms, jerk, jerk_dk,
-                                            surface_law)
+from hypersonic.deflection_guidance import (HORIZON, DeflectionGuidance, DeflectionParams,
+                                            SurfaceGains, barrier_slope, barrier_terms, jerk,
+                                            jerk_dk, surface_law)
 from hypersonic.design_model import theta_true
 from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX
 from hypersonic.reference import Reference
@@ -88,6 +88,67 @@ def test_law_point_is_law_3_at_each_bandwidth(k, **kw):
     got = g.deflections(pt, k)
     for a, b in zip(got, want):
         assert a == pytest.approx(b, rel=1e-10, abs=1e-12)
+
+
+@settings(max_examples=150, deadline=None)
+@given(**point, hr3=st.floats(-50, 50))
+def test_g2_is_law_3s_partial_in_h_ref_ddot(hr3, **kw):
+    """surface_law's sensitivity g2 = d delta / d h_ref'' (analytic: docstring) against
+    central differences of the controller's law (3) in h_ref''."""
+    x, th, ref, s = setup(**kw)
+    loop = make_inner_loop()
+    sig = list(ref.signals(s, kw["kappa"], kw["kappa_dot"]))
+    sig[6] = hr3
+    ev = loop.evaluate(x, tuple(sig), th)
+    out = surface_law(x, tuple(sig), th[1], th[2], ev.Phi, GAINS, True)
+    assert out[:4] == surface_law(x, tuple(sig), th[1], th[2], ev.Phi, GAINS)
+
+    def law(h2, j):
+        sig2 = list(sig)
+        sig2[5] = h2
+        e = loop.evaluate(x, tuple(sig2), th)
+        return (e.delta_c_cmd, e.delta_e_cmd)[j]
+    for j, g2 in enumerate(out[4:]):
+        assert g2 == pytest.approx(central(lambda v: law(v, j), sig[5], 0.1), rel=1e-6,
+                                   abs=1e-12)
+
+
+@settings(max_examples=150, deadline=None)
+@given(**point, k=st.floats(0.0, 2.0), T=st.floats(0.01, 1.0))
+def test_predicted_deflections_are_law_3_after_the_held_jerk(k, T, **kw):
+    """delta_p(k) = D + (c + T_p g2) u(k) is law (3) at the reference whose h_ref'' has
+    moved by T_p u(k) with the jerk u(k) held (x, h_ref, h_ref' held)."""
+    x, th, ref, s = setup(**kw)
+    g = guidance(ref, horizon=T)
+    pt = g.law_point(s, kw["kappa"], kw["kappa_dot"], x, th[1], th[2], kw["phi"])
+    u = jerk(k, pt.e0, pt.h1, pt.h2)
+    sig = list(ref.signals(s, kw["kappa"], kw["kappa_dot"], 0.0))
+    sig[5] += T * u
+    sig[6] = u
+    want = surface_law(x, tuple(sig), th[1], th[2], kw["phi"], GAINS)[:2]
+    for a, b in zip(g.predicted(pt, k), want):
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-11)
+
+
+def test_horizon_zero_is_the_barrier_without_predicted_terms():
+    x, th, ref, s = setup(V=SEED.V0, qbar=SURFACES.qbar, gamma=0.0, alpha=SEED.alpha, Q=0.0,
+                          dV=0.0, dh=-50.0, hr1=0.0, hr2=0.0, kappa=0.0, kappa_dot=0.0, phi=0.4,
+                          m={})
+    assert DeflectionParams(kappa_h_star=OMEGA_H).horizon == HORIZON > 0.0
+    g0, g1 = guidance(ref, horizon=0.0), guidance(ref)
+    p0 = g0.law_point(s, 0.0, 0.0, x, th[1], th[2], 0.4)
+    p1 = g1.law_point(s, 0.0, 0.0, x, th[1], th[2], 0.4)
+    assert p0.cp is None and p1.cp is not None and p0[:5] == p1[:5]
+    prev = g0.deflections(p0, 0.3)
+    d = g0.deflections(p0, 0.35)
+    r = tuple((a - b) / DT for a, b in zip(d, prev))
+    assert g0.barrier(p0, 0.35, prev, DT) == barrier_terms(
+        d + r, (DELTA_MAX, DELTA_MAX, DELTA_RATE_MAX, DELTA_RATE_MAX), g0.p.b0)
+    assert math.isfinite(g0.barrier(p0, 0.35, prev, DT))
+    assert g1.barrier(p1, 0.35, prev, DT) > g0.barrier(p0, 0.35, prev, DT)
+    for bad in (-0.1, math.inf, math.nan):
+        with pytest.raises(ValueError, match="horizon"):
+            DeflectionParams(kappa_h_star=OMEGA_H, horizon=bad)
 
 
 @given(k=st.floats(0.0, 3.0), e0=st.floats(-2000, 2000), h1=st.floats(-100, 100),
@@ -313,6 +374,40 @@ def test_certified_step_along_the_surfaces_climb_is_the_search(monkeypatch):
     for name, tol in (("guidance.kappa_h", 1e-11), ("controller.delta_c_cmd", 1e-11),
                       ("controller.delta_e_cmd", 1e-11), ("plant.h", 1e-8)):
         assert np.max(np.abs(fast[name].to_numpy() - searched[name].to_numpy())) < tol, name
+
+
+def sample_18_run(horizon: float, stop: float):
+    """studies.hedging_compare's adaptive run of the `surfaces` campaign's vehicle 18
+    (studies.sweep's draw 18: seed 0, level 0.1), monolithic, T_p = horizon."""
+    import dataclasses
+
+    from studies.hedging_compare import adaptive_extra
+    from studies.parameter_sets import guided_parameters
+    from studies.sweep import draw_multipliers
+
+    s = SURFACES
+    values = guided_parameters(s.V0, s.V_inf, s.qbar, s.alpha, s.saturate, draw_multipliers(18),
+                               s.kappa_star,
+                               extra={**s.vehicle_parameters(), **adaptive_extra(s)})
+    loop = SampledLoop(values)
+    d = loop.parts.deflection
+    loop.parts.deflection = DeflectionGuidance(dataclasses.replace(d.p, horizon=horizon),
+                                               d.ref, d.gains, d.phi_limits)
+    return loop.run(stop, s.step, stop_when_choked=True, commands=True)
+
+
+def test_surfaces_vehicle_18_chokes_without_the_predicted_terms_and_not_with_them():
+    """Vehicle 18 of the surfaces campaign: without the predicted terms (T_p = 0)
+    kappa_h's jerk builds h_ref'' until no kappa_h keeps delta_e inside (8.98 s),
+    the commands run off and the engine chokes at 10.32 s; with T_p = HORIZON the
+    commands stay inside (docs/surfaces.md, section 2b)."""
+    myopic = sample_18_run(0.0, 12.0)
+    assert myopic.attrs["events"] and myopic.attrs["events"][0]["time"] == pytest.approx(10.32)
+    assert not myopic["guidance.deflection_inside"].all()
+    run = sample_18_run(HORIZON, 12.0)
+    assert not run.attrs["events"] and run["guidance.deflection_inside"].all()
+    sat, pos, rate = surface_numbers(run)
+    assert sat == 0.0 and pos < 0.9 * DELTA_MAX and rate < DELTA_RATE_MAX
 
 
 def test_deflection_guidance_off_is_todays_loop():
