@@ -62,6 +62,7 @@ Python API: run_campaign(out, samples, workers=2, ...) -> DataFrame of the table
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -223,6 +224,8 @@ def run_sample(task: SampleTask) -> tuple[dict, object]:
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     frame, error = None, None
     try:
+        with without_bundles_on_path():   # a worker started by someone else (--scheduler)
+            from . import climb  # noqa: F401 (imports fmus.build from the project, not an FMU)
         with tempfile.TemporaryDirectory(prefix=f"sweep-{task.sample}-") as out:
             frame, error = run_climb(task, Path(out))
     except Exception as e:  # the campaign records the failure and goes on
@@ -403,11 +406,35 @@ def local_cluster(factory, workers: int):
     main = threading.current_thread() is threading.main_thread()  # signals: main thread only
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
-        return factory(n_workers=workers, threads_per_worker=1, processes=True,
-                       dashboard_address=None)
+        with without_bundles_on_path():
+            return factory(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
+def without_bundles_on_path():
+    """sys.path without the FMU bundles, while the workers start (or a worker
+    imports the campaign's code: run_sample).
+
+    A worker process starts with this process's sys.path. An FMU instantiated in
+    this process (a nominal run, a test) has put its resources folder there,
+    with its bundled copies of our packages, which hold only the modules that
+    FMU imports (hypersonic._bundles.MARKER marks them): a worker would import
+    `fmus` from there and miss `fmus.build`. The bundles serve FMUs, not the
+    campaign's own code, so the workers start without them."""
+    from hypersonic._bundles import MARKER
+
+    saved = list(sys.path)
+    sys.path[:] = [e for e in saved
+                   if not any((Path(e or ".") / package / MARKER).is_file()
+                              for package in ("hypersonic", "fmus"))]
+    try:
+        yield
+    finally:
+        sys.path[:] = saved
 
 
 def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = None,
