@@ -96,7 +96,7 @@ def reference_row(system, tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("order, step", itertools.product(ORDERS, host_table.STEPS))
+@pytest.mark.parametrize("order, step", list(itertools.product(ORDERS, host_table.STEPS)))
 def test_gauss_seidel_rows(system, reference_row, tmp_path, order, step):
     ssp = reorder(system, ORDERS[order], tmp_path / "system.ssp")
     assert_climb_holds(ours(ssp, order, step, False, tmp_path), reference_row)
