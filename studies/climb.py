@@ -53,9 +53,10 @@ from hypersonic.scenario import SCENARIOS, SEED, Scenario
 
 from orchestrator.errors import OrchestratorError
 from orchestrator.outdir import atomic, claim, write_text
-from orchestrator.results import write_csv, write_parquet
+from orchestrator.results import write_csv
 
 from .build import BUILD_DIR, ensure_fmus
+from .records import RECORDS, simulate_record
 from .parameter_sets import (COMPONENTS, GUIDED_STOP, STEP,  # noqa: F401 (the API's names)
                              ClimbError, guided_parameters, parameters)
 TABLE_I_INPUTS = ("Phi", "delta_c", "delta_e")
@@ -265,26 +266,10 @@ def _run_unguided(out, kappa, v_final, stop, step, v_initial, qbar, alpha, satur
 
 def simulate_climb(ssp: Path, csv: Path, stop, step, keep_going, quiet, record_every,
                    record: str = "figures"):
-    """simulate() one climb run and write its frame to csv (atomically): (frame,
-    error text or None). A run that fails part-way, or is interrupted, writes its
-    results so far (an interrupted one then raises on)."""
-    from orchestrator.interrupt import Interrupted
-    from orchestrator.simulation import simulate
-
-    error = None
-    try:
-        frame = simulate(ssp, stop=stop, step=step, stop_when="plant.choked",
-                         keep_going=keep_going, quiet=quiet, record_every=record_every)
-    except OrchestratorError as e:  # a run that fails part-way is still reported
-        if e.results is None or e.results.empty:
-            raise
-        frame, error = e.results, str(e)
-    except Interrupted as e:
-        if e.results is not None and not e.results.empty:
-            write_frame(csv, e.results, record)
-        raise
-    write_frame(csv, frame, record)
-    return frame, error
+    """simulate() one climb run and write its frame to csv (records.simulate_record
+    with CSV_COLUMNS): (frame, error text or None)."""
+    return simulate_record(ssp, csv, CSV_COLUMNS, stop, step, keep_going, quiet,
+                           record_every, record)
 
 
 # The CSV beside each run's Parquet record holds the variables the figures and
@@ -294,19 +279,6 @@ CSV_COLUMNS = ("time", "plant.V", "plant.h", "plant.alpha", "plant.qbar", "plant
                "plant.choked", "plant.in_envelope", "controller.Phi_cmd", "controller.V_tilde",
                "controller.h_tilde", "guidance.V_ref", "guidance.h_ref", "guidance.alpha_ref",
                "guidance.kappa", "guidance.rho", "guidance.barrier_inside")
-RECORDS = ("figures", "all")
-
-
-def write_frame(path: Path, frame, record: str = "figures") -> Path:
-    """path (.csv): the CSV of CSV_COLUMNS (record "all": of every column), and
-    beside it path.parquet with every column (written atomically)."""
-    columns = list(frame.columns) if record == "all" else [c for c in CSV_COLUMNS if c in frame]
-    with atomic(path) as tmp:
-        write_csv(tmp, frame[columns])
-    with atomic(path.with_suffix(".parquet")) as tmp:
-        if write_parquet(tmp, frame) is None:
-            raise ClimbError("the climb's Parquet record needs pyarrow (a dependency)")
-    return path
 
 
 # --- the guided run (the seed's second simulation) ----------------------------------

@@ -19,10 +19,10 @@ from pathlib import Path
 from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX, PHI_0
 from hypersonic.scenario import SEED, Scenario
 
-from orchestrator.errors import OrchestratorError
-from orchestrator.outdir import atomic, claim
+from orchestrator.outdir import claim
 
 from .parameter_sets import COMPONENTS, HEDGING_KAPPA, ClimbError, hedging_parameters
+from .records import simulate_record
 
 V_BAND = 1.0              # ft/s: "reached V_inf" (the issue's 1 ft/s)
 FUEL_LIMITER = {"plant.fuel_limiter": True}
@@ -60,8 +60,6 @@ def run_hedged(out, scenario: Scenario = SEED, *, kappa: float | None = None,
     """The scenario's climb with the hedging FMU in the guidance's place: write
     out/<name>.csv, .parquet, .ssp; return (frame, error text or None). A run
     that fails part-way returns (and writes) its results so far."""
-    from orchestrator.interrupt import Interrupted
-    from orchestrator.simulation import simulate
     from orchestrator.system_file import write_system
 
     s = scenario
@@ -71,32 +69,8 @@ def run_hedged(out, scenario: Scenario = SEED, *, kappa: float | None = None,
     out = Path(out)
     with claim(out):
         ssp = write_system(out, hedging_fmus(build_dir), values, (0.0, stop, s.step), name=name)
-        error = None
-        try:
-            frame = simulate(ssp, stop=stop, step=s.step, stop_when="plant.choked",
-                             keep_going=keep_going, quiet=quiet)
-        except OrchestratorError as e:   # a run that fails part-way is still reported
-            if e.results is None or e.results.empty:
-                raise
-            frame, error = e.results, str(e)
-        except Interrupted as e:
-            if e.results is not None and not e.results.empty:
-                write_frame(out / f"{name}.csv", e.results, record)
-            raise
-        write_frame(out / f"{name}.csv", frame, record)
-    return frame, error
-
-
-def write_frame(path: Path, frame, record: str = "figures") -> None:
-    """path (.csv): CSV_COLUMNS (record "all": every column); path.parquet: every column."""
-    from orchestrator.results import write_csv, write_parquet
-
-    columns = list(frame.columns) if record == "all" else [c for c in CSV_COLUMNS if c in frame]
-    with atomic(path) as tmp:
-        write_csv(tmp, frame[columns])
-    with atomic(path.with_suffix(".parquet")) as tmp:
-        if write_parquet(tmp, frame) is None:
-            raise ClimbError("the hedged climb's Parquet record needs pyarrow (a dependency)")
+        return simulate_record(ssp, out / f"{name}.csv", CSV_COLUMNS, stop, s.step,
+                               keep_going, quiet, record=record)
 
 
 def settling_time(t, V, v_final: float, band: float) -> float:
