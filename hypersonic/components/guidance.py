@@ -74,11 +74,17 @@ def _range(name):
     return ENVELOPE[name][0], ENVELOPE[name][1]
 
 
-def _inputs():
+def measured_inputs(note: str) -> list[Port]:
+    """The plant's V, h, gamma, theta, Q as inputs, starting at the initial trim
+    (note: what this component reads them for). The hedging spec has the same."""
     starts = {"V": V0, "h": altitude(QBAR, V0), "gamma": 0.0, "theta": ALPHA, "Q": 0.0}
-    ports = [Port(n, "input", unit=UNITS[n], start=starts[n],
-                  description=f"{DESCRIPTIONS[n]} (plant output; adaptive mode)")
-             for n in MEASURED]
+    return [Port(n, "input", unit=UNITS[n], start=starts[n],
+                 description=f"{DESCRIPTIONS[n]} (plant output; {note})")
+            for n in MEASURED]
+
+
+def _inputs():
+    ports = measured_inputs("adaptive mode")
     for i, names in enumerate((THETA1, THETA2, THETA3)):
         mode = "deflection guidance" if i == 2 else "adaptive mode"
         ports += [Port(f"theta{i + 1}_{n}", "input", unit=theta_unit(i, n),

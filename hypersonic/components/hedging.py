@@ -30,15 +30,15 @@ from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
 from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
 from hypersonic.hedging import HEDGES, ZERO, Hedge, advance, deficits, hedged_v_rate
-from hypersonic.params import ENGINE_NAMES, ENVELOPE
-from hypersonic.plant import VehicleSystem
+from hypersonic.params import ENGINE_NAMES
 from hypersonic.reference import SIGNALS, Reference
 from hypersonic.sampling import AGE_TOL, UNKNOWN_TIME
 
 from .base import Component, ComponentError
 from .controller import shared_ports
 from .experiment import SEED_CLIMB
-from .guidance import ALPHA, GUIDED, OMEGA_A, OMEGA_H, QBAR, SUBSTEP, V0, V_INF, ZETA_A
+from .guidance import (_TRIM, ALPHA, GUIDED, OMEGA_A, OMEGA_H, QBAR, SUBSTEP, V0, V_INF, ZETA_A,
+                       _range, measured_inputs)
 from .ports import Port
 from .units import DESCRIPTIONS, UNITS, theta_unit, v_unit
 
@@ -46,18 +46,8 @@ MEASURED = RIGID_STATE
 THETAS = (THETA1, THETA2, THETA3)
 COMMANDED = ("Phi_cmd", "delta_c_cmd", "delta_e_cmd")
 APPLIED = ("Phi_applied", "delta_c_applied", "delta_e_applied")
-_TRIM = VehicleSystem.trimmed(V0, QBAR, ALPHA)[1]   # input start values: the initial trim
-
-
-def _range(name):
-    return ENVELOPE[name][0], ENVELOPE[name][1]
-
-
 def _inputs():
-    starts = {"V": V0, "h": altitude(QBAR, V0), "gamma": 0.0, "theta": ALPHA, "Q": 0.0}
-    ports = [Port(n, "input", unit=UNITS[n], start=starts[n],
-                  description=f"{DESCRIPTIONS[n]} (plant output: B1, B2, B3 of the design model)")
-             for n in MEASURED]
+    ports = measured_inputs("B1, B2, B3 of the design model")
     for i, names in enumerate(THETAS):
         ports += [Port(f"theta{i + 1}_{n}", "input", unit=theta_unit(i, n),
                        start=law.NOMINAL[i][j],
