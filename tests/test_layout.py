@@ -7,6 +7,7 @@ import ast
 import os
 import shutil
 import subprocess
+import site
 import sys
 import venv
 from pathlib import Path
@@ -167,12 +168,31 @@ def wheel(tmp_path: Path) -> Path:
     return found
 
 
+def running_site_packages() -> list[str]:
+    """The site-packages folders of the interpreter running the tests: a virtual
+    environment's own (and its base's, when it includes them), or the base
+    interpreter's, with the user's site when that is enabled."""
+    found = list(site.getsitepackages())
+    if site.ENABLE_USER_SITE:
+        found.append(site.getusersitepackages())
+    return [p for p in found if Path(p).is_dir()]
+
+
+def new_venv_site_packages(env_dir: Path) -> Path:
+    (found,) = (env_dir / "lib").glob("python*/site-packages")
+    return found
+
+
 def installed_climb(tmp_path: Path, system_site_packages: bool) -> tuple[Path, Path]:
     """Install the wheel into a new virtual environment and run the climb from an
-    unrelated folder: (the venv's python, the folder)."""
+    unrelated folder: (the venv's python, the folder).
+
+    system_site_packages: the new environment sees the packages of the interpreter
+    running the tests (not only of its base interpreter, which is what venv's own
+    option gives when the tests run in a virtual environment)."""
     built = wheel(tmp_path)
     env_dir = tmp_path / "venv"
-    venv.EnvBuilder(system_site_packages=system_site_packages, with_pip=True).create(env_dir)
+    venv.EnvBuilder(with_pip=True).create(env_dir)
     python = env_dir / "bin" / "python"
     install = [str(python), "-m", "pip", "install", "-q", str(built)]
     if system_site_packages:
@@ -182,6 +202,13 @@ def installed_climb(tmp_path: Path, system_site_packages: bool) -> tuple[Path, P
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     run = subprocess.run(install, capture_output=True, text=True, timeout=1800, env=env)
     assert run.returncode == 0, run.stderr[-3000:]
+    if system_site_packages:
+        # Written after the install, so that pip does not find this project
+        # installed (editable) in the running interpreter and skip the wheel. Plain
+        # path lines: the folders come after the new environment's own, and their
+        # .pth files (an editable install's import hook) are not run.
+        (new_venv_site_packages(env_dir) / "running_interpreter.pth").write_text(
+            "".join(f"{p}\n" for p in running_site_packages()), encoding="utf-8")
     folder = tmp_path / "elsewhere"
     folder.mkdir()
     run = subprocess.run([str(python), "-m", "orchestrator", "climb", "--stop", "20",
