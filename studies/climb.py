@@ -16,7 +16,8 @@ kappa_star = 75) and unguided (kappa fixed at 75, static saturations);
                                        (--record all: every variable)
     summary.json                       {"guided": ..., "unguided": ...}, see run_summary
     summary.txt                        the table of both runs it prints
-    guided.ssp, system.ssp             the systems run (guided, unguided), FMUs inside
+    guided.ssp, unguided.ssp           the systems run, FMUs inside (not build/system.ssp,
+                                       which holds both as its parameter sets)
     unguided_continued.csv             the unguided run continued past its choke (Fig. 2)
     fig1_phi_ch.png ... fig4_kappa_rho.png   the figures of studies.figures (Figs. 1-4)
 
@@ -24,7 +25,7 @@ kappa_star = 75) and unguided (kappa fixed at 75, static saturations);
 
 runs the fixed-kappa climb only (the seed's reference without adaptive
 guidance) and writes DIR/unguided.csv, DIR/summary.json (that run's summary
-alone) and DIR/system.ssp. The orchestrator watches
+alone) and DIR/unguided.ssp. The orchestrator watches
 plant.choked: by default the run stops at the first choke, as the seed says its
 run should have (the scramjet no longer works), and the time is reported;
 --keep-going notes the choke and continues. Set-points whose trim is not
@@ -250,7 +251,8 @@ def _run_unguided(out, kappa, v_final, stop, step, v_initial, qbar, alpha, satur
 
     fmus = fmus or ensure_fmus(build_dir or BUILD_DIR)
     values = parameters(kappa, v_initial, v_final, qbar, alpha, saturate, multipliers, extra)
-    ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values, (0.0, stop, step))
+    ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values, (0.0, stop, step),
+                       name="unguided")
     frame, error = simulate_climb(ssp, out / "unguided.csv", stop, step, keep_going, quiet,
                                   record_every, record)
     widths = [float(values.get(f"controller.Theta{i}_width", DEFAULT_WIDTH)) for i in (1, 2, 3)]
@@ -691,7 +693,7 @@ def climb_command(args, multipliers, extra, stop, scenario: Scenario = SEED) -> 
         write_text(args.out / "summary.txt", table + "\n")
         print(table)
         print(f"wrote {args.out}/: guided and unguided .csv and .parquet, summary.json, "
-              f"summary.txt (this table), guided.ssp, system.ssp")
+              f"summary.txt (this table), guided.ssp, unguided.ssp")
     if not args.no_figures:
         from .figures import climb_figures
         shown = frames["unguided"]

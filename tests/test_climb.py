@@ -23,6 +23,7 @@ from hypersonic.model import Vehicle
 from hypersonic.params import DEG, PHI_0, perturbed
 from hypersonic.spline import phi_ch
 from hypersonic.trim import trim
+from orchestrator.ssp import read_ssp
 from studies.climb import (CSV_COLUMNS, GUIDED_STOP, ClimbError, guided_parameters, run_guided,
                                 uncertainty_draw)
 
@@ -134,6 +135,14 @@ def test_command_writes_runs_summary_table_and_figures(command):
         assert line in stdout
     for name in ("fig1_phi_ch.png", "fig2_inputs.png", "fig3_velocity.png", "fig4_kappa_rho.png"):
         assert (out / name).stat().st_size > 10_000
+    # each run's system is named after its run (not "system", the build step's
+    # file of both runs), and holds that run's parameters
+    assert not (out / "system.ssp").exists()
+    for name, fixed_kappa in (("guided", False), ("unguided", True)):
+        system = read_ssp(out / f"{name}.ssp")
+        assert system.name == name
+        (values,) = system.parameter_sets.values()
+        assert values["guidance.fixed_kappa"] == fixed_kappa, name
     table = (out / "summary.txt").read_text()
     assert table.strip() and table.strip() in stdout             # the printed table, kept
     # the unguided run chokes at its first step: a real-time factor would measure
