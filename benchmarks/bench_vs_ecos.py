@@ -6,7 +6,7 @@ Writes the guided climb's system.ssp once (--fixed-kappa: the climb at
 kappa = 0.005 1/s), then runs it, alternately and
 `repeat` times each, as two programs started the same way:
 
-    python -m orchestrator run system.ssp --stop T --step h [--jacobi] --out DIR --quiet
+    python -m orchestrator run system.ssp --stop T --step h [--jacobi] --csv --out DIR --quiet
     ecos simulate --path system.ssp --stepSize h --stopTime T --parameterSet climb
 
 (both load the three pythonfmu FMUs, step them and write a CSV of every
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
         work = Path(work)
         ssp = write_system(work, fmus, values, (0.0, args.stop, args.step))
         ours = [sys.executable, "-m", "orchestrator", "run", str(ssp), "--stop", repr(args.stop),
-                "--step", repr(args.step), "--quiet", "--out", str(work / "ours")]
+                "--step", repr(args.step), "--csv", "--quiet", "--out", str(work / "ours")]
         theirs = [str(ecos), "simulate", "--path", str(ssp), "--stepSize", repr(args.step),
                   # ecos stops before passing stopTime: half a step of slack (host.run_ecos)
                   "--stopTime", repr(args.stop + 0.5 * args.step), "--parameterSet", "climb",

@@ -80,7 +80,10 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=key_value, action="append", default=[],
                         metavar="INSTANCE=M", help="step INSTANCE every M communication steps")
     parser.add_argument("--out", type=Path, default=Path("results"),
-                        help="folder for results.csv and run.json (default: ./results)")
+                        help="folder for results.parquet and run.json (default: ./results)")
+    parser.add_argument("--csv", action="store_true",
+                        help="also write results.csv, the same table as text, every float "
+                             "to full precision (several times the Parquet file's size)")
     parser.add_argument("--record-every", type=at_least_one, default=1, metavar="N",
                         help="keep every N-th communication point")
     parser.add_argument("--record", nargs="+", metavar="INSTANCE.VARIABLE",
@@ -99,7 +102,8 @@ def simulate_options(args) -> dict:
     return dict(stop=args.stop, step=args.step, start=args.start, jacobi=args.jacobi,
                 set=dict(args.set), fmus=dict(args.fmu), parameter_set=args.parameter_set,
                 step_multiples=rates, out=args.out, quiet=args.quiet,
-                record_every=args.record_every, record=args.record)
+                record_every=args.record_every, record=args.record,
+                formats=("parquet", "csv") if args.csv else ("parquet",))
 
 
 def command_run(args) -> int:
@@ -181,7 +185,10 @@ def build_parser() -> argparse.ArgumentParser:
     run = subparsers.add_parser(
         "run", help="run an SSP system",
         description="Run an SSP 1.0 system of FMI 2.0 or 3.0 co-simulation FMUs and write "
-                    "results.csv, results.parquet and run.json into --out.")
+                    "results.parquet (every recorded variable at every recorded point, "
+                    "exact; pandas.read_parquet reads it) and run.json into --out; "
+                    "--csv adds results.csv. Without pyarrow, results.csv is written "
+                    "instead of the Parquet file.")
     run.add_argument("ssp", type=Path, help="SSP 1.0 archive (e.g. build/system.ssp)")
     add_run_options(run)
     run.add_argument("--checkpoint-at", type=finite, action="append", default=[],

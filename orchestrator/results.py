@@ -1,7 +1,8 @@
 """Results: a preallocated buffer filled per step, and the files of a run.
 
-DIR/results.csv    column `time`, then one column per variable `instance.variable`
-DIR/results.parquet  the same table, when pyarrow is installed
+DIR/results.parquet  column `time`, then one column per variable `instance.variable`
+DIR/results.csv    the same table as text, when asked for (`formats`), or when
+                   pyarrow is not installed
 DIR/run.json       what was run: parameters, step, algorithm, versions, wall time,
                    events, and the error if the run failed
 """
@@ -84,8 +85,30 @@ RESULT_FILES = ("results.csv", "results.parquet")
 RESULT_FILES = {"csv": "results.csv", "parquet": "results.parquet"}
 
 
-def write_results(out: Path, frame, run_info: dict) -> dict[str, Path]:
-    """Write results.csv (and .parquet when possible) and run.json into `out`.
+# What write_results writes by default (simulate's `formats`). The command line's
+# `run` writes Parquet only unless --csv: at full precision a long run's CSV is
+# several times the size of its Parquet file (README, "The orchestrator").
+FORMATS = ("csv", "parquet")
+
+
+def check_formats(formats) -> tuple[str, ...]:
+    """formats as a tuple of known result formats (OptionError naming an unknown one)."""
+    from .errors import OptionError
+
+    chosen = (formats,) if isinstance(formats, str) else tuple(formats)
+    unknown = [f for f in chosen if f not in RESULT_FILES]
+    if unknown or not chosen:
+        raise OptionError(f"result formats {list(chosen)!r}: expected one or more of "
+                          f"{', '.join(RESULT_FILES)}")
+    return chosen
+
+
+def write_results(out: Path, frame, run_info: dict,
+                  formats: tuple[str, ...] = FORMATS) -> dict[str, Path]:
+    """Write the results in `formats` ("csv", "parquet") and run.json into `out`.
+
+    Without pyarrow the Parquet file cannot be written: the CSV is written in its
+    place when it was the only format asked for, so that no results are lost.
 
     Each file is written to a temporary name in `out`, then renamed into place
     (atomic): a reader never sees half a file. The old run.json goes first and
@@ -99,9 +122,10 @@ def write_results(out: Path, frame, run_info: dict) -> dict[str, Path]:
     temporary = [temporary_name(out / n) for n in (*RESULT_FILES.values(), "run.json")]
     try:
         if frame is not None:
-            staged["csv"] = write_csv(temporary[0], frame)
-            if write_parquet(temporary[1], frame):
+            if "parquet" in formats and write_parquet(temporary[1], frame):
                 staged["parquet"] = temporary[1]
+            if "csv" in formats or "parquet" not in staged:
+                staged["csv"] = write_csv(temporary[0], frame)
         run_info = dict(run_info, files={k: RESULT_FILES[k] for k in staged})
         staged["json"] = temporary[2]
         staged["json"].write_text(json.dumps(clean(run_info), indent=2) + "\n")

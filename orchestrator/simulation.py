@@ -13,7 +13,7 @@ from .errors import CheckpointError, OptionError, OrchestratorError
 from .master import Event, Master
 from .outdir import claim
 from .progress import Progress
-from .results import write_results
+from .results import FORMATS, check_formats, write_results
 from .ssp import read_ssp
 from .system import resolve
 
@@ -28,7 +28,8 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
              checkpoint_dir: str | Path | None = None,
              resume_from: str | Path | None = None,
              stop_when: str | Iterable[str] | None = None, keep_going: bool = False,
-             on_event: Callable[[Event, Master], object] | None = None):
+             on_event: Callable[[Event, Master], object] | None = None,
+             formats: Iterable[str] = FORMATS):
     """Run the system described by an SSP file; return the results as a DataFrame.
 
     stop, step: stop time and communication step (default: the SSP's default
@@ -39,8 +40,10 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         replaces components. parameter_set: which SSP parameter set (default:
         the only one; "" for none). step_multiples: {"instance": m}, on top of
         the SSP's.
-    out: folder for results.csv, results.parquet (with pyarrow) and run.json,
-        written also when the run fails. quiet: no progress bar.
+    out: folder for the results and run.json, written also when the run fails;
+        formats: which results files ("csv": results.csv, "parquet":
+        results.parquet; default both; the CSV also when pyarrow is missing).
+        quiet: no progress bar.
     record_every: keep every n-th communication point.
     record: the variables to record ("instance.variable": outputs, or connected
         inputs); default every output and connected input. The master then reads
@@ -61,6 +64,7 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         system = read_ssp(ssp_path)
         start, stop, step = run_times(system.default_experiment, start, stop, step)
         record_every = check_record_every(record_every)
+        formats = check_formats(formats)
         times = check_checkpoint_times(checkpoint_at, start, stop)
         if resume_from is not None and not Path(resume_from).is_file():
             raise CheckpointError(f"checkpoint file not found: {resume_from}")
@@ -72,7 +76,7 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
                step_multiples=step_multiples, out=out, quiet=quiet, record_every=record_every,
                record=record, checkpoint_at=times, checkpoint_dir=checkpoint_dir,
                resume_from=resume_from, stop_when=stop_when, keep_going=keep_going,
-               on_event=on_event, wall=wall)
+               on_event=on_event, wall=wall, formats=formats)
     if out is None:
         return _simulate(**run)
     with claim(out):  # checked writable and locked before anything runs
@@ -81,7 +85,7 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
 
 def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_set,
               step_multiples, out, quiet, record_every, record, checkpoint_at, checkpoint_dir,
-              resume_from, stop_when, keep_going, on_event, wall):
+              resume_from, stop_when, keep_going, on_event, wall, formats):
     info: dict = {"ssp": str(ssp_path), "ssp_sha256": provenance.sha256(Path(ssp_path)),
                   "versions": provenance.versions(), "error": None}
     master = None
@@ -150,7 +154,7 @@ def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_
                 frame.attrs["run"] = info
                 frame.attrs["events"] = info.get("events", [])
             if out is not None:
-                write_results(Path(out), frame, info)
+                write_results(Path(out), frame, info, formats)
     return frame
 
 

@@ -235,7 +235,7 @@ def test_a_non_editable_install_runs_the_climb_from_any_folder(tmp_path):
                           "--stop", "1", "--out", "run", "--quiet"], cwd=folder,
                          capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-2000:]
-    assert (folder / "run" / "results.csv").is_file()
+    assert (folder / "run" / "results.parquet").is_file()
 
 
 @pytest.mark.slow

@@ -70,3 +70,29 @@ def test_the_system_file_lists_the_components_in_one_order(project_fmus, tmp_pat
     b = build_fmus.write_system_file(tmp_path / "b", by_loop)
     assert list(read_ssp(a).components) == list(COMPONENTS)
     assert a.read_bytes() == b.read_bytes()
+
+
+RUN_SIZE_LIMIT = 25e6   # bytes: what a plain `run` may write, as the climb (chosen)
+
+
+def test_a_plain_run_of_the_whole_climb_writes_under_25_mb(built_system, tmp_path):
+    """`python -m orchestrator run build/system.ssp --parameter-set guided` at the
+    SSD's default length (the whole 300 s climb), every variable recorded: the
+    Parquet file and run.json, no CSV unless --csv."""
+    import json
+    import sys
+
+    import pandas as pd
+
+    out = tmp_path / "run"
+    done = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(built_system),
+                           "--parameter-set", "guided", "--quiet", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    run = json.loads((out / "run.json").read_text())
+    assert run["files"] == {"parquet": "results.parquet"} and not (out / "results.csv").exists()
+    assert run["end_time"] == pytest.approx(read_ssp(built_system).default_experiment.stop)
+    frame = pd.read_parquet(out / "results.parquet")
+    assert len(frame) == run["steps"] + 1 and len(frame.columns) > 150
+    total = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    assert total < RUN_SIZE_LIMIT, f"{total / 1e6:.1f} MB"

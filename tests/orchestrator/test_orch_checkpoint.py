@@ -40,8 +40,8 @@ def test_resume_in_a_new_process(loop_ssp, tmp_path):
     checkpoint = tmp_path / "a" / "checkpoint_000000025.ckpt"
     result = cli("run", loop_ssp, "--resume", checkpoint, "--out", tmp_path / "b")
     assert result.returncode == 0, result.stderr
-    full = pd.read_csv(tmp_path / "a" / "results.csv")
-    resumed = pd.read_csv(tmp_path / "b" / "results.csv")
+    full = pd.read_parquet(tmp_path / "a" / "results.parquet")
+    resumed = pd.read_parquet(tmp_path / "b" / "results.parquet")
     assert_identical(resumed, full)
 
 

@@ -12,6 +12,7 @@ import pytest
 
 import orchestrator
 from orchestrator import cli as cli_module
+from orchestrator.errors import OptionError
 from orchestrator.progress import Progress
 from orchestrator.system_file import write_system
 from orch_helpers import LOOP_PARAMETERS, gauss_seidel_loop, loop_components
@@ -20,7 +21,7 @@ from test_orch_errors import cli
 
 def test_run_writes_results_and_run_json(loop_ssp, tmp_path):
     result = cli("run", loop_ssp, "--stop", "0.5", "--step", "0.01", "--set", "damper.c=3",
-                 "--out", tmp_path)
+                 "--csv", "--out", tmp_path)
     assert result.returncode == 0, result.stderr
     assert "51 rows to t=0.5, gauss-seidel, step 0.01" in result.stdout
     assert result.stderr == ""  # not a terminal: no progress bar
@@ -39,7 +40,36 @@ def test_run_writes_results_and_run_json(loop_ssp, tmp_path):
     assert damper["model_name"] == "OrchDamper" and len(damper["sha256"]) == 64
     assert damper["guid"] and "PythonFMU" in damper["generation_tool"]
     assert run["wall_time_s"] > 0 and run["steps"] == 50 and run["error"] is None
-    assert run["files"]["csv"] == "results.csv"
+    assert run["files"] == {"csv": "results.csv", "parquet": "results.parquet"}
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "results.parquet"), frame)
+
+
+def test_run_writes_parquet_only_unless_asked_for_the_csv(loop_ssp, tmp_path):
+    result = cli("run", loop_ssp, "--stop", "0.5", "--step", "0.01", "--out", tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".lock", "results.parquet", "run.json"]
+    assert json.loads((tmp_path / "run.json").read_text())["files"] == {
+        "parquet": "results.parquet"}
+    frame = pd.read_parquet(tmp_path / "results.parquet")
+    assert frame["integ.x"].tolist() == gauss_seidel_loop(50, c=LOOP_PARAMETERS["damper.c"])
+
+
+def test_without_pyarrow_the_csv_takes_the_parquet_files_place(loop_ssp, tmp_path, monkeypatch):
+    """No results are lost when the one format asked for cannot be written."""
+    from orchestrator import results
+
+    monkeypatch.setattr(results, "write_parquet", lambda path, frame: None)
+    frame = orchestrator.simulate(loop_ssp, stop=0.1, out=tmp_path, formats=["parquet"])
+    assert json.loads((tmp_path / "run.json").read_text())["files"] == {"csv": "results.csv"}
+    assert not (tmp_path / "results.parquet").exists()
+    assert pd.read_csv(tmp_path / "results.csv")["integ.x"].tolist() == frame["integ.x"].tolist()
+
+
+def test_an_unknown_result_format_is_refused_before_the_run(loop_ssp, tmp_path):
+    with pytest.raises(OptionError, match="result formats \\['xlsx'\\]: expected one or more "
+                                          "of csv, parquet"):
+        orchestrator.simulate(loop_ssp, stop=0.1, out=tmp_path / "out", formats=["xlsx"])
+    assert not (tmp_path / "out").exists()
 
 
 def test_run_jacobi_and_events_from_the_cli(loop_ssp, tmp_path):

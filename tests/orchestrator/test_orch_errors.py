@@ -65,8 +65,7 @@ def test_fmu_failing_mid_run_from_the_cli(faulty_ssp, tmp_path):
     assert result.returncode == 1
     lines = result.stderr.strip().splitlines()
     assert lines[0].startswith("error: faulty.fail_at (t=0.5, stepping): fmi2DoStep failed")
-    assert (tmp_path / "out" / "results.csv").exists()
-    assert len(pd.read_csv(tmp_path / "out" / "results.csv")) == 51
+    assert len(pd.read_parquet(tmp_path / "out" / "results.parquet")) == 51
 
 
 def test_nonfinite_value_names_the_variable(faulty_ssp):

@@ -232,7 +232,7 @@ def check_interrupted(rc: int, err: str, out: Path) -> None:
     run = json.loads((out / "run.json").read_text())
     assert run["error"]["type"] == "Interrupted"
     if run["end_time"] is not None:  # interrupted while stepping: the rows so far
-        frame = pd.read_csv(out / "results.csv")
+        frame = pd.read_parquet(out / "results.parquet")
         assert frame["time"].iloc[-1] <= run["end_time"] + 1e-9
 
 
@@ -247,9 +247,7 @@ def test_a_busy_out_is_refused_naming_its_holder_and_sigint_ends_with_130(loop_s
     finally:
         rc, err = interrupt(first, after=0.5)
     check_interrupted(rc, err, out)
-    assert files(tmp_path) == {"out", "out/.lock", "out/run.json", "out/results.csv",
-                               "out/results.parquet"} - ({"out/results.parquet"} if not
-                                                         (out / "results.parquet").exists() else set())
+    assert files(tmp_path) == {"out", "out/.lock", "out/run.json", "out/results.parquet"}
 
 
 @pytest.mark.slow
