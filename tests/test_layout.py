@@ -152,7 +152,7 @@ def source_copy(dest: Path) -> Path:
                 shutil.copy2(ROOT / name, dest / name)
     else:  # not a git checkout (an unpacked sdist): everything but the outputs
         shutil.copytree(ROOT, dest, dirs_exist_ok=True, ignore=shutil.ignore_patterns(
-            ".git", "build", "results", "*.egg-info", "__pycache__", ".pytest_cache"))
+            ".git", ".venv", "build", "results", "*.egg-info", "__pycache__", ".pytest_cache"))
     return dest
 
 
