@@ -271,7 +271,7 @@ def markdown(r: dict, command: str) -> str:
         "",
         "| port | kind | unit | meaning |",
         "|---|---|---|---|",
-        "| `actuators` | parameter, Boolean | | false (default): the seed's plant |",
+        "| `actuators` | parameter, Boolean | | false (default): the paper's plant |",
         f"| `actuator_bandwidth` | parameter | rad/s | omega_a ({ACTUATOR_BANDWIDTH:g}) |",
         f"| `delta_rate_max` | parameter | rad/s | R ({DELTA_RATE_MAX:.6g}) |",
         f"| `delta_max` | parameter | rad | P ({DELTA_MAX:.6g}) |",
@@ -282,7 +282,7 @@ def markdown(r: dict, command: str) -> str:
         "vehicle has at t_x (the actuator's position) |",
         "",
         "With both options off the applied values are the inputs the plant held over "
-        "its last step, and every result is the seed's plant's bit for bit (the plant "
+        "its last step, and every result is the paper's plant's bit for bit (the plant "
         "steps through the unchanged path; tests/test_actuator.py). In a recorded "
         "frame the input columns at t_k are the values set at t_k for the next step "
         "(the master records a connection's value), so `X_applied` at t_k equals the "
@@ -309,12 +309,12 @@ def markdown(r: dict, command: str) -> str:
         "exactly (delta moves monotonically from its start towards sat_P(delta_cmd)), "
         "and so does the rate limit (the slew is at R, the exponential is slower).",
         "",
-        f"Its error, on an open-loop manoeuvre from the seed's initial trim: doublets "
+        f"Its error, on an open-loop manoeuvre from the paper's initial trim: doublets "
         f"of +-{CANARD / DEG:g} deg on the canard and -+{ELEVATOR / DEG:g} deg on the "
         f"elevator over {MANOEUVRE_STOP:g} s, "
         "every reversal a slew at the rate limit (largest rate "
         f"{e['on']['max_rate_deg_s']:.1f} deg/s), 0.02 s communication steps, against "
-        f"the same scheme at {REFERENCE_SUBSTEP * 1e3:g} ms substeps; the seed's plant "
+        f"the same scheme at {REFERENCE_SUBSTEP * 1e3:g} ms substeps; the paper's plant "
         "(actuators off) on the same commands for comparison:",
         "",
         "| substep | actuators | " + " | ".join(
@@ -348,7 +348,7 @@ def markdown(r: dict, command: str) -> str:
         "(where Phi_ch - margin < Phi_0 the upper bound wins: the vehicle does not "
         "choke). `Phi_applied` is what it applied, `choked` compares it with Phi_ch at "
         f"the step's end. The margin, chosen: **{FUEL_LIMITER_MARGIN:g}**. It is below "
-        "the seed's guided climb's smallest margin (0.0561, docs/guidance.md), so the "
+        "the paper's guided climb's smallest margin (0.0561, docs/guidance.md), so the "
         "limiter leaves that climb alone (with the limiter on it clamped Phi on "
         f"{lim['guided_climb']['limited_steps']} steps, and V differs from the run "
         f"without it by at most {lim['guided_climb']['max_abs_dV']:.3g} ft/s), and it "
@@ -369,7 +369,7 @@ def markdown(r: dict, command: str) -> str:
         "The limiter is a limited input for a hedging law to hedge against, not a "
         "guidance.",
         "",
-        "## The seed's guided climb with the actuators",
+        "## The paper's guided climb with the actuators",
         "",
         f"The co-simulation of the three FMUs over {r['stop']:g} s, as `python -m "
         "orchestrator climb` (actuators off) and `climb --actuators` run it.",
@@ -463,7 +463,7 @@ def surfaces_markdown(surf: dict, stop: float) -> list[str]:
         "## The surfaces scenario with the actuators",
         "",
         "`python -m orchestrator climb --scenario surfaces --actuators`: the manoeuvre "
-        "of docs/surfaces.md (the seed's climb with the dynamic pressure going from "
+        "of docs/surfaces.md (the paper's climb with the dynamic pressure going from "
         f"{SURFACES_SCENARIO.qbar0:g} to {SURFACES_SCENARIO.qbar:g} psf) with the surfaces "
         f"behind their actuators, over {stop:g} s. The surface figures are on the controller's commands, as in "
         "docs/surfaces.md; the applied ones are the actuators' positions.",

@@ -507,8 +507,8 @@ def register(subparsers) -> None:
 
     s = SEED   # the help texts give the seed's values; options not given are the scenario's
     p = subparsers.add_parser(
-        "climb", help="the seed's climb at constant qbar (Sec. V)",
-        description="The seed's two simulations of Sec. V (or another named scenario): the "
+        "climb", help="the paper's climb at constant qbar (Sec. V)",
+        description="The paper's two simulations of Sec. V (or another named scenario): the "
                     "climb without and with the adaptive guidance, their summary, table and "
                     "figures.")
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default=s.name,

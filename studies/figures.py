@@ -113,7 +113,7 @@ def fig2_inputs(path: Path, guided, unguided) -> Path:
         _below(ax)
     phi.set_title("the guided climb", fontsize=9)
     phi_zoom.set_title(f"first {window:g} s: the unguided run chokes", fontsize=9)
-    fig.suptitle("Control inputs with and without adaptive guidance (seed Fig. 2)")
+    fig.suptitle("Control inputs with and without adaptive guidance (the paper's Fig. 2)")
     return _save(fig, (phi, phi_zoom, dfl, dfl_zoom), path)
 
 
@@ -137,7 +137,7 @@ def fig3_velocity(path: Path, guided, unguided) -> Path:
         k = float(unguided["guidance.kappa"].iloc[0])
         full.plot(g, [vinf + (v0 - vinf) * math.exp(-k * t) for t in g], color="tab:red", lw=0.8,
                   ls=":", label=f"eq. (6) with kappa = {k:g} 1/s beyond the choke")
-    full.set_title("Vehicle velocity and velocity reference (seed Fig. 3)")
+    full.set_title("Vehicle velocity and velocity reference (the paper's Fig. 3)")
     full.legend(fontsize=7, loc="lower right")
     start.set_xlim(0.0, 10.0)
     start.set_title("first 10 s", fontsize=9)
@@ -157,7 +157,7 @@ def fig4_kappa_rho(path: Path, guided) -> Path:
     t, kappa = guided["time"], guided["guidance.kappa"]
     ka.plot(t, kappa, color="tab:blue", label="kappa")
     ka.set_ylabel("kappa [1/s]")
-    ka.set_title("Parameters of the adaptive guidance (seed Fig. 4)")
+    ka.set_title("Parameters of the adaptive guidance (the paper's Fig. 4)")
     kl.plot(t, kappa, color="tab:blue", label="kappa")
     kl.set_yscale("symlog", linthresh=1e-3)
     kl.set_ylabel("kappa [1/s], log")
@@ -265,7 +265,7 @@ def surfaces_fig2_inputs(path: Path, without, with_) -> Path:
         _below(axes[row][0])
     fig.suptitle(f"Control inputs (commands of law 3) without and with the deflection "
                  f"guidance; limits +-{DELTA_MAX / DEG:g} deg, +-{DELTA_RATE_MAX / DEG:g} deg/s "
-                 f"(after seed Fig. 2)", fontsize=10)
+                 f"(after the paper's Fig. 2)", fontsize=10)
     return _save(fig, [ax for row in axes for ax in row], path)
 
 
@@ -290,7 +290,7 @@ def surfaces_fig3_velocity(path: Path, without, with_) -> Path:
         _zoom(ax)
     v.legend(fontsize=7, loc="lower right")
     h.legend(fontsize=7, loc="lower right")
-    fig.suptitle("Velocity and altitude with their references (after seed Fig. 3)",
+    fig.suptitle("Velocity and altitude with their references (after the paper's Fig. 3)",
                  fontsize=10)
     return _save(fig, (v, v_zoom, h, h_zoom), path)
 
@@ -309,7 +309,7 @@ def surfaces_fig4_kappa_rho(path: Path, without, with_) -> Path:
     for ax, text in zip(axes, ("kappa [1/s]", "rho [-]", "kappa_h [rad/s]", "rho_h [-]")):
         ax.set_ylabel(text)
         ax.legend(fontsize=7, loc="best")
-    axes[0].set_title("Parameters of the guidance (after seed Fig. 4)")
+    axes[0].set_title("Parameters of the guidance (after the paper's Fig. 4)")
     return _save(fig, axes, path)
 
 
