@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 KEY = "sample"
-TEXT_COLUMNS = ("status", "error", "worker")
+TEXT_COLUMNS = ("status", "error", "worker", "algorithm")
 
 
 def parquet_available() -> bool:

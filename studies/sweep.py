@@ -92,6 +92,7 @@ MAX_DRAWS = 1000             # redraws before a sample is refused (a level too w
 DEFAULT_LEVEL = 0.1          # chosen: the spread the controller's sets Theta_i contain
 SETTLING_BAND = 0.01         # chosen: 1% of |V_final - V0| (15 ft/s on the seed's climb)
 TRACE_EVERY = 0.5            # s, chosen: trace points for the envelope (800 per 400 s climb)
+ALGORITHMS = ("gauss-seidel", "jacobi")
 STOP = max(SEED.stop_guided, SEED.stop_unguided)   # each climb: as long as the seed's longer run
 
 
@@ -185,6 +186,9 @@ class Campaign:
     step: float | None = None
     keep_going: bool = False
     extra: dict = field(default_factory=dict)
+    # the master algorithm ("gauss-seidel" in the climb's plant-first order, or "jacobi",
+    # how ecos and libcosim step): a campaign is one schedule, recorded in every row
+    algorithm: str = "gauss-seidel"
 
     def key(self) -> dict:
         d = asdict(self)
@@ -222,6 +226,8 @@ def run_sample(task: SampleTask) -> tuple[dict, object]:
     row["inside_theta"] = theta_inside(task.multipliers)
     row["draws"] = task.draws
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    row["algorithm"] = c.algorithm
+    row["step"] = c.step or SEED.step
     frame, error = None, None
     try:
         with without_bundles_on_path():   # a worker started by someone else (--scheduler)
@@ -260,7 +266,8 @@ def run_climb(task: SampleTask, out: Path):
     ssp = write_system(out, fmus, values, (0.0, c.stop, step))
     try:
         frame = simulate(ssp, stop=c.stop, step=step, stop_when="plant.choked",
-                         keep_going=c.keep_going, quiet=True)
+                         keep_going=c.keep_going, quiet=True,
+                         jacobi=c.algorithm == "jacobi")
     except OrchestratorError as e:
         if e.results is None or e.results.empty:
             return None, str(e)
@@ -366,6 +373,10 @@ def check_campaign_file(out: Path, campaign: Campaign) -> None:
             stored = json.loads(path.read_text())
         except (OSError, ValueError) as e:
             raise CampaignMismatch(f"{path} cannot be read ({e}); use another --out") from None
+        if not isinstance(stored, dict):
+            raise CampaignMismatch(f"{path} is not a campaign's settings; use another --out")
+        # a folder written before a setting existed ran with its default
+        stored = {**json.loads(json.dumps(Campaign().key())), **stored}
         if stored != json.loads(json.dumps(key)):
             diff = {k: (stored.get(k), v) for k, v in json.loads(json.dumps(key)).items()
                     if stored.get(k) != v}
@@ -664,6 +675,9 @@ def register(subparsers) -> None:
                    help=f"stop time of each climb [s] ({d.stop:g})")
     p.add_argument("--step", type=positive, default=None,
                    help="communication step [s] (the climb's default)")
+    p.add_argument("--jacobi", action="store_true",
+                   help="step every FMU from the same inputs (Jacobi, as ecos and libcosim "
+                        "do) instead of Gauss-Seidel in the climb's order")
     p.add_argument("--keep-going", action="store_true", help="do not stop a climb at its first choke")
     p.add_argument("--retry-failed", action="store_true",
                    help="rerun the samples recorded as failed")
@@ -683,6 +697,8 @@ def check_campaign(campaign: Campaign, samples: int, workers: int) -> None:
         raise ValueError(f"samples {samples!r} must be an integer >= 0")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers {workers!r} must be an integer >= 1")
+    if campaign.algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm {campaign.algorithm!r} must be one of {', '.join(ALGORITHMS)}")
     climb.check_run(campaign.stop, campaign.step or climb.STEP, campaign.kappa)
     climb.check_ranges(v_initial=campaign.v_initial, v_final=campaign.v_final,
                        qbar=campaign.qbar, alpha=campaign.alpha_deg * DEG)
@@ -708,7 +724,8 @@ def command_sweep(args) -> int:
                         guided=not args.no_guidance, kappa=args.kappa,
                         v_initial=args.v_initial, v_final=args.v_final, qbar=args.qbar,
                         alpha_deg=args.alpha_deg, stop=args.stop, step=args.step,
-                        keep_going=args.keep_going)
+                        keep_going=args.keep_going,
+                        algorithm="jacobi" if args.jacobi else "gauss-seidel")
     try:
         frame = run_campaign(args.out, args.samples, args.workers, args.scheduler, campaign,
                              retry_failed=args.retry_failed, build_dir=args.build,

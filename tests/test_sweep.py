@@ -139,6 +139,39 @@ def test_campaign_resumes_without_redoing_finished_samples(fmus, tmp_path):
         run_campaign(tmp_path, 5, campaign=Campaign(**dict(SHORT, seed=1)), fmus=fmus)
 
 
+def test_a_campaign_is_one_schedule_recorded_in_every_row(fmus, tmp_path):
+    """sweep --jacobi and --step: each row says which algorithm and step ran it,
+    a folder refuses a resume in another schedule, and a campaign.json written
+    before the setting existed is the Gauss-Seidel one it ran."""
+    import json
+
+    jacobi = Campaign(**dict(SHORT, algorithm="jacobi", step=0.01))
+    frame = run_campaign(tmp_path / "j", 2, workers=1, campaign=jacobi, fmus=fmus, figure=False)
+    assert (frame["status"] == "ok").all(), frame["error"].tolist()
+    assert (frame["algorithm"] == "jacobi").all() and (frame["step"] == 0.01).all()
+    assert (frame["steps"] == 100).all()            # 1 s at 0.01 s
+    with pytest.raises(sweep.CampaignMismatch, match="algorithm"):
+        run_campaign(tmp_path / "j", 2, campaign=Campaign(**dict(SHORT, step=0.01)), fmus=fmus)
+    with pytest.raises(sweep.CampaignMismatch, match="step"):
+        run_campaign(tmp_path / "j", 2, campaign=Campaign(**dict(SHORT, algorithm="jacobi")),
+                     fmus=fmus)
+    gs = Campaign(**SHORT)
+    frame = run_campaign(tmp_path / "g", 1, workers=1, campaign=gs, fmus=fmus, figure=False)
+    assert frame["algorithm"].tolist() == ["gauss-seidel"] and frame["step"].tolist() == [0.02]
+    # the two schedules give different climbs of the same vehicle (not the same run twice)
+    j = run_campaign(tmp_path / "j1", 1, workers=1,
+                     campaign=Campaign(**dict(SHORT, algorithm="jacobi")), fmus=fmus, figure=False)
+    assert frame["final_V"].iloc[0] != j["final_V"].iloc[0]
+    old = json.loads((tmp_path / "g" / "campaign.json").read_text())
+    del old["algorithm"]
+    (tmp_path / "g" / "campaign.json").write_text(json.dumps(old))
+    again = run_campaign(tmp_path / "g", 1, workers=1, campaign=gs, fmus=fmus, figure=False)
+    assert len(again) == 1
+    with pytest.raises(ValueError, match="algorithm"):
+        run_campaign(tmp_path / "x", 1, campaign=Campaign(**dict(SHORT, algorithm="newton")),
+                     fmus=fmus)
+
+
 def test_failing_samples_are_recorded_and_the_campaign_goes_on(fmus, tmp_path):
     """level 0.6 draws multipliers outside the plant FMU's declared range
     [0.5, 1.5]: those samples fail in the FMU, with its message (groups, kept
