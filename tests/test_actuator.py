@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from fmpy import read_model_description
 
 from fmi_run import SingleFmu  # noqa: I001 (tests/ is on sys.path)
@@ -329,3 +331,20 @@ def test_surfaces_scenario_with_actuators_needs_and_keeps_the_deflection_guidanc
     assert with_["max_abs_delta_rate_deg_s"] < DELTA_RATE_MAX / DEG
     assert with_["min_phi_margin"] > 0.0 and with_["min_phi_cmd_above_phi0"] > 0.0
     assert abs(with_["final_V"] - SURFACES.V_inf) < 1.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(delta=st.floats(-P, P), target=st.floats(-P, P), dt=st.floats(1e-4, 0.2))
+def test_mean_is_the_integral_of_the_position_over_the_step(delta, target, dt):
+    """The mean the plant holds is the exact integral of the position over the step,
+    in each of the three regimes (slewing the whole step, slew then lag, lag only):
+    checked against Simpson's rule on the exact positions, which `advance` gives at
+    every sub-time. A full-slew step whose mean is off (e.g. `delta + slope dt` for
+    `delta + 0.5 slope dt`) fails here."""
+    n = 2000
+    ts = np.linspace(0.0, dt, n + 1)
+    pos = np.array([actuator.advance(delta, target, t, W, R)[0] for t in ts])
+    simpson = (pos[0] + pos[-1] + 4.0 * pos[1:-1:2].sum() + 2.0 * pos[2:-1:2].sum()) / (3.0 * n)
+    mean = actuator.advance(delta, target, dt, W, R)[1]
+    # Simpson on the piecewise (linear, exponential) position: the kink costs O(h^2)
+    assert mean == pytest.approx(simpson, abs=1e-9 * max(1.0, abs(target - delta) / BAND))

@@ -1,6 +1,8 @@
 """The sampled-data design (hypersonic.sampling): the age of an input and the
 one-step predictions of the measured state and of the reference."""
 
+import math
+
 import pytest
 
 from hypersonic import controller as law
@@ -63,3 +65,30 @@ def test_reference_prediction_is_exact_for_polynomials():
         return v + h + a
     for t0, tau in ((0.0, 0.02), (3.0, 0.5)):
         assert predict_reference(signals(t0), tau) == pytest.approx(signals(t0 + tau), rel=1e-12)
+
+
+def test_altitude_prediction_takes_the_midpoint_of_V_sin_gamma():
+    """h is predicted by the midpoint rule of h_dot = V sin(gamma) along the design
+    model's constant rates: against the exact integral its error is third order,
+    far below the second-order error of an end-point V (`V + tau V_dot` in place of
+    `V + 0.5 tau V_dot`, a mutation this test kills) or a start-point gamma."""
+    from hypersonic.design_model import dot, regressors
+
+    x = (9500.0, 95000.0, 0.05, 0.05 + 2.0 * DEG, 0.01)   # climbing at 0.05 rad
+    u = (0.4, -0.6 * DEG, 12.0 * DEG)
+    th1, th2 = law.NOMINAL[0], law.NOMINAL[1]
+    psi1, b1, psi2, b2c, b2e = regressors(x, u[0])[:5]
+    V_dot = dot(th1, psi1) + dot(th1, b1) * u[0]
+    gamma_dot = dot(th2, psi2) + dot(th2, b2c) * u[1] + dot(th2, b2e) * u[2]
+    assert abs(V_dot) > 1.0 and gamma_dot != 0.0
+    errors = []
+    for tau in (0.04, 0.02):
+        # the integral of (V + V_dot s) sin(gamma + gamma_dot s) over [0, tau], closed form
+        c, g1, g0 = gamma_dot, x[2] + gamma_dot * tau, x[2]
+        exact = x[1] + (x[0] * (math.cos(g0) - math.cos(g1)) / c
+                        + V_dot * ((math.sin(g1) - math.sin(g0)) / (c * c) - tau * math.cos(g1) / c))
+        h = predict_measured(x, th1, th2, u, tau)[1]
+        errors.append(abs(h - exact))
+        end_point_error = 0.5 * tau * tau * abs(V_dot * math.sin(x[2]))
+        assert errors[-1] < 0.02 * end_point_error, (tau, errors[-1], end_point_error)
+    assert errors[1] < 0.2 * errors[0] + 1e-9     # third order: halving tau gives 1/8
