@@ -476,6 +476,10 @@ class InfeasibleSetpoint(ValueError):
     """An initial or final set-point whose steady-state Phi is not inside (Phi_0, Phi_ch)."""
 
 
+class Deceleration(InfeasibleSetpoint):
+    """V_inf* below V0*: a manoeuvre the adaptive guidance cannot fly (deceleration_refusal)."""
+
+
 def steady_state_phi(theta1, alpha: float, qbar: float, V: float = 1.0) -> float:
     """Phi_ss = -theta1^T Psi1 / theta1^T B1 at level trim (gamma = 0)."""
     x = (V, altitude(qbar, V), 0.0, alpha, 0.0)
@@ -550,7 +554,24 @@ def check_setpoints(p: GuidanceParams, theta1_nominal, theta1_box=None,
     bad = [c for c in out if not c.feasible]
     if bad and raise_error:
         raise InfeasibleSetpoint("infeasible: " + "; ".join(c.line() for c in bad))
+    if p.Vinf_star < p.V0_star and raise_error:
+        raise Deceleration(deceleration_refusal(p))
     return out
+
+
+def deceleration_refusal(p: GuidanceParams) -> str:
+    """Why the adaptive guidance refuses V_inf* < V0* (docs/guidance.md, section 5b).
+
+    On the slow manifold of law (10), kappa = kappa* - rho b_Phi (V_inf* - V_ref) / D.
+    Below the barrier's minimum (Phi_0 + Phi_ch) / 2, where the trim Phi of the
+    seed's flight conditions lies, b_Phi < 0; in a deceleration V_inf* - V_ref < 0,
+    so the barrier term lowers kappa, and past a few tens of ft/s makes it negative:
+    the prefilter (6) then drives V_ref away from V_inf*. Where kappa stays positive
+    the barrier holds Phi above Phi_0 only by rho (V_ref - V_inf*) / (kappa* D), a
+    margin that vanishes as the reference arrives. Neither is a guarantee."""
+    return (f"a deceleration (V_inf* = {p.Vinf_star:g} < V0* = {p.V0_star:g} ft/s) is outside "
+            f"the adaptive guidance's design: law (10) lowers kappa below zero or keeps Phi "
+            f"above Phi_0 by a vanishing margin (docs/guidance.md, section 5b)")
 
 
 # --- the adaptive reference generator (what the guidance FMU wraps) ---------------------

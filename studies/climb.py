@@ -288,7 +288,8 @@ def check_guided_setpoints(values: dict[str, object]) -> None:
     Over Theta_1 (the seed's definition: for every theta1_hat in it) and for the
     true vehicle (its trim at both ends, when the plant is perturbed)."""
     from hypersonic import controller as law
-    from hypersonic.guidance import GuidanceParams, InfeasibleSetpoint, check_setpoints as feasible
+    from hypersonic.guidance import (Deceleration, GuidanceParams, InfeasibleSetpoint,
+                                     check_setpoints as feasible)
     from hypersonic.model import Vehicle
     from hypersonic.params import ENGINE_NAMES, PHI_0, perturbed
     from hypersonic.spline import functions
@@ -306,6 +307,8 @@ def check_guided_setpoints(values: dict[str, object]) -> None:
     box = law.box_around(law.NOMINAL[0], width, get("controller.Theta_eps", law.DEFAULT_EPS))
     try:
         feasible(p, law.NOMINAL[0], law.box_bounds(box))
+    except Deceleration as e:
+        raise ClimbError(str(e)) from None
     except InfeasibleSetpoint as e:
         raise ClimbError(f"{e} (over Theta1 = nominal (1 +- {width:g}))") from None
     multipliers = {k[len("plant.k_"):]: float(v) for k, v in values.items()

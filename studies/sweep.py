@@ -702,6 +702,12 @@ def check_campaign(campaign: Campaign, samples: int, workers: int) -> None:
     climb.check_run(campaign.stop, campaign.step or climb.STEP, campaign.kappa)
     climb.check_ranges(v_initial=campaign.v_initial, v_final=campaign.v_final,
                        qbar=campaign.qbar, alpha=campaign.alpha_deg * DEG)
+    if campaign.guided:   # set-points every sample shares (a deceleration, say): once, here
+        climb.check_setpoints(campaign.v_initial, campaign.v_final, campaign.qbar,
+                              campaign.alpha_deg * DEG)
+        climb.check_guided_setpoints(climb.guided_parameters(
+            campaign.v_initial, campaign.v_final, campaign.qbar, campaign.alpha_deg * DEG,
+            SEED.saturate, None, kappa_star=campaign.kappa, extra=campaign.extra))
 
 
 def campaign_names(groups, coefficients) -> tuple[tuple[str, ...], tuple[str, ...]]:

@@ -520,3 +520,46 @@ def test_tuning_inputs_cancel_the_cross_terms_in_the_weighted_lyapunov_function(
     for v, g, tt, l, sig in ((v1, g1, tt1, l1, s1), (v2, g2, tt2, l2, s2)):
         assert -sig * sum(t * vi / gi for t, vi, gi in zip(tt, v, g)) == pytest.approx(
             -rho * dot(l, tt), rel=1e-12)
+
+
+# --- decelerations (docs/guidance.md, section 5b) -------------------------------------------
+def test_a_deceleration_past_tens_of_ft_s_starts_law_10_with_a_negative_kappa():
+    """The mechanism of the refusal: at the initial trim (Phi below the barrier's
+    minimum, b_Phi < 0) the slow manifold of law (10) has kappa = kappa* - rho
+    b_Phi (V_inf - V_ref) / D, negative for V_inf 100 ft/s or more below V0
+    (the prefilter (6) would drive V_ref away from V_inf), positive for a climb."""
+    from hypersonic.guidance import kappa_backward_euler
+
+    for v_inf, sign in ((10500.0, 1.0), (9100.0, 1.0), (8900.0, -1.0), (8000.0, -1.0)):
+        g, law = adaptive_guidance(Vinf_star=v_inf)
+        s0 = g.ref.initial_state(9000.0, 2 * DEG)
+        x = (9000.0, altitude(1800.0, 9000.0), 0.0, 2 * DEG, 0.0)
+        sens = g.sensitivity(s0, 0.0, x, law.NOMINAL[0], (0.0, 0.0))
+        assert sens.b_phi < 0.0        # the trim lies below the barrier's minimum
+        k = kappa_backward_euler(0.0, math.inf, 1.0, sens, g.p.eps1, g.p.kappa_star)
+        assert math.copysign(1.0, k) == sign, (v_inf, k)
+
+
+def test_the_guidance_refuses_a_deceleration_in_one_line():
+    from hypersonic.guidance import Deceleration, check_setpoints
+    from hypersonic import controller as law
+
+    with pytest.raises(Deceleration) as e:
+        check_setpoints(GuidanceParams(Vinf_star=8000.0), law.NOMINAL[0])
+    assert "\n" not in str(e.value) and "8000" in str(e.value) and "section 5b" in str(e.value)
+    check_setpoints(GuidanceParams(Vinf_star=9000.0), law.NOMINAL[0])   # a hold is no deceleration
+
+
+def test_climb_and_sweep_refuse_a_deceleration_before_running(tmp_path):
+    import subprocess
+    import sys
+
+    for command in (["climb", "--v-final", "8000", "--out", str(tmp_path / "c")],
+                    ["sweep", "--samples", "100", "--v-final", "8000", "--workers", "1",
+                     "--out", str(tmp_path / "s")]):
+        p = subprocess.run([sys.executable, "-m", "orchestrator", *command, "--quiet"],
+                           capture_output=True, text=True, timeout=120)
+        assert p.returncode == 1, p.stderr
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: a deceleration"), p.stderr
+        assert not (tmp_path / "s" / "samples").exists()    # no sample ran
