@@ -57,7 +57,7 @@ from typing import NamedTuple
 from .atmosphere import altitude, dqbar_dh, dqbar_dV
 from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate
 from .design_model import deflection_drag_rate, dot, regressor_parts, regressors, with_phi
-from .params import DEG, PHI_0, PHI_1
+from .params import DEG, PHI_0, PHI_1, V1_BOUNDARY_FRACTION, V1_SCALE_HALVINGS
 from .sampling import predict_measured
 from .scenario import SEED
 from .spline import functions as spline_functions, phi_ch_with_gradient
@@ -116,8 +116,9 @@ KAPPA_MAX_FACTOR = 10.0
 # distance to each bound: the fraction-to-the-boundary rule of interior-point
 # methods (Waechter & Biegler, Math. Program. 106, 2006, eq. 15). lambda = 1 (the
 # seed's v_1) whenever the step keeps Phi there, and lambda -> 1 as dt -> 0 at
-# any interior point: the continuous-time laws and the proof are unchanged.
-V1_BOUNDARY_FRACTION = 0.5
+# any interior point: the continuous-time laws and the proof are unchanged. The
+# fraction is hypersonic.params.V1_BOUNDARY_FRACTION; the controller applies the
+# same rule to the step it actually takes (hypersonic.components.controller).
 
 
 # Floor of ln(rho_new / rho) per step (chosen): next to a barrier l_0 + l^T theta
@@ -708,7 +709,7 @@ class AdaptiveGuidance:
         return v1, l0, rho_rate(rho, s_.b, l0, s_.l1, s_.l2, theta1_hat, theta2_hat, self.p.eps2)
 
     def v1_scale(self, s_: Sensitivity, s, kappa: float, x, theta1_hat, v1, dt: float,
-                 iterations: int = 40, rate=None, point: HeldPoint | None = None) -> float:
+                 iterations: int = V1_SCALE_HALVINGS, rate=None, point: HeldPoint | None = None) -> float:
         """lambda in [0, 1] of V1_BOUNDARY_FRACTION: 1 if the controller's law (3) after
         a step dt of update law (4) with v1 keeps at least (1 - v1_fraction) of the
         distance of s_.phi to each bound; else the largest such lambda (bisection; 0

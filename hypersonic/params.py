@@ -152,6 +152,16 @@ ENVELOPE: dict[str, tuple[float, float, str]] = {
 }
 PHI_0, PHI_1 = ENVELOPE["Phi"][0], ENVELOPE["Phi"][1]
 
+# v1's step rule (chosen, not in the seed; docs/guidance.md, section 6b): a step of
+# the tuning input v1 may cover at most this fraction of the distance of law (3)'s
+# Phi to Phi_0 and to Phi_ch, the fraction-to-the-boundary rule of interior-point
+# methods (Waechter & Biegler, Math. Program. 106, 2006, eq. 15). Applied by the
+# guidance (hypersonic.guidance) and by the controller (components.controller);
+# the largest admissible share of v1 is found by V1_SCALE_HALVINGS bisection halvings
+# (chosen: 2^-40 of v1, below any effect on Phi).
+V1_BOUNDARY_FRACTION = 0.5
+V1_SCALE_HALVINGS = 40
+
 # --- surface actuators (beyond the seed: its conclusion names rate limits as
 # future work, and no source we have gives numbers for this vehicle) -----------
 # Position limit: Table I (ENVELOPE above), the same +-20 deg for both surfaces.

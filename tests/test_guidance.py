@@ -563,3 +563,68 @@ def test_climb_and_sweep_refuse_a_deceleration_before_running(tmp_path):
         lines = p.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error: a deceleration"), p.stderr
         assert not (tmp_path / "s" / "samples").exists()    # no sample ran
+
+
+# --- v1's step rule, both sides (docs/guidance.md, section 6b) ------------------------------
+def _near_phi_ch(fraction_of_ch=0.97):
+    """The guidance at a held state whose law (3) sits at a given fraction of Phi_ch
+    (kappa chosen for it: Phi is affine in kappa)."""
+    g, law = adaptive_guidance()
+    s0 = g.ref.initial_state(9500.0, 2 * DEG)
+    x = (9500.0, altitude(1800.0, 9500.0), 0.0, 2 * DEG, 0.0)
+    th1 = law.NOMINAL[0]
+    flat = g.sensitivity(s0, 0.0, x, th1, (0.0, 0.2))
+    kappa = (fraction_of_ch * flat.phi_ch - flat.phi) / flat.dphi_dkappa
+    return g, law, s0, x, th1, kappa, g.sensitivity(s0, kappa, x, th1, (0.0, 0.2))
+
+
+def _phi_after(g, law, s, kappa, x, th1, v1, dt):
+    """Law (3) at the controller's estimate after a step of (4) with v1 (no clip needed)."""
+    from hypersonic.controller import adaptation_rate
+    sens = g.sensitivity(s, kappa, x, th1, (0.0, 0.2))
+    rate = adaptation_rate(th1, sens.w1, x[0] - s[0], g.gamma1, v1, g.theta1_set)
+    th = tuple(a + dt * r for a, r in zip(th1, rate))
+    return phi_command(th, x, s[0], kappa * (g.p.Vinf_star - s[0]), g.k_V)
+
+
+def test_v1_rule_keeps_half_the_distance_to_phi_ch():
+    """A v1 that would carry Phi past Phi_ch in one step is scaled so that law (3)
+    keeps at least half of its distance to Phi_ch, and no more of it is refused
+    (the bisection's lambda is tight). The rule's upper side written
+    `ch + keep (ch - phi)` for `ch - keep (ch - phi)` fails here."""
+    g, law, s, x, th1, kappa, sens = _near_phi_ch()
+    dt = 0.02
+    wgw = sum(gi * wi * wi for gi, wi in zip(g.gamma1, sens.w1))
+    den = dot(th1, regressors(x, 0.0)[1])        # theta1_hat^T B1
+    # v1 along -Gamma1 w1 raises Phi at dt w^T Gamma w M / den: twice the distance to Phi_ch
+    M = 2.0 * (sens.phi_ch - sens.phi) * den / (dt * wgw)
+    v1 = tuple(-gi * wi * M for gi, wi in zip(g.gamma1, sens.w1))
+    assert _phi_after(g, law, s, kappa, x, th1, v1, dt) > sens.phi_ch     # unscaled: past it
+    lam = g.v1_scale(sens, s, kappa, x, th1, v1, dt)
+    assert 0.0 < lam < 1.0
+    hi = sens.phi_ch - 0.5 * (sens.phi_ch - sens.phi)
+    assert _phi_after(g, law, s, kappa, x, th1, tuple(lam * v for v in v1), dt) <= hi
+    assert _phi_after(g, law, s, kappa, x, th1, tuple(1.001 * lam * v for v in v1), dt) > hi
+
+
+def test_rho_law_sees_the_v1_the_rule_lets_through():
+    """Where the rule binds, the rho law's l0 is built from the theta1_hat_dot of the
+    scaled v1 (what the controller applies), not from (11)'s v1: rho_dot is the law
+    at that rate. Using the unscaled rate (a mutation) changes rho_dot here."""
+    from hypersonic.controller import adaptation_rate
+    from hypersonic.guidance import rho_rate, tuning_input
+
+    g, law, s, x, th1, kappa, sens = _near_phi_ch(0.995)
+    th2, rho, dt = law.NOMINAL[1], 60.0, 0.02
+    v1 = tuning_input(sens.l1, rho, g.gamma1, g.p.sigma1)
+    lam = g.v1_scale(sens, s, kappa, x, th1, v1, dt)
+    assert lam < 0.9                   # the rule binds at this state
+    v1_out, l0, r_dot = g._rho_rate(sens, s, kappa, rho, x, th1, th2, dt)
+    assert v1_out == tuple(lam * v for v in v1)
+    V_tilde = x[0] - s[0]
+    scaled = adaptation_rate(th1, sens.w1, V_tilde, g.gamma1, v1_out, g.theta1_set)
+    unscaled = adaptation_rate(th1, sens.w1, V_tilde, g.gamma1, v1, g.theta1_set)
+    want = rho_rate(rho, sens.b, sens.l0(scaled), sens.l1, sens.l2, th1, th2, g.p.eps2)
+    other = rho_rate(rho, sens.b, sens.l0(unscaled), sens.l1, sens.l2, th1, th2, g.p.eps2)
+    assert r_dot == want
+    assert abs(other - want) > 0.1 * abs(want)
