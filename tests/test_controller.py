@@ -622,3 +622,61 @@ def test_the_sparse_surface_law_equals_the_readable_one_bit_for_bit(V, qbar, gam
             == ctl._surface_regressor(r[2], r[3], r[4], delta))
     assert (ctl._surface_regressor_at(r[5], r[6], r[7], delta, B3C_AT, B3E_AT)
             == ctl._surface_regressor(r[5], r[6], r[7], delta))
+
+
+# --- v1's step rule at the controller (docs/guidance.md, section 6b) ----------------------
+def _controller_near_phi0(v1_fraction=None, distance=0.004, push=2.0):
+    """A controller holding fresh inputs (age 0) at which law (3) sits `distance`
+    above Phi_0, and a v1 that would move it `push` times that distance down in one
+    step (v1 along +Gamma1 w1 lowers Phi: Phi_theta1 = -w1 / (theta1_hat^T B1))."""
+    from hypersonic.components.controller import Controller
+    from hypersonic.design_model import THETA1 as names1
+
+    values = {} if v1_fraction is None else {"v1_fraction": v1_fraction}
+    c = Controller.create(values)
+    d, t, dt = c.__dict__, 150.0, 0.02
+    V_ref = 10500.0
+    h = altitude(1800.0, V_ref)
+    ref = dict(zip(SIGNALS, (V_ref, 0.0, 0.0, h, 0.0, 0.0, 0.0, 2 * DEG, 0.0, 0.0)))
+
+    def law3(dV):
+        x = (V_ref + dV, h, 0.0, 2 * DEG, 0.0)
+        return c.loop.evaluate(x, tuple(ref.values()), c.estimates)
+
+    trim_phi, slope = law3(0.0).Phi_cmd, (law3(1.0).Phi_cmd - law3(-1.0).Phi_cmd) / 2.0
+    dV = (params.PHI_0 + distance - trim_phi) / slope
+    ev = law3(dV)
+    d.update(ref)
+    d.update(V=V_ref + dV, h=h, gamma=0.0, theta=2 * DEG, Q=0.0, t_x=t + dt, t_ref=t + dt)
+    wgw = sum(g * w * w for g, w in zip(c.loop.gamma[0], ev.reg1))
+    den = sum(a * b for a, b in zip(c.estimates[0], ctl.regressors((V_ref, h, 0.0, 2 * DEG, 0.0), 0.0)[1]))
+    M = push * distance * den / (dt * wgw)
+    for n, g, w in zip(names1, c.loop.gamma[0], ev.reg1):
+        d[f"v1_{n}"] = g * w * M
+    return c, t, dt, ev.Phi_cmd
+
+
+def test_controller_keeps_half_the_distance_to_phi0_whatever_v1_it_receives():
+    """Under Jacobi the guidance's v1 reaches the controller a step after the
+    guidance scaled it, for other estimates and another state; the controller
+    scales it again so that its own next law (3) keeps half the distance to Phi_0.
+    Without the rule (v1_fraction = 0) the same step crosses Phi_0."""
+    c, t, dt, phi = _controller_near_phi0()
+    c.prepare_step()
+    c.step(t, dt)
+    assert 0.0 < c.v1_scale < 1.0
+    assert c.Phi_cmd >= params.PHI_0 + 0.5 * (phi - params.PHI_0) - 1e-12
+    assert c.Phi_cmd < params.PHI_0 + 0.5 * (phi - params.PHI_0) + 1e-6   # tight: no more refused
+    off, t, dt, _ = _controller_near_phi0(v1_fraction=0.0)
+    off.prepare_step()
+    off.step(t, dt)
+    assert off.v1_scale == 1.0 and off.Phi_cmd < params.PHI_0
+
+
+def test_controller_passes_a_v1_that_keeps_the_distance_unchanged():
+    """A v1 whose step keeps the distance is applied whole (v1_scale 1): the rule
+    changes nothing where it does not bind (the seed's climb is unchanged to the bit)."""
+    c, t, dt, phi = _controller_near_phi0(push=0.2)
+    c.prepare_step()
+    c.step(t, dt)
+    assert c.v1_scale == 1.0 and c.Phi_cmd > params.PHI_0 + 0.5 * (phi - params.PHI_0)

@@ -24,6 +24,7 @@ from operator import itemgetter
 from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
 from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
+from hypersonic.params import PHI_0, V1_BOUNDARY_FRACTION, V1_SCALE_HALVINGS
 from hypersonic.reference import SIGNALS
 from hypersonic.sampling import (AGE_TOL, UNKNOWN_TIME, StaleInput, input_age,
                                  predict_measured, predict_reference)
@@ -93,7 +94,18 @@ def _inputs():
         ports += [Port(f"v{i + 1}_{n}", "input", unit=v_unit(i, n), start=0.0,
                        description=f"guidance tuning input v{i + 1} (eq. 11)")
                   for n in THETAS[i]]
+    ports.append(Port("Phi_ch", "input", unit=UNITS["Phi_ch"], start=law_phi_ch(),
+                      description=f"{DESCRIPTIONS['Phi_ch']} (measured: plant output; the "
+                                  f"upper bound of v1's step rule, v1_fraction)"))
     return ports
+
+
+def law_phi_ch() -> float:
+    """Phi_ch at the initial trim of the seed's climb (the start value of the input)."""
+    from hypersonic.plant import VehicleSystem
+
+    system, trim = VehicleSystem.trimmed(SEED.V0, SEED.qbar, SEED.alpha)
+    return float(system.measure(trim.u)["Phi_ch"])
 
 
 def law_trim():
@@ -130,6 +142,9 @@ def _outputs():
                   for f, n in zip(theta_names(i), THETAS[i])]
     ports.append(Port("saturated", "output", type="Boolean", depends_on=_DELTA,
                       description="a static saturation is active at this instant"))
+    ports.append(Port("v1_scale", "output", unit="1", depends_on=(),
+                      description="fraction of the guidance's v1 the last step applied "
+                                  "(v1's step rule at the controller, v1_fraction; 1: all)"))
     return ports
 
 
@@ -157,6 +172,13 @@ def _parameters():
                                   "delta_c_applied, delta_e_applied, as held) instead of "
                                   "the law's own: pseudo-control hedging's adaptive element "
                                   "(docs/hedging.md); off: the seed's law"))
+    ports.append(Port("v1_fraction", "parameter", unit="1", start=V1_BOUNDARY_FRACTION,
+                      min=0.0, max=0.99,
+                      description="v1's step rule at the controller: the largest share of "
+                                  "the guidance's v1 whose step keeps law (3)'s next Phi "
+                                  "at least (1 - v1_fraction) of the present distance from "
+                                  "Phi_0 and Phi_ch (0: v1 as received; docs/guidance.md, "
+                                  "section 6b)"))
     for i in range(3):
         ports += [Port(f"{f}_init", "parameter", unit=theta_unit(i, n), start=v,
                        description="initial estimate (default: nominal)")
@@ -313,9 +335,51 @@ class Controller(Component):
             if ev.reg1 is None:  # no input set since the last step: adapt from its evaluation
                 ev = self._evaluate(True)
             held = self.estimates
-            self.estimates = self.loop.advance(held, ev, dt, self._read_v1(d), self._read_v2(d))
-            self._write_estimates()
+            v1, v2 = self._read_v1(d), self._read_v2(d)
+            self.estimates = self.loop.advance(held, ev, dt, v1, v2)
             # for the outputs only: the next step adapts from an evaluation at its inputs
-            self._write_outputs(self._evaluate_at_end(t, dt, held))
+            end = self._evaluate_at_end(t, dt, held)
+            d["v1_scale"] = 1.0
+            if self.v1_fraction > 0.0 and not self._keeps_distance(ev.Phi_cmd, end.Phi_cmd):
+                end = self._scale_v1(t, dt, held, ev, v1, v2)
+            self._write_estimates()
+            self._write_outputs(end)
         finally:
             self._in_step = False
+
+    # v1's step rule at the controller (docs/guidance.md, section 6b). The guidance
+    # scales v1 for the step it expects the controller to take; under Jacobi the
+    # controller applies it one step later, from other estimates and at another
+    # state, so only the controller knows the law (3) its step produces. It keeps
+    # the guidance's v1 where that step keeps (1 - v1_fraction) of the distance of
+    # law (3) at the held inputs (before the step) to each bound, and otherwise the
+    # largest share of it that does. dt |Phi_theta1^T v1| -> 0 as dt -> 0 at any
+    # interior point: the rule stops acting, and the continuous laws are the seed's.
+    def _keeps_distance(self, phi: float, phi_next: float) -> bool:
+        lo_bound, hi_bound = PHI_0, self.__dict__["Phi_ch"]
+        if not lo_bound < phi < hi_bound:
+            return True   # outside already (fixed-kappa runs, start-up): no distance to keep
+        keep = 1.0 - self.v1_fraction
+        return (lo_bound + keep * (phi - lo_bound) <= phi_next
+                <= hi_bound - keep * (hi_bound - phi))
+
+    def _scale_v1(self, t: float, dt: float, held, ev, v1, v2):
+        """The end evaluation with the largest share lambda of v1 that keeps the
+        distance (bisection, V1_SCALE_HALVINGS; 0 if even no v1 does not)."""
+        def at(lam):
+            self.estimates = self.loop.advance(held, ev, dt, tuple([lam * v for v in v1]), v2)
+            return self._evaluate_at_end(t, dt, held)
+
+        best, lam = 0.0, at(0.0)
+        if self._keeps_distance(ev.Phi_cmd, lam.Phi_cmd):
+            a, b = 0.0, 1.0
+            for _ in range(V1_SCALE_HALVINGS):
+                m = 0.5 * (a + b)
+                if self._keeps_distance(ev.Phi_cmd, at(m).Phi_cmd):
+                    a = m
+                else:
+                    b = m
+            best = a
+        end = at(best)
+        self.__dict__["v1_scale"] = best
+        return end
