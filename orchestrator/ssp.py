@@ -140,16 +140,27 @@ def write_ssp(path, components: dict[str, str | Path], connections: list[Connect
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("SystemStructure.ssd", xml_bytes(ssd))
+        zf.writestr(_member("SystemStructure.ssd"), xml_bytes(ssd))
         for instance, fmu in components.items():
             zf.write(fmu, fmu_source(instance))
         for set_name, per_component in split.items():
             for instance, values in per_component.items():
-                zf.writestr(ssv_source(set_name, instance),
+                zf.writestr(_member(ssv_source(set_name, instance)),
                             xml_bytes(ssv_document(set_name, values, interfaces[instance])))
     tmp.replace(path)
     return path
 
+
+
+# The date of the members written from memory: fixed (zip's earliest), so that the
+# same system gives the same bytes whenever it is written (the FMUs keep their files').
+_MEMBER_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def _member(name: str) -> zipfile.ZipInfo:
+    info = zipfile.ZipInfo(name, date_time=_MEMBER_DATE)
+    info.compress_type = zipfile.ZIP_DEFLATED
+    return info
 
 def orient(c: Connection, interfaces: dict[str, Interface]) -> Connection:
     """The connection written from output to input (SSP: start/end say no direction)."""
