@@ -57,7 +57,7 @@ from typing import NamedTuple
 from .atmosphere import altitude, dqbar_dh, dqbar_dV
 from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate
 from .design_model import deflection_drag_rate, dot, regressor_parts, regressors, with_phi
-from .params import DEG, PHI_0, PHI_1
+from .params import DEG, PHI_0, PHI_1, V1_BOUNDARY_FRACTION, V1_SCALE_HALVINGS
 from .sampling import predict_measured
 from .scenario import SEED
 from .spline import functions as spline_functions, phi_ch_with_gradient
@@ -116,8 +116,9 @@ KAPPA_MAX_FACTOR = 10.0
 # distance to each bound: the fraction-to-the-boundary rule of interior-point
 # methods (Waechter & Biegler, Math. Program. 106, 2006, eq. 15). lambda = 1 (the
 # seed's v_1) whenever the step keeps Phi there, and lambda -> 1 as dt -> 0 at
-# any interior point: the continuous-time laws and the proof are unchanged.
-V1_BOUNDARY_FRACTION = 0.5
+# any interior point: the continuous-time laws and the proof are unchanged. The
+# fraction is hypersonic.params.V1_BOUNDARY_FRACTION; the controller applies the
+# same rule to the step it actually takes (hypersonic.components.controller).
 
 
 # Floor of ln(rho_new / rho) per step (chosen): next to a barrier l_0 + l^T theta
@@ -476,6 +477,10 @@ class InfeasibleSetpoint(ValueError):
     """An initial or final set-point whose steady-state Phi is not inside (Phi_0, Phi_ch)."""
 
 
+class Deceleration(InfeasibleSetpoint):
+    """V_inf* below V0*: a manoeuvre the adaptive guidance cannot fly (deceleration_refusal)."""
+
+
 def steady_state_phi(theta1, alpha: float, qbar: float, V: float = 1.0) -> float:
     """Phi_ss = -theta1^T Psi1 / theta1^T B1 at level trim (gamma = 0)."""
     x = (V, altitude(qbar, V), 0.0, alpha, 0.0)
@@ -550,7 +555,24 @@ def check_setpoints(p: GuidanceParams, theta1_nominal, theta1_box=None,
     bad = [c for c in out if not c.feasible]
     if bad and raise_error:
         raise InfeasibleSetpoint("infeasible: " + "; ".join(c.line() for c in bad))
+    if p.Vinf_star < p.V0_star and raise_error:
+        raise Deceleration(deceleration_refusal(p))
     return out
+
+
+def deceleration_refusal(p: GuidanceParams) -> str:
+    """Why the adaptive guidance refuses V_inf* < V0* (docs/guidance.md, section 5b).
+
+    On the slow manifold of law (10), kappa = kappa* - rho b_Phi (V_inf* - V_ref) / D.
+    Below the barrier's minimum (Phi_0 + Phi_ch) / 2, where the trim Phi of the
+    seed's flight conditions lies, b_Phi < 0; in a deceleration V_inf* - V_ref < 0,
+    so the barrier term lowers kappa, and past a few tens of ft/s makes it negative:
+    the prefilter (6) then drives V_ref away from V_inf*. Where kappa stays positive
+    the barrier holds Phi above Phi_0 only by rho (V_ref - V_inf*) / (kappa* D), a
+    margin that vanishes as the reference arrives. Neither is a guarantee."""
+    return (f"a deceleration (V_inf* = {p.Vinf_star:g} < V0* = {p.V0_star:g} ft/s) is outside "
+            f"the adaptive guidance's design: law (10) lowers kappa below zero or keeps Phi "
+            f"above Phi_0 by a vanishing margin (docs/guidance.md, section 5b)")
 
 
 # --- the adaptive reference generator (what the guidance FMU wraps) ---------------------
@@ -687,7 +709,7 @@ class AdaptiveGuidance:
         return v1, l0, rho_rate(rho, s_.b, l0, s_.l1, s_.l2, theta1_hat, theta2_hat, self.p.eps2)
 
     def v1_scale(self, s_: Sensitivity, s, kappa: float, x, theta1_hat, v1, dt: float,
-                 iterations: int = 40, rate=None, point: HeldPoint | None = None) -> float:
+                 iterations: int = V1_SCALE_HALVINGS, rate=None, point: HeldPoint | None = None) -> float:
         """lambda in [0, 1] of V1_BOUNDARY_FRACTION: 1 if the controller's law (3) after
         a step dt of update law (4) with v1 keeps at least (1 - v1_fraction) of the
         distance of s_.phi to each bound; else the largest such lambda (bisection; 0

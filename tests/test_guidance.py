@@ -520,3 +520,111 @@ def test_tuning_inputs_cancel_the_cross_terms_in_the_weighted_lyapunov_function(
     for v, g, tt, l, sig in ((v1, g1, tt1, l1, s1), (v2, g2, tt2, l2, s2)):
         assert -sig * sum(t * vi / gi for t, vi, gi in zip(tt, v, g)) == pytest.approx(
             -rho * dot(l, tt), rel=1e-12)
+
+
+# --- decelerations (docs/guidance.md, section 5b) -------------------------------------------
+def test_a_deceleration_past_tens_of_ft_s_starts_law_10_with_a_negative_kappa():
+    """The mechanism of the refusal: at the initial trim (Phi below the barrier's
+    minimum, b_Phi < 0) the slow manifold of law (10) has kappa = kappa* - rho
+    b_Phi (V_inf - V_ref) / D, negative for V_inf 100 ft/s or more below V0
+    (the prefilter (6) would drive V_ref away from V_inf), positive for a climb."""
+    from hypersonic.guidance import kappa_backward_euler
+
+    for v_inf, sign in ((10500.0, 1.0), (9100.0, 1.0), (8900.0, -1.0), (8000.0, -1.0)):
+        g, law = adaptive_guidance(Vinf_star=v_inf)
+        s0 = g.ref.initial_state(9000.0, 2 * DEG)
+        x = (9000.0, altitude(1800.0, 9000.0), 0.0, 2 * DEG, 0.0)
+        sens = g.sensitivity(s0, 0.0, x, law.NOMINAL[0], (0.0, 0.0))
+        assert sens.b_phi < 0.0        # the trim lies below the barrier's minimum
+        k = kappa_backward_euler(0.0, math.inf, 1.0, sens, g.p.eps1, g.p.kappa_star)
+        assert math.copysign(1.0, k) == sign, (v_inf, k)
+
+
+def test_the_guidance_refuses_a_deceleration_in_one_line():
+    from hypersonic.guidance import Deceleration, check_setpoints
+    from hypersonic import controller as law
+
+    with pytest.raises(Deceleration) as e:
+        check_setpoints(GuidanceParams(Vinf_star=8000.0), law.NOMINAL[0])
+    assert "\n" not in str(e.value) and "8000" in str(e.value) and "section 5b" in str(e.value)
+    check_setpoints(GuidanceParams(Vinf_star=9000.0), law.NOMINAL[0])   # a hold is no deceleration
+
+
+def test_climb_and_sweep_refuse_a_deceleration_before_running(tmp_path):
+    import subprocess
+    import sys
+
+    for command in (["climb", "--v-final", "8000", "--out", str(tmp_path / "c")],
+                    ["sweep", "--samples", "100", "--v-final", "8000", "--workers", "1",
+                     "--out", str(tmp_path / "s")]):
+        p = subprocess.run([sys.executable, "-m", "orchestrator", *command, "--quiet"],
+                           capture_output=True, text=True, timeout=120)
+        assert p.returncode == 1, p.stderr
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: a deceleration"), p.stderr
+        assert not (tmp_path / "s" / "samples").exists()    # no sample ran
+
+
+# --- v1's step rule, both sides (docs/guidance.md, section 6b) ------------------------------
+def _near_phi_ch(fraction_of_ch=0.97):
+    """The guidance at a held state whose law (3) sits at a given fraction of Phi_ch
+    (kappa chosen for it: Phi is affine in kappa)."""
+    g, law = adaptive_guidance()
+    s0 = g.ref.initial_state(9500.0, 2 * DEG)
+    x = (9500.0, altitude(1800.0, 9500.0), 0.0, 2 * DEG, 0.0)
+    th1 = law.NOMINAL[0]
+    flat = g.sensitivity(s0, 0.0, x, th1, (0.0, 0.2))
+    kappa = (fraction_of_ch * flat.phi_ch - flat.phi) / flat.dphi_dkappa
+    return g, law, s0, x, th1, kappa, g.sensitivity(s0, kappa, x, th1, (0.0, 0.2))
+
+
+def _phi_after(g, law, s, kappa, x, th1, v1, dt):
+    """Law (3) at the controller's estimate after a step of (4) with v1 (no clip needed)."""
+    from hypersonic.controller import adaptation_rate
+    sens = g.sensitivity(s, kappa, x, th1, (0.0, 0.2))
+    rate = adaptation_rate(th1, sens.w1, x[0] - s[0], g.gamma1, v1, g.theta1_set)
+    th = tuple(a + dt * r for a, r in zip(th1, rate))
+    return phi_command(th, x, s[0], kappa * (g.p.Vinf_star - s[0]), g.k_V)
+
+
+def test_v1_rule_keeps_half_the_distance_to_phi_ch():
+    """A v1 that would carry Phi past Phi_ch in one step is scaled so that law (3)
+    keeps at least half of its distance to Phi_ch, and no more of it is refused
+    (the bisection's lambda is tight). The rule's upper side written
+    `ch + keep (ch - phi)` for `ch - keep (ch - phi)` fails here."""
+    g, law, s, x, th1, kappa, sens = _near_phi_ch()
+    dt = 0.02
+    wgw = sum(gi * wi * wi for gi, wi in zip(g.gamma1, sens.w1))
+    den = dot(th1, regressors(x, 0.0)[1])        # theta1_hat^T B1
+    # v1 along -Gamma1 w1 raises Phi at dt w^T Gamma w M / den: twice the distance to Phi_ch
+    M = 2.0 * (sens.phi_ch - sens.phi) * den / (dt * wgw)
+    v1 = tuple(-gi * wi * M for gi, wi in zip(g.gamma1, sens.w1))
+    assert _phi_after(g, law, s, kappa, x, th1, v1, dt) > sens.phi_ch     # unscaled: past it
+    lam = g.v1_scale(sens, s, kappa, x, th1, v1, dt)
+    assert 0.0 < lam < 1.0
+    hi = sens.phi_ch - 0.5 * (sens.phi_ch - sens.phi)
+    assert _phi_after(g, law, s, kappa, x, th1, tuple(lam * v for v in v1), dt) <= hi
+    assert _phi_after(g, law, s, kappa, x, th1, tuple(1.001 * lam * v for v in v1), dt) > hi
+
+
+def test_rho_law_sees_the_v1_the_rule_lets_through():
+    """Where the rule binds, the rho law's l0 is built from the theta1_hat_dot of the
+    scaled v1 (what the controller applies), not from (11)'s v1: rho_dot is the law
+    at that rate. Using the unscaled rate (a mutation) changes rho_dot here."""
+    from hypersonic.controller import adaptation_rate
+    from hypersonic.guidance import rho_rate, tuning_input
+
+    g, law, s, x, th1, kappa, sens = _near_phi_ch(0.995)
+    th2, rho, dt = law.NOMINAL[1], 60.0, 0.02
+    v1 = tuning_input(sens.l1, rho, g.gamma1, g.p.sigma1)
+    lam = g.v1_scale(sens, s, kappa, x, th1, v1, dt)
+    assert lam < 0.9                   # the rule binds at this state
+    v1_out, l0, r_dot = g._rho_rate(sens, s, kappa, rho, x, th1, th2, dt)
+    assert v1_out == tuple(lam * v for v in v1)
+    V_tilde = x[0] - s[0]
+    scaled = adaptation_rate(th1, sens.w1, V_tilde, g.gamma1, v1_out, g.theta1_set)
+    unscaled = adaptation_rate(th1, sens.w1, V_tilde, g.gamma1, v1, g.theta1_set)
+    want = rho_rate(rho, sens.b, sens.l0(scaled), sens.l1, sens.l2, th1, th2, g.p.eps2)
+    other = rho_rate(rho, sens.b, sens.l0(unscaled), sens.l1, sens.l2, th1, th2, g.p.eps2)
+    assert r_dot == want
+    assert abs(other - want) > 0.1 * abs(want)
