@@ -122,10 +122,10 @@ def command_run(args) -> int:
 
 
 def report_error(error: OrchestratorError, out: Path | None) -> int:
-    print(f"error: {error}", file=sys.stderr)
+    saved = ""
     if out is not None and error.results is not None:
-        print(f"results up to the failure ({len(error.results)} rows) in {out}/",
-              file=sys.stderr)
+        saved = f" (results up to the failure, {len(error.results)} rows, in {out}/)"
+    print(f"error: {error}{saved}", file=sys.stderr)
     return 1
 
 

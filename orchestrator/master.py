@@ -33,7 +33,7 @@ import numpy as np
 from .errors import OrchestratorError, WiringError
 from .interrupt import Flag
 from .results import CHUNK, ResultBuffer
-from .slave import NP_TYPES, Slave, Transfer, open_slave
+from .slave import FMI_FATAL, NP_TYPES, Slave, Transfer, open_slave
 from .system import Plan
 
 TYPES = ("Real", "Integer", "Boolean")
@@ -322,8 +322,11 @@ class Master:
         return self.buffer.frame(self.columns(), self.input_columns)
 
     def close(self) -> None:
+        """Terminate and free every instance the FMI standard lets us (Slave.close):
+        none of an FMU one of whose instances returned fatal, the others alike."""
+        fatal = {s.interface.guid for s in self.slaves.values() if s.worst >= FMI_FATAL}
         for slave in self.slaves.values():
-            slave.close()
+            slave.close(poisoned=slave.interface.guid in fatal)
 
 
 def append_names(names: dict[str, list[str]], ports: dict[str, list[tuple[str, list]]]) -> None:

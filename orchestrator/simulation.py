@@ -144,13 +144,15 @@ def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_
             if progress is not None:
                 progress.close()
             finish(info, master, wall)
-            if master is not None:
-                master.close()
             if frame is not None:
                 frame.attrs["run"] = info
                 frame.attrs["events"] = info.get("events", [])
-            if out is not None:
-                write_results(Path(out), frame, info)
+            try:  # the results first: they are safe whatever ending an FMU does
+                if out is not None:
+                    write_results(Path(out), frame, info)
+            finally:
+                if master is not None:
+                    master.close()
     return frame
 
 

@@ -30,6 +30,7 @@ from .errors import FMUCallError, SystemFileError
 from .variables import Interface
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+FMI_ERROR, FMI_FATAL = 3, 4
 C_TYPES = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}
 NP_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
 
@@ -140,10 +141,12 @@ class Slave:
         self.outputs: list[Transfer] = []
         self.inputs: list[Transfer] = []
         self.terminated = False
+        self.worst = 0  # the worst status a call returned (FMI_ERROR, FMI_FATAL: see close)
 
     # ----- errors ---------------------------------------------------------------------
     def failure(self, function: str, status: int, time: float | None,
                 variable: str | None = None) -> FMUCallError:
+        self.worst = max(self.worst, status)
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
         said = last_message(self.name)
         if variable is None:
@@ -206,7 +209,10 @@ class Slave:
             v = self.interface.variables[name]
             method = {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean",
                       "String": "getString"}[v.transport]
-            result[name] = getattr(self.fmu, method)([v.value_reference])[0]
+            try:
+                result[name] = getattr(self.fmu, method)([v.value_reference])[0]
+            except FMICallException as e:
+                raise self.failure(e.function, e.status, None, name) from None
         return result
 
     def bind(self, arrays: dict[str, np.ndarray]) -> None:
@@ -260,29 +266,43 @@ class Slave:
         try:
             return self.call("serializeFMUstate", time, state)
         finally:
-            self.call("freeFMUstate", time, state)
+            if self.worst < FMI_ERROR:  # after error or fatal: no more calls (see close)
+                self.call("freeFMUstate", time, state)
 
     def set_state(self, data: bytes, time: float | None) -> None:
         state = self.call("deSerializeFMUstate", time, data)
         try:
             self.call("setFMUstate", time, state)
         finally:
-            self.call("freeFMUstate", time, state)
+            if self.worst < FMI_ERROR:
+                self.call("freeFMUstate", time, state)
 
-    def close(self) -> None:
-        """Terminate (if possible) and free the instance; never raises."""
+    def close(self, poisoned: bool = False) -> None:
+        """End the instance as the FMI standard allows after its worst status; never raises.
+
+        FMI 2.0 (section 2.1.3) and 3.0 alike: after fatal, no function may be
+        called on any instance of that FMU, not even terminate or free (a
+        pythonfmu FMU has then already freed its Python objects: one more call is
+        a use after free, a segfault); the instance is left as it is (poisoned:
+        another instance of the same FMU returned fatal). After error the
+        simulation cannot go on with the instance and only reset or free may be
+        called: it is freed, not terminated. Otherwise (ok, warning, discard: a
+        step that failed) it is terminated, then freed."""
         if self.fmu is None:
             return
+        fmu, self.fmu = self.fmu, None
+        if poisoned or self.worst >= FMI_FATAL:
+            self.abandoned = fmu  # never freed: kept referenced, its library stays loaded
+            return
         try:
-            if not self.terminated:
-                self.fmu.terminate()
+            if not self.terminated and self.worst < FMI_ERROR:
+                fmu.terminate()
         except Exception:
             pass
         try:
-            self.fmu.freeInstance()
+            fmu.freeInstance()
         except Exception:
             pass
-        self.fmu = None
 
 
 # FMI 2.0 names of the fmpy calls (Slave's), and their FMI 3.0 counterparts
@@ -353,6 +373,7 @@ class Slave3(Slave):
         self.outputs = []
         self.inputs = []
         self.terminated = False
+        self.worst = 0
         self.start_time, self.stop_time = 0.0, None
 
     def setup(self, start: float, stop: float | None) -> None:
@@ -385,7 +406,10 @@ class Slave3(Slave):
         result = {}
         for name in names:
             v = self.interface.variables[name]
-            value = getattr(self.fmu, f"get{FMI3_ACCESS[v.transport]}")([v.value_reference])[0]
+            try:
+                value = getattr(self.fmu, f"get{FMI3_ACCESS[v.transport]}")([v.value_reference])[0]
+            except FMICallException as e:
+                raise self.failure(e.function, e.status, None, name) from None
             result[name] = value
         return result
 
