@@ -13,11 +13,14 @@ if sys.argv[:1] == ["-m"]:  # `python -m orchestrator` is starting: Ctrl-C while
     import os
     import signal
 
-    def _interrupted_while_starting(signum, frame):  # nothing has run: no traceback, rc 130
+    def _interrupted_while_starting(signum, frame):  # nothing has run: no traceback, 128 + n
         os.write(2, b"interrupted\n")
-        os._exit(130)
+        os._exit(128 + signum)
 
-    signal.signal(signal.SIGINT, _interrupted_while_starting)  # __main__ restores the default
+    # __main__ restores SIGINT's default and gives SIGTERM, SIGHUP theirs (interrupt.py)
+    for _name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        if hasattr(signal, _name):
+            signal.signal(getattr(signal, _name), _interrupted_while_starting)
 
 from .errors import OrchestratorError  # noqa: E402
 from .master import Event, Master, StopRun  # noqa: E402

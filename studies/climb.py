@@ -51,6 +51,7 @@ from hypersonic.controller import DEFAULT_WIDTH
 from hypersonic.params import DEG
 from hypersonic.scenario import SCENARIOS, SEED, Scenario
 
+from orchestrator import interrupt
 from orchestrator.errors import OrchestratorError
 from orchestrator.outdir import atomic, claim, write_text
 from orchestrator.results import write_csv
@@ -625,6 +626,8 @@ def command_climb(args) -> int:
         with claim(args.out):  # checked writable and locked before anything runs
             for name in STALE:  # an earlier climb's results: never beside this one's
                 (args.out / name).unlink(missing_ok=True)
+            for figure in args.out.glob("fig*.png"):
+                figure.unlink(missing_ok=True)
             if args.hedging:   # the baseline of docs/hedging.md: one run
                 from .hedging_run import hedged_climb, hedged_table
                 frame, summary = hedged_climb(args, scenario, multipliers, extra, kappa_given)
@@ -640,9 +643,10 @@ def command_climb(args) -> int:
     except OrchestratorError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"interrupted: the results so far are in {args.out}/", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:  # Ctrl-C, SIGTERM, SIGHUP (orchestrator.interrupt)
+        print(f"{interrupt.describe(e)}: the results so far are in {args.out}/",
+              file=sys.stderr)
+        return interrupt.exit_code(e)
 
 
 STALE = ("guided.csv", "unguided.csv", "guided.parquet", "unguided.parquet", "summary.json",
@@ -670,14 +674,18 @@ def climb_command(args, multipliers, extra, stop, scenario: Scenario = SEED) -> 
                   record_every=args.record_every, quiet=args.quiet, scenario=scenario,
                   record=args.record)
     runs, frames = {}, {}
-    if not args.no_guidance:
-        frames["guided"], runs["guided"] = run_guided(
-            args.out, stop, args.step, v_final=args.v_final, kappa_star=args.kappa,
-            extra=extra, **common)
-    frame, summary = run_unguided(args.out, args.kappa, args.v_final, stop, args.step,
-                                  assess_from=args.assess_from,
-                                  extra={k: v for k, v in extra.items()
-                                         if not k.startswith("guidance.")}, **common)
+    try:
+        if not args.no_guidance:
+            frames["guided"], runs["guided"] = run_guided(
+                args.out, stop, args.step, v_final=args.v_final, kappa_star=args.kappa,
+                extra=extra, **common)
+        frame, summary = run_unguided(args.out, args.kappa, args.v_final, stop, args.step,
+                                      assess_from=args.assess_from,
+                                      extra={k: v for k, v in extra.items()
+                                             if not k.startswith("guidance.")}, **common)
+    except KeyboardInterrupt as e:
+        keep_finished(args.out, runs, "unguided" if runs or args.no_guidance else "guided", e)
+        raise
     summary.update(run_summary(frame, args.v_final, args.qbar))
     frames["unguided"], runs["unguided"] = frame, summary
     # summary.json: the unguided run's dict alone with --no-guidance (as before),
@@ -706,6 +714,15 @@ def climb_command(args, multipliers, extra, stop, scenario: Scenario = SEED) -> 
     for e in errors:
         print(f"error: {e}", file=sys.stderr)
     return 1 if errors else 0
+
+
+def keep_finished(out: Path, runs: dict, running: str, error: BaseException) -> None:
+    """summary.json of an interrupted climb: the runs that finished, and which run was
+    interrupted by what (its record so far is out/<running>.csv and .parquet)."""
+    document = {**runs, "interrupted": {"run": running, "reason": interrupt.describe(error),
+                                        "signal": interrupt.signal_name(
+                                            interrupt.exit_code(error) - 128)}}
+    write_text(out / "summary.json", json.dumps(document, indent=2, default=float) + "\n")
 
 
 # --- the surfaces scenario: the guided climb without and with the deflection guidance ---
