@@ -18,6 +18,7 @@ from importlib import metadata
 from importlib.metadata import entry_points
 from pathlib import Path
 
+from . import interrupt
 from .errors import OptionError, OrchestratorError, format_time
 
 COMMANDS_GROUP = "orchestrator.commands"
@@ -109,14 +110,15 @@ def command_run(args) -> int:
     try:
         frame = simulate(args.ssp, **options, checkpoint_at=args.checkpoint_at or None,
                          resume_from=args.resume, stop_when=args.stop_when or None,
-                         keep_going=args.keep_going)
+                         keep_going=args.keep_going, keep_results=False)
     except OrchestratorError as e:
         return report_error(e, args.out)
-    except KeyboardInterrupt as e:
+    except KeyboardInterrupt as e:  # Ctrl-C, SIGTERM, SIGHUP: rc 128 + the signal
         results = getattr(e, "results", None)
-        rows = "" if results is None else f" ({len(results)} rows)"
-        print(f"interrupted: the results so far{rows} are in {args.out}/", file=sys.stderr)
-        return 130
+        rows = "" if results is None else f" ({row_count(results)} rows)"
+        print(f"{interrupt.describe(e)}: the results so far{rows} are in {args.out}/",
+              file=sys.stderr)
+        return interrupt.exit_code(e)
     report_run(frame, args.out)
     return 0
 
@@ -124,9 +126,14 @@ def command_run(args) -> int:
 def report_error(error: OrchestratorError, out: Path | None) -> int:
     saved = ""
     if out is not None and error.results is not None:
-        saved = f" (results up to the failure, {len(error.results)} rows, in {out}/)"
+        saved = f" (results up to the failure, {row_count(error.results)} rows, in {out}/)"
     print(f"error: {error}{saved}", file=sys.stderr)
     return 1
+
+
+def row_count(frame) -> int:
+    """The rows of the run (a frame of keep_results=False holds only its last ones)."""
+    return frame.attrs.get("run", {}).get("rows", len(frame))
 
 
 def report_run(frame, out: Path | None) -> None:
@@ -135,7 +142,7 @@ def report_run(frame, out: Path | None) -> None:
         verb = "stopped the run" if event["stopped"] else "noted"
         print(f"event: {event['variable']} {event['kind']} at t={format_time(event['time'])} ({verb})")
     where = f" in {out}/" if out is not None else ""
-    print(f"{len(frame)} rows to t={format_time(frame['time'].iloc[-1])}, "
+    print(f"{row_count(frame)} rows to t={format_time(frame['time'].iloc[-1])}, "
           f"{run.get('algorithm')}, step {run.get('step')}, "
           f"{run.get('wall_time_s', 0.0):.3f} s{where}")
 
@@ -228,9 +235,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        print(interrupt.describe(e), file=sys.stderr)
+        return interrupt.exit_code(e)
     except OrchestratorError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

@@ -89,6 +89,8 @@ class Master:
         self.stopped_by: Event | None = None
         self.initialized = False
         self.interrupted = Flag()  # set by SIGINT during simulate() (orchestrator.interrupt)
+        self.sink = None  # a results.ResultStream: the rows go to disk as the run goes
+        self.keep_results = True  # with a sink: False drops the rows written (bounded memory)
 
     # ----- time -----------------------------------------------------------------------
     @property
@@ -246,7 +248,10 @@ class Master:
             slave.fill_inputs()
         self.initialized = True
         rows = CHUNK if self.stop is None else self.steps_to(self.stop) // self.record_every + 2
-        self.buffer = ResultBuffer(self.output_names, min(max(rows, 16), 1 << 20))
+        if self.sink is not None and not self.keep_results:
+            rows = stream_rows(sum(len(n) for n in self.output_names.values()))
+        self.buffer = ResultBuffer(self.output_names, min(max(rows, 16), 1 << 20), self.sink,
+                                   self.keep_results)
         self.buffer.append(self.time, self.recorded)
         for w in self.watches:
             w.last = False
@@ -327,6 +332,17 @@ class Master:
         fatal = {s.interface.guid for s in self.slaves.values() if s.worst >= FMI_FATAL}
         for slave in self.slaves.values():
             slave.close(poisoned=slave.interface.guid in fatal)
+
+
+# Bytes of one chunk of a streamed run's results (chosen): a few MB keep the
+# Parquet row groups large enough to compress well and the memory small.
+STREAM_CHUNK_BYTES = 4 << 20
+
+
+def stream_rows(columns: int) -> int:
+    """Rows of a streamed run's buffer: STREAM_CHUNK_BYTES of recorded values, at most
+    CHUNK rows."""
+    return max(256, min(CHUNK, STREAM_CHUNK_BYTES // (8 * (columns + 1))))
 
 
 def append_names(names: dict[str, list[str]], ports: dict[str, list[tuple[str, list]]]) -> None:

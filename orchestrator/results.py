@@ -24,25 +24,47 @@ class ResultBuffer:
     `names` per type are the recorded variables (outputs); `frame()` adds the
     connected inputs as copies of their connection's source (with its linear
     transformation): the value an input has at t is what its connection delivers at t.
+
+    With a `sink` (a ResultStream) every full buffer is written to it before the
+    buffer grows; with keep=False as well, the rows written are then dropped and
+    the buffer starts again from its first row: memory stays at one buffer
+    whatever the run's length (`total` counts every row, `frame()` holds those
+    not dropped). Per step the cost is the same test as without.
     """
 
-    def __init__(self, names: dict[str, list[str]], capacity: int = CHUNK):
+    def __init__(self, names: dict[str, list[str]], capacity: int = CHUNK, sink=None,
+                 keep: bool = True):
         self.names = names
         self.rows = 0
         self.times = np.empty(capacity)
         self.data = {t: np.empty((capacity, len(n)), dtype=NP_TYPES[t]) for t, n in names.items()}
         self.filled = [(t, d) for t, d in self.data.items() if d.shape[1]]  # types with columns
+        self.sink = sink
+        self.keep = keep
+        self.flushed = 0  # rows [0, flushed) of the buffer are written to the sink
+        self.dropped = 0  # rows written and dropped before the buffer's first row
+
+    @property
+    def total(self) -> int:
+        return self.dropped + self.rows
 
     def append(self, time: float, arrays: dict[str, np.ndarray]) -> None:
         row = self.rows
         if row == len(self.times):
             self.grow()
+            row = self.rows
         self.times[row] = time
         for kind, data in self.filled:
             data[row] = arrays[kind]
         self.rows = row + 1
 
     def grow(self) -> None:
+        if self.sink is not None:
+            self.flush()
+            if not self.keep:
+                self.dropped += self.rows
+                self.rows = self.flushed = 0
+                return
         capacity = 2 * len(self.times)
         times = np.empty(capacity)
         times[:self.rows] = self.times[:self.rows]
@@ -53,14 +75,22 @@ class ResultBuffer:
             self.data[kind] = bigger
         self.filled = [(t, d) for t, d in self.data.items() if d.shape[1]]
 
-    def frame(self, columns: list[str] | None = None, inputs: dict | None = None):
-        """DataFrame of the rows; inputs: {input: (source, factor, offset)}."""
+    def flush(self) -> None:
+        """Write the rows not yet written to the sink."""
+        if self.sink is not None and self.rows > self.flushed:
+            self.sink.write(self.frame(self.sink.columns, self.sink.inputs, self.flushed))
+            self.flushed = self.rows
+
+    def frame(self, columns: list[str] | None = None, inputs: dict | None = None,
+              first: int = 0):
+        """DataFrame of the rows (from the buffer's row `first`); inputs: {input:
+        (source, factor, offset)}."""
         import pandas as pd
 
         n = self.rows
-        table = {"time": self.times[:n].copy()}
+        table = {"time": self.times[first:n].copy()}
         for kind, data in self.data.items():
-            by_column = np.ascontiguousarray(data[:n].T)  # one copy; rows are the columns
+            by_column = np.ascontiguousarray(data[first:n].T)  # one copy; rows are the columns
             for j, name in enumerate(self.names[kind]):
                 column = by_column[j]
                 if kind == "Boolean":
@@ -78,47 +108,233 @@ class ResultBuffer:
         return pd.DataFrame(table, copy=False)
 
 
+class ResultStream:
+    """results.csv and results.parquet of a run, written chunk by chunk as it runs.
+
+    results.csv is written in place (its rows up to the last chunk are on disk
+    whatever ends the process; run.json says "running" until the run's own
+    replaces it); results.parquet goes to a temporary name and is renamed into
+    place by finish() (a Parquet file is readable only once closed). The bytes of
+    results.csv are those write_csv writes for the whole table; results.parquet
+    holds the same table, one row group per chunk."""
+
+    def __init__(self, out: Path, columns: list[str], inputs: dict):
+        from .outdir import temporary_name
+
+        self.out = Path(out)
+        self.columns = columns
+        self.inputs = inputs
+        self.csv_path = self.out / RESULT_FILES["csv"]
+        self.parquet_tmp = temporary_name(self.out / RESULT_FILES["parquet"])
+        self.csv = self.csv_writer = self.parquet = self.parquet_file = None
+        self.rows = 0
+        self.writing = self.csv_path  # the file being written, named in an error
+        self.broken = None  # the OutputError of a write that failed
+
+    def write(self, frame) -> None:
+        """Append the frame's rows to both files. An OSError becomes an OutputError
+        naming the file; after one, every write and finish() raise it again."""
+        from .outdir import OutputError
+
+        if self.broken is not None:
+            raise self.broken
+        try:
+            self._write(frame)
+        except OSError as e:
+            self.broken = OutputError(f"cannot write {self.writing}: {reason(e)}")
+            raise self.broken from None
+
+    def _write(self, frame) -> None:
+        try:
+            import pyarrow as pa
+        except ImportError:
+            pa = None
+        self.writing = self.csv_path
+        if pa is None:
+            with open(self.csv_path, "a" if self.rows else "w", newline="") as f:
+                frame.to_csv(f, index=False, header=not self.rows)
+            self.rows += len(frame)
+            return
+        import pyarrow.csv as pacsv
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(frame, preserve_index=False)
+        if self.csv_writer is None:
+            # Python's files, not paths: pyarrow cannot encode a path that is not UTF-8
+            self.csv = open(self.csv_path, "wb")
+            self.csv_writer = pacsv.CSVWriter(self.csv, table.schema)
+            self.writing = self.out / RESULT_FILES["parquet"]
+            self.parquet_file = open(self.parquet_tmp, "wb")
+            floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+            self.parquet = pq.ParquetWriter(self.parquet_file, table.schema,
+                                            compression="zstd",
+                                            compression_level=ZSTD_LEVEL,
+                                            use_dictionary=False,
+                                            use_byte_stream_split=floats or False)
+        self.writing = self.csv_path
+        self.csv_writer.write_table(table)
+        self.csv.flush()  # on disk (the kernel's) at each chunk
+        self.writing = self.out / RESULT_FILES["parquet"]
+        self.parquet.write_table(table)
+        self.rows += len(frame)
+
+    def finish(self) -> dict[str, Path]:
+        """Close the files; {kind: final path} of those written, the Parquet file renamed
+        into place."""
+        from .outdir import OutputError
+
+        if self.broken is not None:
+            raise self.broken
+        written = {}
+        try:
+            if self.csv_writer is not None:
+                self.writing = self.csv_path
+                self.csv_writer.close()
+                self.csv.close()
+                self.csv_writer = self.csv = None
+            if self.rows:
+                written["csv"] = self.csv_path
+            if self.parquet is not None:
+                self.writing = self.out / RESULT_FILES["parquet"]
+                self.parquet.close()
+                self.parquet_file.close()
+                self.parquet = self.parquet_file = None
+                os.replace(self.parquet_tmp, self.out / RESULT_FILES["parquet"])
+                written["parquet"] = self.out / RESULT_FILES["parquet"]
+        except OSError as e:
+            self.broken = OutputError(f"cannot write {self.writing}: {reason(e)}")
+            raise self.broken from None
+        return written
+
+    def abort(self) -> None:
+        """Close what is open and remove the temporary Parquet file (results.csv keeps
+        the rows written)."""
+        for closing in (self.csv_writer, self.csv, self.parquet, self.parquet_file):
+            if closing is not None:
+                try:
+                    closing.close()
+                except Exception:  # noqa: BLE001 - closing a file that failed to write
+                    pass
+        self.csv_writer = self.csv = self.parquet = self.parquet_file = None
+        try:
+            self.parquet_tmp.unlink(missing_ok=True)
+        except OSError:  # a name the file system refuses was never created
+            pass
+
+
 RESULT_FILES = ("results.csv", "results.parquet")
 
 
 RESULT_FILES = {"csv": "results.csv", "parquet": "results.parquet"}
 
 
-def write_results(out: Path, frame, run_info: dict) -> dict[str, Path]:
+def reason(error: OSError) -> str:
+    """An OSError's reason, lower case ("no space left on device")."""
+    text = error.strerror or str(error)
+    return text[:1].lower() + text[1:]
+
+
+def mark_running(out: Path, run_info: dict) -> Path:
+    """Start a run in `out`: the results of an earlier run are removed, with the
+    temporary files a killed process left (the folder is claimed: every other
+    temporary file in it is stale), and run.json says "running" until this run's
+    own replaces it. Whatever ends this process, no earlier run's files are left
+    looking current."""
+    from .outdir import OutputError, prepare, temporary_name
+
+    out = prepare(Path(out))
+    mine = temporary_name(out / "x").name.rsplit("-", 1)[1]
+    try:
+        for name in RESULT_FILES.values():
+            (out / name).unlink(missing_ok=True)
+        for stale in out.glob(".*.tmp-*"):
+            if stale.name.rsplit("-", 1)[1] != mine and stale.is_file():
+                stale.unlink(missing_ok=True)
+        write_json(out / "run.json", dict(run_info, status="running", pid=os.getpid(),
+                                          files={}))
+    except OSError as e:
+        raise OutputError(f"cannot write {e.filename or out}: {e.strerror or e}") from None
+    return out / "run.json"
+
+
+def write_json(path: Path, value) -> Path:
+    """value as JSON at path, written to a temporary name and renamed (atomic)."""
+    from .outdir import temporary_name
+
+    tmp = temporary_name(path)
+    try:
+        with open(tmp, "w", encoding="utf-8", errors="backslashreplace") as f:
+            f.write(json.dumps(clean(value), indent=2) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return Path(path)
+
+
+def write_results(out: Path, frame, run_info: dict, buffer: ResultBuffer | None = None
+                  ) -> dict[str, Path]:
     """Write results.csv (and .parquet when possible) and run.json into `out`.
 
-    Each file is written to a temporary name in `out`, then renamed into place
-    (atomic): a reader never sees half a file. The old run.json goes first and
-    the new one comes last, and a results file this run does not write (no
-    frame, no pyarrow) is removed: the folder never holds another run's
-    results beside this run's run.json."""
-    from .outdir import prepare, temporary_name
+    With a buffer that streams (the run's ResultBuffer with a ResultStream as its
+    sink), the results files are those its stream wrote as the run went; its last
+    rows are written and the stream finished here (if that fails, run.json still
+    records the failure when it can be written). Without, each file is written to a
+    temporary name in `out`, then renamed into place (atomic): a reader never sees
+    half a file. The old run.json goes first and the new one comes last, and a
+    results file this run does not write (no frame, no pyarrow) is removed: the
+    folder never holds another run's results beside this run's run.json. An
+    OSError (disk full, a name the file system refuses) becomes an OutputError
+    naming the path; the files written until then stay."""
+    from .outdir import OutputError, prepare, temporary_name
 
     out = prepare(Path(out))
     staged: dict[str, Path] = {}
-    temporary = [temporary_name(out / n) for n in (*RESULT_FILES.values(), "run.json")]
+    written: dict[str, Path] = {}
+    temporary = [temporary_name(out / n) for n in RESULT_FILES.values()]
+    stream = None if buffer is None else buffer.sink
     try:
-        if frame is not None:
-            staged["csv"] = write_csv(temporary[0], frame)
-            if write_parquet(temporary[1], frame):
-                staged["parquet"] = temporary[1]
-        run_info = dict(run_info, files={k: RESULT_FILES[k] for k in staged})
-        staged["json"] = temporary[2]
-        staged["json"].write_text(json.dumps(clean(run_info), indent=2) + "\n")
+        try:
+            if stream is not None:
+                try:
+                    buffer.flush()
+                    written = stream.finish()
+                except OutputError as e:  # the results so far stay; run.json says why
+                    if not run_info.get("error"):
+                        run_info = dict(run_info, status="failed", error={
+                            "message": str(e), "type": type(e).__name__, "phase": "writing"})
+                    stream.abort()
+                    written = {"csv": stream.csv_path} if stream.csv_path.is_file() else {}
+                    try:
+                        write_json(out / "run.json", dict(run_info, files={
+                            k: RESULT_FILES[k] for k in written}))
+                    except OSError:
+                        pass
+                    raise
+            elif frame is not None:
+                staged["csv"] = write_csv(temporary[0], frame)
+                if write_parquet(temporary[1], frame):
+                    staged["parquet"] = temporary[1]
+            (out / "run.json").unlink(missing_ok=True)
+            for kind, name in RESULT_FILES.items():
+                if kind in staged:
+                    written[kind] = out / name
+                    os.replace(staged[kind], written[kind])
+                elif kind not in written:
+                    (out / name).unlink(missing_ok=True)
+            run_info = dict(run_info, files={k: RESULT_FILES[k] for k in written})
+            written["json"] = write_json(out / "run.json", run_info)
+        except OSError as e:
+            raise OutputError(f"cannot write {e.filename or out}: {reason(e)}") from None
     except BaseException:
         for tmp in temporary:
-            tmp.unlink(missing_ok=True)
+            try:
+                tmp.unlink(missing_ok=True)
+            except OSError:  # a name the file system refuses was never created
+                pass
+        if stream is not None:
+            stream.abort()
         raise
-    (out / "run.json").unlink(missing_ok=True)
-    written = {}
-    for kind, name in RESULT_FILES.items():
-        if kind in staged:
-            written[kind] = out / name
-            os.replace(staged[kind], written[kind])
-        else:
-            (out / name).unlink(missing_ok=True)
-    written["json"] = out / "run.json"
-    os.replace(staged["json"], written["json"])
     return written
 
 

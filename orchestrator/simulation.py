@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import signal
 import tempfile
 import time as clock
 from pathlib import Path
@@ -13,7 +14,7 @@ from .errors import CheckpointError, OptionError, OrchestratorError
 from .master import Event, Master
 from .outdir import claim
 from .progress import Progress
-from .results import write_results
+from .results import ResultStream, mark_running, write_results
 from .ssp import read_ssp
 from .system import resolve
 
@@ -28,7 +29,8 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
              checkpoint_dir: str | Path | None = None,
              resume_from: str | Path | None = None,
              stop_when: str | Iterable[str] | None = None, keep_going: bool = False,
-             on_event: Callable[[Event, Master], object] | None = None):
+             on_event: Callable[[Event, Master], object] | None = None,
+             keep_results: bool = True):
     """Run the system described by an SSP file; return the results as a DataFrame.
 
     stop, step: stop time and communication step (default: the SSP's default
@@ -40,7 +42,12 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         the only one; "" for none). step_multiples: {"instance": m}, on top of
         the SSP's.
     out: folder for results.csv, results.parquet (with pyarrow) and run.json,
-        written also when the run fails. quiet: no progress bar.
+        written also when the run fails; the rows stream into them as the run
+        goes, and run.json says "running" until the run ends (results.mark_running).
+        keep_results=False (with out): the rows written are dropped from memory,
+        which stays bounded whatever the stop time; the DataFrame returned then
+        holds only the run's last rows (run.json's "rows" counts them all).
+        quiet: no progress bar.
     record_every: keep every n-th communication point.
     record: the variables to record ("instance.variable": outputs, or connected
         inputs); default every output and connected input. The master then reads
@@ -64,6 +71,8 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         times = check_checkpoint_times(checkpoint_at, start, stop)
         if resume_from is not None and not Path(resume_from).is_file():
             raise CheckpointError(f"checkpoint file not found: {resume_from}")
+        if resume_from is not None and out is not None:
+            check_resume_out(Path(out))
     except OrchestratorError as error:
         describe_error(error, None, start if isinstance(start, float) else None)
         raise
@@ -72,7 +81,7 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
                step_multiples=step_multiples, out=out, quiet=quiet, record_every=record_every,
                record=record, checkpoint_at=times, checkpoint_dir=checkpoint_dir,
                resume_from=resume_from, stop_when=stop_when, keep_going=keep_going,
-               on_event=on_event, wall=wall)
+               on_event=on_event, wall=wall, keep_results=keep_results)
     if out is None:
         return _simulate(**run)
     with claim(out):  # checked writable and locked before anything runs
@@ -81,9 +90,11 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
 
 def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_set,
               step_multiples, out, quiet, record_every, record, checkpoint_at, checkpoint_dir,
-              resume_from, stop_when, keep_going, on_event, wall):
+              resume_from, stop_when, keep_going, on_event, wall, keep_results):
     info: dict = {"ssp": str(ssp_path), "ssp_sha256": provenance.sha256(Path(ssp_path)),
                   "versions": provenance.versions(), "error": None}
+    if out is not None:
+        mark_running(Path(out), info)
     master = None
     frame = None
     progress = None
@@ -100,6 +111,9 @@ def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_
                             wanted)
             master.interrupted = interrupted
             master.load()
+            if out is not None:
+                master.sink = ResultStream(Path(out), master.columns(), master.input_columns)
+                master.keep_results = keep_results
             for variable in as_list(stop_when):
                 master.watch(variable, stop=not keep_going)
             master.on_event = on_event
@@ -128,11 +142,12 @@ def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_
             info["steps"] = master.k - steps_before
         except BaseException as caught:
             error = caught
-            if interrupted and not isinstance(caught, KeyboardInterrupt):
+            if interrupted and not isinstance(caught, interrupt.Interrupted):
                 # an FMU that saw the interrupt failed on it: the run was interrupted
-                error = interrupt.Interrupted(f"interrupted ({caught})")
+                error = interrupted.error(None, f" ({caught})")
             frame = master.results() if master is not None else None
             info["error"] = describe_error(error, master, start)
+            info["status"] = "interrupted" if isinstance(error, KeyboardInterrupt) else "failed"
             if isinstance(error, (OrchestratorError, interrupt.Interrupted)):
                 error.results = frame
             if error is caught:
@@ -140,6 +155,7 @@ def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_
             raise error from caught
         else:
             frame = master.results()
+            info["status"] = "finished"
         finally:
             if progress is not None:
                 progress.close()
@@ -149,10 +165,16 @@ def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_
                 frame.attrs["events"] = info.get("events", [])
             try:  # the results first: they are safe whatever ending an FMU does
                 if out is not None:
-                    write_results(Path(out), frame, info)
+                    interrupted.held = True  # a second signal does not cut the writing
+                    write_results(Path(out), frame, info,
+                                  master.buffer if master is not None and master.initialized
+                                  else None)
             finally:
+                interrupted.held = False
                 if master is not None:
                     master.close()
+    if interrupted:  # a signal while the finished run was written: delivered now
+        signal.raise_signal(interrupted.signum)
     return frame
 
 
@@ -217,6 +239,17 @@ def check_checkpoint_times(times, start: float, stop: float) -> list[float]:
     return result
 
 
+def check_resume_out(out: Path) -> None:
+    """Refuse to resume into a folder holding a run's results: the resumed segment
+    would replace the results.csv of the run up to the checkpoint."""
+    held = [name for name in ("results.csv", "results.parquet", "run.json")
+            if (out / name).exists()]
+    if held:
+        raise OptionError(f"--out {out} holds the results of a run ({', '.join(held)}): "
+                          "resuming there would replace them with the resumed segment; "
+                          "resume into another --out")
+
+
 def as_list(value) -> list:
     if value is None:
         return []
@@ -277,9 +310,12 @@ def describe_error(error: BaseException, master: Master | None, start) -> dict:
         return {"message": str(error), "type": type(error).__name__,
                 "component": error.component, "variable": error.variable,
                 "time": error.time, "phase": error.phase}
-    return {"message": f"{type(error).__name__}: {error}", "type": type(error).__name__,
-            "time": master.time if master is not None and master.initialized else None,
-            "phase": phase_of(master)}
+    described = {"message": f"{type(error).__name__}: {error}", "type": type(error).__name__,
+                 "time": master.time if master is not None and master.initialized else None,
+                 "phase": phase_of(master)}
+    if isinstance(error, KeyboardInterrupt):  # Ctrl-C, SIGTERM, SIGHUP
+        described["signal"] = interrupt.signal_name(getattr(error, "signum", signal.SIGINT))
+    return described
 
 
 def phase_of(master: Master | None) -> str:
@@ -293,6 +329,7 @@ def finish(info: dict, master: Master | None, wall: float) -> None:
     if master is None:
         return
     info["end_time"] = master.time if master.initialized else None
+    info["rows"] = master.buffer.total if master.initialized else 0
     info["events"] = [e.as_dict() for e in master.events]
     info["stopped_by"] = master.stopped_by.as_dict() if master.stopped_by else None
     info["checkpoints"] = [str(p) for p in master.checkpoints_written]

@@ -57,12 +57,24 @@ def leftovers(out: Path) -> list[str]:
     return sorted(p.name for p in Path(out).iterdir() if ".tmp-" in p.name)
 
 
-@pytest.fixture(scope="module")
-def foreign_fmu(tmp_path_factory) -> Path:
+def build_foreign(name: str, dest: Path) -> Path:
     from pythonfmu.builder import FmuBuilder
 
-    dest = tmp_path_factory.mktemp("foreign")
-    return Path(FmuBuilder.build_FMU(HERE / "foreign" / "foreign_faulty.py", dest=dest))
+    return Path(FmuBuilder.build_FMU(HERE / "foreign" / f"{name}.py", dest=dest))
+
+
+@pytest.fixture(scope="module")
+def foreign_fmu(tmp_path_factory) -> Path:
+    return build_foreign("foreign_faulty", tmp_path_factory.mktemp("foreign"))
+
+
+@pytest.fixture(scope="module")
+def wide_ssp(fmus, tmp_path_factory) -> Path:
+    """ramp.v -> wide.u; wide has 200 outputs."""
+    folder = tmp_path_factory.mktemp("wide")
+    return make_ssp(folder / "wide.ssp", {"ramp": fmus["ramp"],
+                                          "wide": build_foreign("foreign_wide", folder)},
+                    [Connection("ramp", "v", "wide", "u")], {"ramp.slope": 1.0})
 
 
 @pytest.fixture(scope="module")
@@ -116,3 +128,163 @@ def test_a_hanging_fmu_ends_at_the_second_ctrl_c_with_the_results_so_far(foreign
     run = run_json(out)
     assert run["error"]["type"] == "Interrupted" and run["end_time"] == pytest.approx(0.5)
     assert frame["time"].iloc[-1] == pytest.approx(0.5) and leftovers(out) == []
+
+
+def test_an_fmu_that_ends_the_process_leaves_the_rows_streamed_and_a_running_run_json(
+        foreign_ssp, tmp_path):
+    """os._exit in an FMU ends the master's process too (the FMU runs in it): nothing
+    runs after it. What is saved: results.csv up to the last chunk written (the
+    rows stream to disk), and run.json saying "running", not an earlier run's."""
+    out = tmp_path / "out"
+    orchestrator("run", foreign_ssp, "--stop", "0.2", "--out", out, "--quiet")  # an earlier run
+    p = orchestrator("run", foreign_ssp, "--stop", "100", "--set", "foreign.mode=5",
+                     "--set", "foreign.fail_at=60", "--out", out, "--quiet")
+    assert p.returncode == 3, (p.returncode, p.stderr)  # the FMU's exit code, no segfault
+    run = run_json(out)
+    assert run["status"] == "running" and run["pid"] and run["error"] is None
+    frame = pd.read_csv(out / "results.csv")
+    assert len(frame) == 4096 and frame["time"].iloc[-1] == pytest.approx(40.95)
+    assert not (out / "results.parquet").exists()
+    again = orchestrator("run", foreign_ssp, "--stop", "0.2", "--out", out, "--quiet")
+    assert again.returncode == 0 and leftovers(out) == []  # the killed run's temporary files
+    assert run_json(out)["status"] == "finished"
+
+
+# --- Deliver 2: SIGTERM and SIGHUP --------------------------------------------------
+def wait_for_running(p: subprocess.Popen, out: Path) -> None:
+    """Until run.json says this run is running (its earlier run's is gone)."""
+    for _ in range(600):
+        try:
+            if run_json(out).get("pid") == p.pid or p.poll() is not None:
+                break
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.05)
+    assert p.poll() is None, p.communicate()
+
+
+@pytest.mark.parametrize("signum, rc", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_sigterm_and_sighup_end_a_run_like_ctrl_c(foreign_ssp, tmp_path, signum, rc):
+    out, tmp = tmp_path / "out", tmp_path / "tmp"
+    tmp.mkdir()
+    orchestrator("run", foreign_ssp, "--stop", "0.2", "--out", out, "--quiet")  # an earlier run
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", foreign_ssp, "--stop",
+                          "10000", "--out", out, "--quiet"], env={**env(), "TMPDIR": str(tmp)},
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for_running(p, out)
+    assert run_json(out)["status"] == "running" and not (out / "results.csv").exists()
+    time.sleep(1.0)
+    p.send_signal(signum)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == rc, err
+    name = signal.Signals(signum).name
+    frame = pd.read_csv(out / "results.csv")
+    assert one_line(err) == (f"interrupted by {name}: the results so far ({len(frame)} rows) "
+                             f"are in {out}/")
+    run = run_json(out)
+    assert run["status"] == "interrupted" and run["error"]["signal"] == name
+    assert run["rows"] == len(frame) > 1 and frame["time"].iloc[-1] <= run["end_time"] + 1e-9
+    assert (out / "results.parquet").is_file() and leftovers(out) == []
+    assert list(tmp.iterdir()) == []  # the unpacked FMUs and the run's work folder: removed
+
+
+def test_a_killed_run_leaves_no_earlier_results_looking_current(foreign_ssp, tmp_path):
+    out = tmp_path / "out"
+    orchestrator("run", foreign_ssp, "--stop", "0.2", "--out", out, "--quiet")
+    assert run_json(out)["status"] == "finished"
+    p = start("run", foreign_ssp, "--stop", "10000", "--out", out, "--quiet")
+    wait_for_running(p, out)
+    time.sleep(0.5)
+    p.kill()  # SIGKILL: nothing of the master runs
+    p.communicate(timeout=30)
+    run = run_json(out)
+    assert run["status"] == "running" and run["pid"] == p.pid
+    assert not (out / "results.parquet").exists()
+
+
+CLIMB_DRIVER = """
+import os, signal, sys
+from orchestrator.interrupt import SIGNALS, raise_interrupted
+import studies.climb as climb
+for signum in SIGNALS[1:]:
+    signal.signal(signum, raise_interrupted)
+original = climb.run_unguided
+def unguided(*args, **kwargs):  # the guided run has finished: SIGHUP now
+    os.kill(os.getpid(), signal.SIGHUP)
+    return original(*args, **kwargs)
+climb.run_unguided = unguided
+from orchestrator.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_climb_ended_by_sighup_keeps_its_finished_run(project_fmus, tmp_path):
+    out = tmp_path / "climb"
+    p = subprocess.run([sys.executable, "-c", CLIMB_DRIVER, "climb", "--out", out, "--build",
+                        project_fmus["plant"].parent, "--stop", "1", "--no-figures", "--quiet"],
+                       env=env(), capture_output=True, text=True, timeout=300)
+    assert p.returncode == 129, p.stderr
+    assert one_line(p.stderr) == f"interrupted by SIGHUP: the results so far are in {out}/"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] == {"run": "unguided", "reason": "interrupted by SIGHUP",
+                                      "signal": "SIGHUP"}
+    assert summary["guided"]["final_time"] == pytest.approx(1.0)
+    assert len(pd.read_csv(out / "guided.csv")) == 51
+    assert leftovers(out) == [] and not (out / "unguided.csv").exists()
+
+
+def test_sigterm_during_the_guided_climb(project_fmus, tmp_path):
+    out, tmp = tmp_path / "climb", tmp_path / "tmp"
+    tmp.mkdir()
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator", "climb", "--out", out,
+                          "--build", project_fmus["plant"].parent, "--no-figures", "--quiet"],
+                         env={**env(), "TMPDIR": str(tmp)}, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    for _ in range(600):
+        if (out / "guided.ssp").is_file() or p.poll() is not None:
+            break
+        time.sleep(0.05)
+    time.sleep(2.0)  # stepping the 300 s guided run
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 143, err
+    assert one_line(err) == f"interrupted by SIGTERM: the results so far are in {out}/"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"]["run"] == "guided"
+    guided = pd.read_csv(out / "guided.csv")
+    assert 1 < len(guided) < 15001
+    assert leftovers(out) == [] and list(tmp.iterdir()) == []
+
+
+# --- Deliver 3: results stream to disk ------------------------------------------------
+PEAK = """
+import resource, subprocess, sys
+subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL, check=True)
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
+"""
+
+
+def peak_rss_mb(*args) -> float:
+    """Peak resident memory [MB] of `python -m orchestrator ARGS` (a child of a child,
+    so that no other child of the test counts)."""
+    p = subprocess.run([sys.executable, "-c", PEAK, sys.executable, "-m", "orchestrator",
+                        *map(str, args)], env=env(), capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    return int(p.stdout.split()[-1]) / 1024.0
+
+
+def test_memory_does_not_grow_with_the_stop_time(wide_ssp, tmp_path):
+    """Peak memory of a run of 3000 rows (past the first chunk written) and of one of
+    12000: the rows (about 1.6 kB each) stream to disk. Before, the longer run took
+    about 34 MB more (the rows, their DataFrame and the tables written from it)."""
+    short = peak_rss_mb("run", wide_ssp, "--stop", "30", "--out", tmp_path / "short",
+                        "--quiet")
+    long = peak_rss_mb("run", wide_ssp, "--stop", "120", "--out", tmp_path / "long",
+                       "--quiet")
+    frame = pd.read_parquet(tmp_path / "long" / "results.parquet")
+    assert len(frame) == 12001 and frame.shape[1] == 1 + 3 + 200 + 1   # ~19 MB of values
+    print(f"peak RSS: stop 30 {short:.0f} MB, stop 120 {long:.0f} MB")
+    assert long - short < 8.0, (short, long)
+    csv = pd.read_csv(tmp_path / "long" / "results.csv")
+    pd.testing.assert_frame_equal(csv, frame, check_dtype=False, check_exact=True)

@@ -171,18 +171,35 @@ def test_a_failed_run_leaves_no_earlier_results(loop_ssp, tmp_path):
     assert not (tmp_path / "results.csv").exists() and not (tmp_path / "results.parquet").exists()
 
 
-def test_results_are_replaced_whole_or_not_at_all(loop_ssp, tmp_path, monkeypatch):
+def test_a_failed_write_leaves_no_half_file_and_no_earlier_results(loop_ssp, tmp_path,
+                                                                   monkeypatch):
+    """Issue 21 changed this one: the earlier run's results go when a run starts (none is
+    left looking current), and a run whose Parquet file cannot be written keeps its
+    results.csv, with run.json naming the failure."""
+    import errno
+
     orchestrator.simulate(loop_ssp, stop=0.2, out=tmp_path)
-    before = {n: (tmp_path / n).read_bytes() for n in ("results.csv", "run.json")}
 
-    def broken(path, frame):
-        Path(path).write_bytes(b"half a file")
-        raise OSError("disk full")
+    def broken(self, close):
+        close()
+        self.parquet_tmp.write_bytes(b"half a file")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(results, "write_parquet", broken)
-    with pytest.raises(OSError, match="disk full"):
+    original = results.ResultStream.finish
+
+    def finish(self):
+        writer = self.parquet
+        writer.close = lambda close=writer.close: broken(self, close)
+        return original(self)
+
+    monkeypatch.setattr(results.ResultStream, "finish", finish)
+    with pytest.raises(OrchestratorError, match="results.parquet: no space left on device"):
         orchestrator.simulate(loop_ssp, stop=0.5, out=tmp_path)
-    assert {n: (tmp_path / n).read_bytes() for n in before} == before
+    assert not (tmp_path / "results.parquet").exists()
+    assert len(pd.read_csv(tmp_path / "results.csv")) == 51   # this run's, kept
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert "no space left on device" in run["error"]["message"] and run["status"] == "failed"
+    assert run["files"] == {"csv": "results.csv"}
     assert {p for p in files(tmp_path) if ".tmp-" in p} == set()
 
 
