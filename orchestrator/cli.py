@@ -124,8 +124,10 @@ def command_run(args) -> int:
 
 
 def report_error(error: OrchestratorError, out: Path | None) -> int:
-    saved = ""
-    if out is not None and error.results is not None:
+    from .outdir import OutputError
+
+    saved = ""  # an output that failed: results.csv holds what could be written
+    if out is not None and error.results is not None and not isinstance(error, OutputError):
         saved = f" (results up to the failure, {row_count(error.results)} rows, in {out}/)"
     print(f"error: {error}{saved}", file=sys.stderr)
     return 1

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 CHUNK = 4096
+RESULT_FILES = {"csv": "results.csv", "parquet": "results.parquet"}
 NP_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
 
 
@@ -130,10 +131,13 @@ class ResultStream:
         self.rows = 0
         self.writing = self.csv_path  # the file being written, named in an error
         self.broken = None  # the OutputError of a write that failed
+        self.parquet_error = None  # the OutputError of the Parquet file alone
 
     def write(self, frame) -> None:
-        """Append the frame's rows to both files. An OSError becomes an OutputError
-        naming the file; after one, every write and finish() raise it again."""
+        """Append the frame's rows to both files. An OSError of results.csv becomes an
+        OutputError naming the file, and every later write and finish() raise it
+        again; one of the Parquet file drops that file alone (results.csv goes on)
+        and finish() raises it."""
         from .outdir import OutputError
 
         if self.broken is not None:
@@ -163,20 +167,42 @@ class ResultStream:
             # Python's files, not paths: pyarrow cannot encode a path that is not UTF-8
             self.csv = open(self.csv_path, "wb")
             self.csv_writer = pacsv.CSVWriter(self.csv, table.schema)
-            self.writing = self.out / RESULT_FILES["parquet"]
-            self.parquet_file = open(self.parquet_tmp, "wb")
-            floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
-            self.parquet = pq.ParquetWriter(self.parquet_file, table.schema,
-                                            compression="zstd",
-                                            compression_level=ZSTD_LEVEL,
-                                            use_dictionary=False,
-                                            use_byte_stream_split=floats or False)
-        self.writing = self.csv_path
         self.csv_writer.write_table(table)
         self.csv.flush()  # on disk (the kernel's) at each chunk
-        self.writing = self.out / RESULT_FILES["parquet"]
-        self.parquet.write_table(table)
         self.rows += len(frame)
+        if self.parquet_error is not None:
+            return
+        self.writing = self.out / RESULT_FILES["parquet"]
+        try:  # a Parquet file that cannot be written leaves the CSV going on
+            if self.parquet is None:
+                self.parquet_file = open(self.parquet_tmp, "wb")
+                floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+                self.parquet = pq.ParquetWriter(self.parquet_file, table.schema,
+                                                compression="zstd",
+                                                compression_level=ZSTD_LEVEL,
+                                                use_dictionary=False,
+                                                use_byte_stream_split=floats or False)
+            self.parquet.write_table(table)
+        except OSError as e:
+            from .outdir import OutputError
+
+            self.parquet_error = OutputError(f"cannot write {self.writing}: {reason(e)}")
+            self.close_parquet()
+        self.writing = self.csv_path
+
+    def close_parquet(self) -> None:
+        """Close and remove the temporary Parquet file."""
+        for closing in (self.parquet, self.parquet_file):
+            if closing is not None:
+                try:
+                    closing.close()
+                except Exception:  # noqa: BLE001 - closing a file that failed to write
+                    pass
+        self.parquet = self.parquet_file = None
+        try:
+            self.parquet_tmp.unlink(missing_ok=True)
+        except OSError:  # a name the file system refuses was never created
+            pass
 
     def finish(self) -> dict[str, Path]:
         """Close the files; {kind: final path} of those written, the Parquet file renamed
@@ -194,6 +220,8 @@ class ResultStream:
                 self.csv_writer = self.csv = None
             if self.rows:
                 written["csv"] = self.csv_path
+            if self.parquet_error is not None:
+                raise self.parquet_error
             if self.parquet is not None:
                 self.writing = self.out / RESULT_FILES["parquet"]
                 self.parquet.close()
@@ -209,23 +237,14 @@ class ResultStream:
     def abort(self) -> None:
         """Close what is open and remove the temporary Parquet file (results.csv keeps
         the rows written)."""
-        for closing in (self.csv_writer, self.csv, self.parquet, self.parquet_file):
+        for closing in (self.csv_writer, self.csv):
             if closing is not None:
                 try:
                     closing.close()
                 except Exception:  # noqa: BLE001 - closing a file that failed to write
                     pass
-        self.csv_writer = self.csv = self.parquet = self.parquet_file = None
-        try:
-            self.parquet_tmp.unlink(missing_ok=True)
-        except OSError:  # a name the file system refuses was never created
-            pass
-
-
-RESULT_FILES = ("results.csv", "results.parquet")
-
-
-RESULT_FILES = {"csv": "results.csv", "parquet": "results.parquet"}
+        self.csv_writer = self.csv = None
+        self.close_parquet()
 
 
 def reason(error: OSError) -> str:

@@ -33,7 +33,8 @@ def env() -> dict:
 
 def orchestrator(*args, timeout=120) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "orchestrator", *map(str, args)], env=env(),
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, errors="surrogateescape",
+                          timeout=timeout)
 
 
 def start(*args) -> subprocess.Popen:
@@ -288,3 +289,79 @@ def test_memory_does_not_grow_with_the_stop_time(wide_ssp, tmp_path):
     assert long - short < 8.0, (short, long)
     csv = pd.read_csv(tmp_path / "long" / "results.csv")
     pd.testing.assert_frame_equal(csv, frame, check_dtype=False, check_exact=True)
+
+
+# --- Deliver 4: disk full, unwritable outputs, resume into the original --out --------
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 1 MB file system (tmpfs; root only, else the test is skipped)."""
+    folder = tmp_path / "small"
+    folder.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1M", "tmpfs", str(folder)],
+                             capture_output=True)
+    if mounted.returncode != 0:
+        pytest.skip("cannot mount a small tmpfs here (needs root)")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], capture_output=True)
+
+
+def test_disk_full_names_the_file_and_keeps_what_was_written(loop_ssp, small_disk):
+    out = small_disk / "out"
+    p = orchestrator("run", loop_ssp, "--stop", "500", "--out", out, "--quiet")
+    assert p.returncode == 1, p.stderr
+    assert one_line(p.stderr) == f"error: cannot write {out}/results.csv: no space left on device"
+    lines = (out / "results.csv").read_text().splitlines()
+    assert lines[0].startswith('"time",') and len(lines) > 4096  # the chunks that fitted
+    assert not (out / "results.parquet").exists() and leftovers(out) == []
+
+
+def test_an_out_that_is_not_utf8_is_written(loop_ssp, tmp_path):
+    out = Path(os.fsdecode(bytes(tmp_path) + b"/out\xff\xfe"))
+    p = orchestrator("run", loop_ssp, "--stop", "0.2", "--out", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    with open(out / "results.parquet", "rb") as f:  # pyarrow cannot encode the path
+        assert len(pd.read_parquet(f)) == 21
+    assert len(pd.read_csv(out / "results.csv")) == 21
+    assert run_json(out)["status"] == "finished"
+
+
+def test_an_out_whose_files_are_too_long_names_the_file(loop_ssp, tmp_path):
+    """A folder whose path is so long that it can be created and claimed but the
+    temporary Parquet file's name passes PATH_MAX (4095 bytes): one line naming it;
+    results.csv and run.json, whose names are shorter, are written."""
+    base = str(tmp_path)
+    parts, length = [], len(base)
+    while length < 4072 - 201:
+        parts.append("d" * 200)
+        length += 201
+    parts.append("e" * (4072 - length - 1))
+    out = Path(base, *parts)
+    assert len(str(out)) == 4072
+    p = orchestrator("run", loop_ssp, "--stop", "0.2", "--out", out, "--quiet")
+    assert p.returncode == 1, p.stderr
+    assert one_line(p.stderr) == f"error: cannot write {out}/results.parquet: file name too long"
+    assert len(pd.read_csv(out / "results.csv")) == 21
+    run = run_json(out)
+    assert run["status"] == "failed" and "file name too long" in run["error"]["message"]
+
+
+def test_resume_into_the_original_out_is_refused(loop_ssp, tmp_path):
+    out = tmp_path / "out"
+    first = orchestrator("run", loop_ssp, "--stop", "1", "--checkpoint-at", "0.5", "--out",
+                         out, "--quiet")
+    assert first.returncode == 0, first.stderr
+    before = (out / "results.csv").read_bytes()
+    checkpoint = next(out.glob("checkpoint_*.ckpt"))
+    p = orchestrator("run", loop_ssp, "--stop", "2", "--resume", checkpoint, "--out", out,
+                     "--quiet")
+    assert p.returncode == 1
+    assert one_line(p.stderr) == (
+        f"error: --out {out} holds the results of a run (results.csv, results.parquet, "
+        "run.json): resuming there would replace them with the resumed segment; resume into "
+        "another --out")
+    assert (out / "results.csv").read_bytes() == before
+    elsewhere = orchestrator("run", loop_ssp, "--stop", "2", "--resume", checkpoint, "--out",
+                             tmp_path / "resumed", "--quiet")
+    assert elsewhere.returncode == 0, elsewhere.stderr
