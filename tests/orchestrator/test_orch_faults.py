@@ -112,6 +112,87 @@ def test_a_failing_foreign_fmu_ends_the_run_with_its_results(foreign_ssp, tmp_pa
     assert leftovers(out) == []
 
 
+class Recorder:
+    """An FMU2Slave stand-in that records the calls close() makes."""
+
+    def __init__(self):
+        self.calls = []
+
+    def terminate(self):
+        self.calls.append("terminate")
+
+    def freeInstance(self):
+        self.calls.append("freeInstance")
+
+
+def closed_slave(worst: int, guid: str = "g"):
+    from types import SimpleNamespace
+
+    from orchestrator.slave import Slave
+
+    slave = Slave.__new__(Slave)
+    slave.fmu, slave.worst, slave.terminated = Recorder(), worst, False
+    slave.interface = SimpleNamespace(guid=guid)
+    return slave
+
+
+@pytest.mark.parametrize("worst, calls", [
+    (0, ["terminate", "freeInstance"]), (1, ["terminate", "freeInstance"]),
+    (2, ["terminate", "freeInstance"]),   # discard: a failed step may be terminated
+    (3, ["freeInstance"]),                # error: reset or free only
+    (4, []),                              # fatal: nothing
+])
+def test_close_calls_only_what_fmi_allows_after_the_worst_status(worst, calls):
+    slave = closed_slave(worst)
+    fmu = slave.fmu
+    slave.close()
+    slave.close()  # once only
+    assert fmu.calls == calls and slave.fmu is None
+
+
+def test_after_a_fatal_no_instance_of_that_fmu_is_called_the_others_are_closed():
+    from orchestrator.master import Master
+
+    master = Master.__new__(Master)
+    master.slaves = {"a": closed_slave(4, "one"), "b": closed_slave(0, "one"),
+                     "c": closed_slave(0, "two")}
+    fmus = {n: s.fmu for n, s in master.slaves.items()}
+    master.close()
+    assert {n: f.calls for n, f in fmus.items()} == {
+        "a": [], "b": [], "c": ["terminate", "freeInstance"]}
+
+
+@pytest.fixture(scope="module")
+def foreign3_ssp(fmus, tmp_path_factory) -> Path:
+    """As foreign_ssp, the foreign FMU an FMI 3.0 one (pythonfmu3)."""
+    builder = pytest.importorskip("pythonfmu3").FmuBuilder
+    folder = tmp_path_factory.mktemp("foreign3")
+    fmu = Path(builder.build_FMU(HERE / "foreign" / "foreign_faulty3.py", dest=folder))
+    components = {"ramp": fmus["ramp"], "foreign": fmu, "integ": fmus["integrator"]}
+    return make_ssp(folder / "foreign3.ssp", components,
+                    [Connection("ramp", "v", "foreign", "u"),
+                     Connection("foreign", "y", "integ", "u")],
+                    {"ramp.slope": 1.0, "foreign.fail_at": 0.5})
+
+
+@pytest.mark.parametrize("mode, says", [
+    (1, "foreign (t=0.5, stepping): fmi3DoStep failed (fatal): "
+        "RuntimeError('ForeignFaulty3 gave up at t = 0.5')"),
+    (2, "foreign (t=0.5, stepping): fmi3DoStep failed (error): "
+        "ForeignFaulty3 refuses the step at t = 0.5"),
+])
+def test_a_failing_fmi3_fmu_ends_the_run_with_its_results(foreign3_ssp, tmp_path, mode, says):
+    out = tmp_path / "out"
+    p = orchestrator("run", foreign3_ssp, "--stop", "1", "--set", f"foreign.mode={mode}",
+                     "--out", out, "--quiet")
+    assert p.returncode == 1, (p.returncode, p.stderr)
+    assert one_line(p.stderr) == (f"error: {says} (results up to the failure, 51 rows, "
+                                  f"in {out}/)")
+    assert len(pd.read_csv(out / "results.csv")) == 51
+    run = run_json(out)
+    assert run["status"] == "failed" and run["error"]["component"] == "foreign"
+
+
 def test_a_hanging_fmu_ends_at_the_second_ctrl_c_with_the_results_so_far(foreign_ssp, tmp_path):
     out = tmp_path / "out"
     p = start("run", foreign_ssp, "--stop", "1", "--set", "foreign.mode=4", "--out", out,
