@@ -194,11 +194,16 @@ def test_a_failing_fmi3_fmu_ends_the_run_with_its_results(foreign3_ssp, tmp_path
 
 
 def test_a_hanging_fmu_ends_at_the_second_ctrl_c_with_the_results_so_far(foreign_ssp, tmp_path):
-    out = tmp_path / "out"
-    p = start("run", foreign_ssp, "--stop", "1", "--set", "foreign.mode=4", "--out", out,
-              "--quiet")
-    time.sleep(3)  # loaded and hanging in the doStep from t = 0.5
-    assert p.poll() is None, p.communicate()
+    out, marker = tmp_path / "out", tmp_path / "hanging"
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", foreign_ssp, "--stop",
+                          "1", "--set", "foreign.mode=4", "--out", out, "--quiet"],
+                         env={**env(), "FOREIGN_HANG_MARKER": str(marker)},
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for _ in range(1200):  # until the FMU hangs in its doStep from t = 0.5
+        if marker.exists() or p.poll() is not None:
+            break
+        time.sleep(0.05)
+    time.sleep(0.2)
     p.send_signal(signal.SIGINT)  # noted, between steps: the FMU never gets there
     time.sleep(0.5)
     assert p.poll() is None

@@ -3,7 +3,8 @@ whose y = u until t passes fail_at, when it does what `mode` says:
 
     0 nothing (y = u throughout)    1 raise RuntimeError in doStep
     2 do_step returns False         3 y = NaN (status OK)
-    4 hang in doStep (sleep)        5 os._exit(3) in doStep
+    4 hang in doStep (sleep; first creates the file $FOREIGN_HANG_MARKER names)
+    5 os._exit(3) in doStep
 """
 import math
 import os
@@ -38,6 +39,9 @@ class ForeignFaulty(Fmi2Slave):
             if self.mode == 3:
                 self.y = math.nan
             if self.mode == 4:
+                marker = os.environ.get("FOREIGN_HANG_MARKER")
+                if marker:  # tells the test that the hang has begun
+                    open(marker, "w").close()
                 while True:
                     time.sleep(0.05)
             if self.mode == 5:
