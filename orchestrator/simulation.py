@@ -242,8 +242,7 @@ def check_checkpoint_times(times, start: float, stop: float) -> list[float]:
 def check_resume_out(out: Path) -> None:
     """Refuse to resume into a folder holding a run's results: the resumed segment
     would replace the results.csv of the run up to the checkpoint."""
-    held = [name for name in ("results.csv", "results.parquet", "run.json")
-            if (out / name).exists()]
+    held = [name for name in ("results.csv", "results.parquet") if (out / name).exists()]
     if held:
         raise OptionError(f"--out {out} holds the results of a run ({', '.join(held)}): "
                           "resuming there would replace them with the resumed segment; "

@@ -444,9 +444,9 @@ def test_resume_into_the_original_out_is_refused(loop_ssp, tmp_path):
                      "--quiet")
     assert p.returncode == 1
     assert one_line(p.stderr) == (
-        f"error: --out {out} holds the results of a run (results.csv, results.parquet, "
-        "run.json): resuming there would replace them with the resumed segment; resume into "
-        "another --out")
+        f"error: --out {out} holds the results of a run (results.csv, results.parquet): "
+        "resuming there would replace them with the resumed segment; resume into another "
+        "--out")
     assert (out / "results.csv").read_bytes() == before
     elsewhere = orchestrator("run", loop_ssp, "--stop", "2", "--resume", checkpoint, "--out",
                              tmp_path / "resumed", "--quiet")
