@@ -352,9 +352,10 @@ def write_results(out: Path, frame, run_info: dict, buffer: ResultBuffer | None 
                     except OSError:
                         pass
                     raise
-                if "csv" not in formats and "parquet" in written:
+                if "csv" not in formats and "parquet" in written and not run_info.get("error"):
                     # the streamed CSV kept the rows safe while the run went; asked
-                    # for Parquet only, a finished run keeps that alone
+                    # for Parquet only, a run that finished keeps that alone (one that
+                    # failed or was interrupted keeps both)
                     written.pop("csv").unlink(missing_ok=True)
             elif frame is not None:
                 if "parquet" in formats and write_parquet(temporary[1], frame):

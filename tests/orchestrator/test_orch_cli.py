@@ -56,9 +56,10 @@ def test_run_writes_parquet_only_unless_asked_for_the_csv(loop_ssp, tmp_path):
 
 def test_without_pyarrow_the_csv_takes_the_parquet_files_place(loop_ssp, tmp_path, monkeypatch):
     """No results are lost when the one format asked for cannot be written."""
-    from orchestrator import results
+    import sys
 
-    monkeypatch.setattr(results, "write_parquet", lambda path, frame: None)
+    for name in ("pyarrow", "pyarrow.csv", "pyarrow.parquet"):   # import fails: not installed
+        monkeypatch.setitem(sys.modules, name, None)
     frame = orchestrator.simulate(loop_ssp, stop=0.1, out=tmp_path, formats=["parquet"])
     assert json.loads((tmp_path / "run.json").read_text())["files"] == {"csv": "results.csv"}
     assert not (tmp_path / "results.parquet").exists()

@@ -366,9 +366,9 @@ def test_memory_does_not_grow_with_the_stop_time(wide_ssp, tmp_path):
     12000: the rows (about 1.6 kB each) stream to disk. Before, the longer run took
     about 34 MB more (the rows, their DataFrame and the tables written from it)."""
     short = peak_rss_mb("run", wide_ssp, "--stop", "30", "--out", tmp_path / "short",
-                        "--quiet")
+                        "--quiet", "--csv")
     long = peak_rss_mb("run", wide_ssp, "--stop", "120", "--out", tmp_path / "long",
-                       "--quiet")
+                       "--quiet", "--csv")
     frame = pd.read_parquet(tmp_path / "long" / "results.parquet")
     assert len(frame) == 12001 and frame.shape[1] == 1 + 3 + 200 + 1   # ~19 MB of values
     print(f"peak RSS: stop 30 {short:.0f} MB, stop 120 {long:.0f} MB")
@@ -405,7 +405,7 @@ def test_disk_full_names_the_file_and_keeps_what_was_written(loop_ssp, small_dis
 
 def test_an_out_that_is_not_utf8_is_written(loop_ssp, tmp_path):
     out = Path(os.fsdecode(bytes(tmp_path) + b"/out\xff\xfe"))
-    p = orchestrator("run", loop_ssp, "--stop", "0.2", "--out", out, "--quiet")
+    p = orchestrator("run", loop_ssp, "--stop", "0.2", "--out", out, "--quiet", "--csv")
     assert p.returncode == 0, p.stderr
     with open(out / "results.parquet", "rb") as f:  # pyarrow cannot encode the path
         assert len(pd.read_parquet(f)) == 21
@@ -436,7 +436,7 @@ def test_an_out_whose_files_are_too_long_names_the_file(loop_ssp, tmp_path):
 def test_resume_into_the_original_out_is_refused(loop_ssp, tmp_path):
     out = tmp_path / "out"
     first = orchestrator("run", loop_ssp, "--stop", "1", "--checkpoint-at", "0.5", "--out",
-                         out, "--quiet")
+                         out, "--quiet", "--csv")
     assert first.returncode == 0, first.stderr
     before = (out / "results.csv").read_bytes()
     checkpoint = next(out.glob("checkpoint_*.ckpt"))

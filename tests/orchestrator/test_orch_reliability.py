@@ -264,7 +264,9 @@ def test_a_busy_out_is_refused_naming_its_holder_and_sigint_ends_with_130(loop_s
     finally:
         rc, err = interrupt(first, after=0.5)
     check_interrupted(rc, err, out)
-    assert files(tmp_path) == {"out", "out/.lock", "out/run.json", "out/results.parquet"}
+    # an interrupted run keeps the CSV it streamed beside the Parquet file
+    assert files(tmp_path) == {"out", "out/.lock", "out/run.json", "out/results.parquet",
+                               "out/results.csv"}
 
 
 @pytest.mark.slow
