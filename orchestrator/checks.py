@@ -7,6 +7,10 @@ from .variables import Interface, Variable
 
 # FMI 2.0 (section 4.2.4): which variables fmi2SetXXX may write, and when.
 SETTABLE_BEFORE_INIT = ("exact", "approx")
+# fmi2Integer is a C int and FMI 3.0's Int32 (the only integer the master moves)
+# an int32_t: the range every Integer or Enumeration value must fit, else the
+# C call would wrap it around (4294967297 arrives as 1).
+INTEGER_RANGE = (-(1 << 31), (1 << 31) - 1)
 
 
 def check_connection(start: str, source: Variable, end: str, target: Variable) -> None:
@@ -61,6 +65,11 @@ def check_value_type(component: str, variable: Variable, value) -> None:
     if not ok:
         raise CausalityError(f"cannot set {component}.{variable.name} = {value!r}: "
                              f"it is {variable.type}", component, variable.name)
+    low, high = INTEGER_RANGE
+    if kind == "Integer" and not low <= value <= high:
+        raise CausalityError(f"cannot set {component}.{variable.name} = {value}: it is "
+                             f"{variable.type}, a 32-bit integer in [{low}, {high}]",
+                             component, variable.name)
 
 
 def parse_value(text: str, variable: Variable, component: str | None = None):
