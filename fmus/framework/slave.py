@@ -398,8 +398,8 @@ class PortSlave(Fmi2Slave, Component):
             raise FmuError(f"FMU state refused: {e}") from None
         d = self.__dict__
         changed = [p.name for p in parameters(self.PORTS) if ports[p.name] != d[p.name]]
+        saved = {name: d[name] for name in changed}
         if changed:  # a state of an instance with other parameters: rebuild from them
-            saved = {name: d[name] for name in changed}
             d.update((name, ports[name]) for name in changed)
             try:
                 self.check_parameters()
@@ -407,6 +407,14 @@ class PortSlave(Fmi2Slave, Component):
                 d.update(saved)
                 raise FmuError(f"FMU state refused: {e}") from None
             self.setup()
+        try:  # against the live state of these parameters
+            for name, value in values.items():
+                fmu_state.check_shape(name, value, self._state_value(name))
+        except fmu_state.StateError as e:
+            if changed:
+                d.update(saved)
+                self.setup()
+            raise FmuError(f"FMU state refused: {e}") from None
         d.update(ports)
         for name, value in values.items():
             self._set_state_value(name, value)
@@ -424,10 +432,13 @@ class PortSlave(Fmi2Slave, Component):
         ports = {}
         for port in self.PORTS:
             value = fmu_state.decode_value(tree["ports"][port.name], port.name, records)
-            fmu_state.check_port_value(port.name, port.type, value)
+            fmu_state.check_port_value(port.name, port.type, value, port.causality)
             ports[port.name] = value
         values = {name: fmu_state.decode_value(tree["state"][name], name, records)
                   for name in self.state_names}
+        for name, value in values.items():
+            if name not in getattr(self, "nonfinite_state", ()):
+                fmu_state.check_finite(name, value)
         return ports, values
 
     @classmethod

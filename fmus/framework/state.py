@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import struct
 
 MAGIC = b"HGFMUST\x00"
@@ -192,10 +193,53 @@ def layout_digest(model: str, ports, state_names) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def check_port_value(name: str, type_name: str, value) -> None:
+def check_port_value(name: str, type_name: str, value, causality: str | None = None) -> None:
+    """A port's value of the right type; an input's or a parameter's Real finite (an
+    output may be NaN or inf: the FMU computed it so and recomputes it)."""
     kind = type(value)
     ok = {"Real": kind is float or kind is int,
           "Integer": kind is int,
           "Boolean": kind is bool or (kind is int and value in (0, 1))}.get(type_name, False)
     if not ok:
         raise StateError(f"state port {name} holds a {kind.__name__}, not a {type_name}")
+    if kind is float and causality in ("input", "parameter") and not math.isfinite(value):
+        raise StateError(f"state port {name} (an {causality}) holds {value!r}, not a finite "
+                         "number")
+
+
+def check_finite(where: str, value) -> None:
+    """Every float in value is finite (StateError naming the first that is not)."""
+    pending = [(where, value)]
+    while pending:
+        where, value = pending.pop()
+        if type(value) is float:
+            if not math.isfinite(value):
+                raise StateError(f"state {where} holds {value!r}, not a finite number")
+        elif isinstance(value, (tuple, list)):
+            fields = getattr(type(value), "_fields", None) if is_record(value) else None
+            pending.extend((f"{where}.{fields[i]}" if fields else f"{where}[{i}]", v)
+                           for i, v in reversed(list(enumerate(value))))
+
+
+def check_shape(where: str, value, live) -> None:
+    """value has the shape of the FMU's live value: a tuple or a record where the
+    live value has one, of the same type and length, recursively (a list may grow:
+    only its type is compared); a number where the live value has a number. None
+    on either side is not compared (a value not computed yet)."""
+    if value is None or live is None:
+        return
+    if isinstance(live, (tuple, list)):
+        fixed = isinstance(live, tuple)
+        if type(value) is not type(live) or (fixed and len(value) != len(live)):
+            have = f"a {type(value).__name__}" + (f" of {len(value)}" if isinstance(
+                value, (tuple, list)) else "")
+            want = f"a {type(live).__name__}" + (f" of {len(live)}" if fixed else "")
+            raise StateError(f"state {where} is {have}, not {want} (misshapen)")
+        if fixed:
+            fields = getattr(type(live), "_fields", None) if is_record(live) else None
+            for i, (v, w) in enumerate(zip(value, live)):
+                check_shape(f"{where}.{fields[i]}" if fields else f"{where}[{i}]", v, w)
+    elif isinstance(live, (int, float)) and not isinstance(live, bool):
+        if type(value) not in (int, float):
+            raise StateError(f"state {where} is a {type(value).__name__}, not a number "
+                             "(misshapen)")

@@ -53,6 +53,10 @@ class Component:
     state_names: tuple[str, ...] = ()
     state_records: tuple[type, ...] = ()  # NamedTuple types a state may hold (besides
     # those found in the live state)
+    # state_names whose floats may be inf or NaN (a barrier outside its domain,
+    # a value not evaluated); a restored FMU state must hold finite floats in
+    # every other one (fmus.framework.slave)
+    nonfinite_state: tuple[str, ...] = ()
     held_by_consumers: tuple[str, ...] = ()
     description: str | None = None
     # the FMU's <DefaultExperiment> (start_time, stop_time, step_size, tolerance:

@@ -254,6 +254,9 @@ class Guidance(Component):
     state_names = ("state", "evaluation", "_inputs_arrived", "_warned_t_x",
                    "deflection_evaluation")
     state_records = (DeflectionEvaluation,)
+    # the last evaluations of (10) and of the kappa_h law: b is +inf outside the
+    # barrier's domain, and the values not evaluated are NaN, as on the outputs
+    nonfinite_state = ("evaluation", "deflection_evaluation")
 
     def setup(self):
         self.t_ref = self.start_time
