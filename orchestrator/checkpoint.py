@@ -24,6 +24,8 @@ import hashlib
 import io
 import json
 import math
+import os
+import stat
 import zipfile
 import zlib
 from pathlib import Path
@@ -99,8 +101,14 @@ def read_meta(path: Path) -> dict:
     """checkpoint.json, checked field by field (CheckpointError naming the file)."""
     path = Path(path)
     try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        mode = None  # reported by ZipFile below
+    if mode is not None and not stat.S_ISREG(mode):
+        raise CheckpointError(f"checkpoint {path} is not a regular file")
+    try:
         with zipfile.ZipFile(path) as zf:
-            text = read_member(zf, path, "checkpoint.json")
+            text = read_member(zf, path, "checkpoint.json", MAX_META)
     except FileNotFoundError:
         raise CheckpointError(f"checkpoint {path} not found") from None
     except READ_ERRORS as e:
@@ -205,22 +213,32 @@ def check_fits(master, meta: dict, path: Path | str = "") -> None:
                f"{sorted(master.slaves)}")
 
 
-MAX_MEMBER = 256 << 20  # bytes: checkpoint.json and states (arrays: their own size)
+# Caps on a checkpoint's members (chosen): checkpoint.json holds names, parameters
+# and digests (kB for a system of hundreds of variables), a state what an FMU
+# serialized (fmus.framework.state caps ours far lower); the arrays: their own size.
+MAX_META = 16 << 20     # bytes of checkpoint.json
+MAX_MEMBER = 256 << 20  # bytes of one FMU state
 
 
 def read_member(zf: zipfile.ZipFile, path: Path, name: str, limit: int | None = None) -> bytes:
-    """A member's bytes; refused before decompressing if it is larger than limit."""
+    """A member's bytes; refused before decompressing if it declares more than
+    limit, and while decompressing past limit (declared sizes can lie)."""
     limit = MAX_MEMBER if limit is None else limit
     try:
         size = zf.getinfo(name).file_size
         if size > limit:
             raise CheckpointError(f"checkpoint {path}: {name} is {size} bytes, more than the "
                                   f"{limit} it can be (damaged or crafted)")
-        return zf.read(name)
+        with zf.open(name) as f:
+            data = f.read(limit + 1)
     except KeyError:
         raise CheckpointError(f"checkpoint {path}: it lacks {name}") from None
     except READ_ERRORS as e:
         raise CheckpointError(f"checkpoint {path}: {name} is damaged ({e})") from None
+    if len(data) > limit:
+        raise CheckpointError(f"checkpoint {path}: {name} unpacks to more than the {limit} "
+                              "bytes it can be (damaged or crafted)")
+    return data
 
 
 def read_contents(master, path: Path, meta: dict) -> tuple[dict, dict]:
@@ -243,6 +261,7 @@ def read_contents(master, path: Path, meta: dict) -> tuple[dict, dict]:
                     or saved.dtype != array.dtype:
                 raise CheckpointError(f"checkpoint {path}: {member} does not fit this system "
                                       f"(shape or type differs)")
+            check_finite_sources(master, path, member, kind, saved)
             arrays[kind] = saved
         for name in master.slaves:
             member = f"states/{name}.bin"
@@ -257,6 +276,21 @@ def read_contents(master, path: Path, meta: dict) -> tuple[dict, dict]:
                                       "SHA-256 in checkpoint.json (damaged)", name)
             states[name] = data
     return arrays, states
+
+
+def check_finite_sources(master, path: Path, member: str, kind: str, saved) -> None:
+    """The connected outputs in a saved array are finite: the next step passes each
+    on to an FMU input, which would refuse it under the input's name. Other outputs
+    may be NaN or inf as their FMU computed them (they are only recorded)."""
+    if saved.dtype.kind != "f":
+        return
+    index = master.index[kind]
+    for start in dict.fromkeys(c.start for c in master.plan.connections):
+        i = index.get(start)
+        if i is not None and not math.isfinite(saved[i]):
+            component = start.partition(".")[0]
+            raise CheckpointError(f"checkpoint {path}: {member} holds {start} = {float(saved[i])!r}, "
+                                  "not a finite number (a connected output)", component)
 
 
 def restore_checkpoint(master, path: Path) -> dict:

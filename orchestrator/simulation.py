@@ -63,7 +63,9 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         record_every = check_record_every(record_every)
         times = check_checkpoint_times(checkpoint_at, start, stop)
         if resume_from is not None and not Path(resume_from).is_file():
-            raise CheckpointError(f"checkpoint file not found: {resume_from}")
+            raise CheckpointError(f"checkpoint {resume_from} is not a regular file"
+                                  if Path(resume_from).exists() else
+                                  f"checkpoint file not found: {resume_from}")
     except OrchestratorError as error:
         describe_error(error, None, start if isinstance(start, float) else None)
         raise

@@ -25,14 +25,18 @@ prefixes `ssd:`, `ssc:`, `ssv:`) read the file:
 from __future__ import annotations
 
 import math
+import os
 import re
+import shutil
+import stat
 import zipfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import units
-from .archive import check_archive
+from .archive import (MAX_MEMBER_BYTES, MAX_XML_BYTES, check_archive, check_regular,
+                      copy_capped, kind_of, member_info, read_capped, too_large)
 from .checks import check_connections
 from .errors import SystemFileError
 from .variables import Interface, read_interface
@@ -309,23 +313,71 @@ def xml_bytes(root: ET.Element) -> bytes:
 
 # ----- reading -----------------------------------------------------------------------
 
-def read_member(path: Path, name: str) -> bytes:
-    """A file of the SSP: a zip member, or a file of an unpacked SSP folder."""
+def read_member(path: Path, name: str, limit: int = MAX_XML_BYTES,
+                component: str | None = None) -> bytes:
+    """A file of the SSP (a zip member, or a file of an unpacked SSP folder), read
+    whole: at most `limit` bytes (declared and counted), a regular file only."""
     path = Path(path)
     check_member_name(name, path)
     try:
         if path.is_dir():
-            root = path.resolve()
-            target = (root / name).resolve()
-            if not target.is_relative_to(root):
-                raise SystemFileError(f"{name!r} leads outside {path.name} (a link?)")
-            return target.read_bytes()
+            target = folder_member(path, name, component)
+            with open(target, "rb") as f:
+                data = f.read(limit + 1)
+            if len(data) > limit:
+                raise too_large(path.name, name, os.stat(target).st_size, limit, True, component)
+            return data
         with zipfile.ZipFile(path) as zf:
-            return zf.read(name)
+            return read_capped(zf, path.name, name, limit, component)
     except (KeyError, FileNotFoundError, IsADirectoryError, NotADirectoryError):
-        raise SystemFileError(f"{name} is missing from {path.name}") from None
+        raise SystemFileError(f"{name} is missing from {path.name}", component) from None
     except (OSError, zipfile.BadZipFile, EOFError, ValueError) as e:
-        raise SystemFileError(f"cannot read {name} from {path.name}: {e}") from None
+        raise SystemFileError(f"cannot read {name} from {path.name}: {e}", component) from None
+
+
+def folder_member(path: Path, name: str, component: str | None = None) -> Path:
+    """The file `name` of an unpacked SSP folder: inside it, and a regular file (a
+    FIFO or a device there would block the reader)."""
+    root = Path(path).resolve()
+    target = (root / name).resolve()
+    if not target.is_relative_to(root):
+        raise SystemFileError(f"{name!r} leads outside {Path(path).name} (a link?)", component)
+    try:
+        mode = os.stat(target).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        raise SystemFileError(f"{name} is missing from {Path(path).name}", component) from None
+    if not stat.S_ISREG(mode):
+        raise SystemFileError(f"{name} in {Path(path).name} is {kind_of(mode)}, not a regular "
+                              "file", component)
+    return target
+
+
+def copy_member(path: Path, name: str, dest: Path, component: str | None = None) -> Path:
+    """Copy the file `name` of the SSP (an FMU) to dest by blocks, at most
+    MAX_MEMBER_BYTES; one line naming it if it is missing, too large or damaged."""
+    path = Path(path)
+    check_member_name(name, path, component)
+    where = path.name
+    try:
+        if path.is_dir():
+            src = folder_member(path, name, component)
+            size = os.stat(src).st_size
+            if size > MAX_MEMBER_BYTES:
+                raise too_large(where, name, size, MAX_MEMBER_BYTES, True, component)
+            shutil.copyfile(src, dest)
+            return dest
+        with zipfile.ZipFile(path) as zf:
+            try:
+                info = member_info(zf, where, name, MAX_MEMBER_BYTES, component)
+            except KeyError:
+                raise SystemFileError(f"FMU file not found: {name} in {where}", component) \
+                    from None
+            copy_capped(zf, where, info, Path(dest), MAX_MEMBER_BYTES, component)
+            return dest
+    except SystemFileError:
+        raise
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError) as e:
+        raise SystemFileError(f"cannot read {name} from {where}: {e}", component) from None
 
 
 def check_member_name(name, path: Path | None = None, component: str | None = None) -> str:
@@ -382,6 +434,7 @@ def _read_ssp(path: str | Path) -> System:
     path = Path(path)
     if not path.exists():
         raise SystemFileError(f"system file not found: {path}")
+    check_regular(path, "system file", folder_ok=True)
     if not path.is_dir():
         check_archive(path)
     try:
@@ -493,6 +546,13 @@ def read_parameter_value(parameter: ET.Element, instance: str):
 
 def read_connection(node: ET.Element, components: dict[str, Component]) -> Connection:
     """A connection, oriented from the output to the input."""
+    for attribute in ("startConnector", "endConnector"):  # required by SSP 1.0
+        if not node.get(attribute):
+            others = ", ".join(f"{k}={v!r}" for k, v in node.attrib.items())
+            raise SystemFileError(f"a connection ({others or 'no attributes'}) lacks its "
+                                  f"{attribute} attribute, which SSP 1.0 requires",
+                                  node.get("startElement") if attribute == "startConnector"
+                                  else node.get("endElement"))
     ends = [(node.get("startElement"), node.get("startConnector")),
             (node.get("endElement"), node.get("endConnector"))]
     kinds = [connector_kind(components, e, c) for e, c in ends]

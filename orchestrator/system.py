@@ -8,7 +8,6 @@ loops and derives the Gauss-Seidel order. Nothing is loaded or run here.
 """
 from __future__ import annotations
 
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,7 +15,7 @@ from . import graph
 from .archive import check_archive
 from .checks import check_connections, check_settable, missing_ports, parse_value
 from .errors import SwapError, SystemFileError, WiringError
-from .ssp import Connection, System, check_identifier, check_member_name
+from .ssp import Connection, System, check_identifier, check_member_name, copy_member
 from .variables import Interface, Variable, read_interface
 
 
@@ -105,23 +104,9 @@ def extract_fmu(system: System, name: str, workdir: Path) -> Path:
     if dest.parent != folder:
         raise SystemFileError(f"component name {name!r} leads outside the run's folder", name)
     folder.mkdir(parents=True, exist_ok=True)
-    if system.path is not None and system.path.is_dir():
-        root = system.path.resolve()
-        src = (root / source).resolve()
-        if not src.is_relative_to(root):
-            raise SystemFileError(f"FMU file {source} leads outside {system.path} (a link?)",
-                                  name)
-        if not src.is_file():
-            raise SystemFileError(f"FMU file not found: {source} in {system.path}", name)
-        shutil.copyfile(src, dest)
-        return dest
-    try:
-        data = system.read_member(source)
-    except SystemFileError:
-        where = system.path.name if system.path else "the system"
-        raise SystemFileError(f"FMU file not found: {source} in {where}", name) from None
-    dest.write_bytes(data)
-    return dest
+    if system.path is None:
+        raise SystemFileError(f"FMU file not found: {source} in the system", name)
+    return copy_member(system.path, source, dest, name)
 
 
 def needed_ports(connections: list[Connection], components: dict[str, ComponentPlan],

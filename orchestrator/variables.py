@@ -14,13 +14,17 @@ the master which FMI functions to call.
 """
 from __future__ import annotations
 
+import os
+import stat
+import zipfile
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fmpy import read_model_description
 
 from . import units
-from .archive import digest
+from .archive import MAX_XML_BYTES, check_regular, digest, kind_of, read_capped, too_large
 from .errors import SystemFileError
 
 # FMI types as the master handles them: Enumeration travels as Integer.
@@ -105,6 +109,7 @@ def read_interface(fmu_path: str | Path, component: str | None = None) -> Interf
     path = Path(fmu_path)
     if not path.exists():
         raise SystemFileError(f"FMU file not found: {path}", component)
+    check_regular(path, "FMU", component, folder_ok=True)
     if path.is_file():
         key = digest(path)
         if key not in _INTERFACES:
@@ -113,7 +118,82 @@ def read_interface(fmu_path: str | Path, component: str | None = None) -> Interf
     return _read_interface(path, component)
 
 
+def model_description_bytes(path: Path, component: str | None = None) -> bytes:
+    """modelDescription.xml of an FMU file or folder: a regular file of at most
+    MAX_XML_BYTES, undamaged (one line naming it otherwise)."""
+    member = "modelDescription.xml"
+    try:
+        if path.is_dir():
+            target = path / member
+            mode = os.stat(target).st_mode
+            if not stat.S_ISREG(mode):
+                raise SystemFileError(f"{member} in {path.name} is {kind_of(mode)}, not a "
+                                      "regular file", component)
+            with open(target, "rb") as f:
+                data = f.read(MAX_XML_BYTES + 1)
+            if len(data) > MAX_XML_BYTES:
+                raise too_large(path.name, member, os.stat(target).st_size, MAX_XML_BYTES,
+                                True, component)
+            return data
+        with zipfile.ZipFile(path) as zf:
+            return read_capped(zf, path.name, member, MAX_XML_BYTES, component)
+    except (KeyError, FileNotFoundError):
+        raise SystemFileError(f"{path.name} has no {member}", component) from None
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError) as e:
+        raise SystemFileError(f"cannot read {member} of {path.name}: {e}", component) from None
+
+
+# The attributes without which the master cannot load or address an FMU: fmpy
+# reads a description lacking one and fails later, far from the cause (a
+# missing guid as "'NoneType' object has no attribute 'encode'").
+TOKEN = {"2.0": "guid", "3.0": "instantiationToken"}
+VR_RANGE = (0, (1 << 32) - 1)  # fmi2ValueReference, fmi3ValueReference: uint32
+
+
+def check_description(data: bytes, name: str, component: str | None = None) -> None:
+    """Refuse a modelDescription.xml lacking fmiVersion, its GUID (FMI 3.0: its
+    instantiationToken), the co-simulation modelIdentifier, or a variable's name or
+    valueReference: one line naming the missing attribute."""
+    where = f"modelDescription.xml of {name}"
+    try:
+        root = ET.fromstring(data)
+    except ET.ParseError as e:
+        raise SystemFileError(f"{where} is not valid XML: {e}", component) from None
+    version = root.get("fmiVersion")
+    if not version:
+        raise SystemFileError(f"{where} lacks the attribute fmiVersion", component)
+    if version not in VERSIONS:
+        return  # refused with its version by _read_interface
+    if not root.get(TOKEN[version]):
+        raise SystemFileError(f"{where} lacks the attribute {TOKEN[version]} (FMI {version})",
+                              component)
+    cs = root.find("CoSimulation")
+    if cs is not None and not cs.get("modelIdentifier"):
+        raise SystemFileError(f"{where}: <CoSimulation> lacks the attribute modelIdentifier",
+                              component)
+    variables = root.find("ModelVariables")
+    nodes = [] if variables is None else \
+        list(variables.iter("ScalarVariable")) if version == "2.0" else list(variables)
+    for i, node in enumerate(nodes, 1):
+        label = node.get("name")
+        if not label:
+            raise SystemFileError(f"{where}: variable {i} of <ModelVariables> lacks the "
+                                  "attribute name", component)
+        text = node.get("valueReference")
+        if text is None:
+            raise SystemFileError(f"{where}: variable {label} lacks the attribute "
+                                  "valueReference", component, label)
+        try:
+            vr = int(text.strip())
+        except ValueError:
+            vr = None
+        if vr is None or not VR_RANGE[0] <= vr <= VR_RANGE[1]:
+            raise SystemFileError(f"{where}: variable {label} has valueReference {text!r}, "
+                                  f"not an integer in [0, {VR_RANGE[1]}]", component, label)
+
+
 def _read_interface(path: Path, component: str | None) -> Interface:
+    check_description(model_description_bytes(path, component), path.name, component)
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as e:
