@@ -63,6 +63,7 @@ Python API: run_campaign(out, samples, workers=2, ...) -> DataFrame of the table
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import logging
 import math
@@ -465,13 +466,14 @@ def _run_campaign(out, samples, workers, scheduler, campaign, retry_failed, fmus
     table = CampaignTable(out)
     table.compact()
     done = table.finished(include_failed=not retry_failed)
-    todo = [k for k in range(samples) if k not in done]
+    already = sum(1 for k in done if 0 <= k < samples)
+    todo = (k for k in range(samples) if k not in done)  # drawn as the window asks
     fmus = {n: str(p) for n, p in (fmus or climb.ensure_fmus(build_dir or climb.BUILD_DIR)).items()}
-    progress = CampaignProgress(samples, samples - len(todo), quiet)
+    progress = CampaignProgress(samples, already, quiet)
     cluster = client = None
     interrupted = True
     try:
-        if todo:
+        if already < samples:
             with dask.config.set(cluster_config()):
                 if scheduler:
                     client = Client(scheduler)
@@ -479,16 +481,19 @@ def _run_campaign(out, samples, workers, scheduler, campaign, retry_failed, fmus
                     cluster = local_cluster(LocalCluster, workers)
                     client = Client(cluster)
                     client.run(quiet_logger, "distributed.worker.state_machine", logging.ERROR)
-                tasks, futures = {}, []
-                for k in todo:
+                tasks = {}
+
+                def submit(k):
                     multipliers, draws = campaign.draw(k)
                     task = SampleTask(k, multipliers, campaign, fmus, draws)
                     future = client.submit(run_sample, task, key=f"sample-{k}-{time.time_ns()}",
                                            pure=False, retries=0)
                     tasks[future.key] = task
-                    futures.append(future)
-                for future in as_completed(futures):
-                    task = tasks[future.key]
+                    return future
+
+                window = submission_window(client, workers)
+                for future in windowed(todo, submit, window, as_completed):
+                    task = tasks.pop(future.key)
                     if future.status == "finished":
                         row, trace = future.result()
                     else:
@@ -517,6 +522,39 @@ def _run_campaign(out, samples, workers, scheduler, campaign, retry_failed, fmus
     if figure and not frame.empty:
         envelope_figure(table, out / "envelope.png", campaign)
     return frame
+
+
+# Samples submitted and not yet collected, per worker thread (chosen): one running
+# and one queued behind it, so that no worker waits for the client between two
+# samples, and the samples beyond the window are neither drawn nor submitted:
+# the client's memory does not depend on --samples.
+WINDOW_PER_THREAD = 2
+
+
+def submission_window(client, workers: int) -> int:
+    """How many samples may be submitted and not collected at once: WINDOW_PER_THREAD
+    per worker thread of the cluster (as the scheduler counts them at the start;
+    `workers` if it cannot say)."""
+    try:
+        threads = sum(client.nthreads().values())
+    except Exception:  # noqa: BLE001 - a scheduler that cannot say: our own count
+        threads = 0
+    return WINDOW_PER_THREAD * max(threads, workers, 1)
+
+
+def windowed(items, submit, window: int, as_completed):
+    """Yield the futures of submit(item) for every item as they complete, with at most
+    `window` submitted and not yet handled: an item is taken from `items` (an
+    iterator, possibly endless) only once the caller has handled a future."""
+    items = iter(items)
+    first = [submit(item) for item in itertools.islice(items, window)]
+    if not first:
+        return
+    pending = as_completed(first)
+    for future in pending:
+        yield future
+        for item in itertools.islice(items, 1):
+            pending.add(submit(item))
 
 
 def describe_failure(future) -> str:

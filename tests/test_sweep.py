@@ -238,3 +238,71 @@ def test_ctrl_c_keeps_the_finished_samples_and_prints_one_line(tmp_path):
     done = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert sorted(read_table(out)["sample"]) == list(range(40))
+
+
+# --- bounded submission (issue 21) ------------------------------------------------------
+class FakeCompleted:
+    """distributed.as_completed over futures that complete in submission order."""
+
+    def __init__(self, futures):
+        self.queue = list(futures)
+
+    def add(self, future):
+        self.queue.append(future)
+
+    def __iter__(self):
+        while self.queue:
+            yield self.queue.pop(0)
+
+
+def test_the_window_draws_a_sample_only_when_one_is_collected():
+    import itertools
+
+    submitted, outstanding, peak = [], set(), [0]
+
+    def submit(k):
+        submitted.append(k)
+        outstanding.add(k)
+        peak[0] = max(peak[0], len(outstanding))
+        return k
+
+    collected = []
+    for future in sweep.windowed(itertools.count(), submit, 4, FakeCompleted):
+        outstanding.discard(future)
+        collected.append(future)
+        if len(collected) == 1000:
+            break
+    assert collected == list(range(1000))     # an endless iterator: only what was asked
+    assert peak[0] == 4 and len(submitted) == 1003
+    assert list(sweep.windowed(iter([]), submit, 4, FakeCompleted)) == []
+
+
+def test_a_billion_samples_run_in_the_memory_of_a_few(tmp_path):
+    """The samples are neither listed nor submitted up front: with --samples 10**9 the
+    client's peak memory (VmHWM, read while it runs) stays that of a short campaign,
+    the first samples finish, and SIGINT keeps them (it took GBs in seconds before)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "campaign"
+    command = [sys.executable, "-m", "orchestrator", "sweep", "--samples", str(10 ** 9),
+               "--workers", "1", "--no-guidance", "--kappa", "0.005", "--stop", "1",
+               "--out", str(out), "--quiet"]
+    p = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    peak_mib, deadline = 0, time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and p.poll() is None:
+            with open(f"/proc/{p.pid}/status") as status:
+                peak_mib = max([int(line.split()[1]) // 1024 for line in status
+                                if line.startswith("VmHWM")] + [peak_mib])
+            if peak_mib > 1024 or list((out / "samples").glob("part-*")):
+                break
+            time.sleep(0.05)
+    finally:
+        os.killpg(p.pid, signal.SIGINT)
+        text, _ = p.communicate(timeout=120)
+    assert peak_mib < 400, f"client peak {peak_mib} MiB"
+    assert p.returncode == 130, text
+    assert "interrupted: the finished samples are in" in text and "Traceback" not in text
+    assert len(read_table(out)) >= 1
