@@ -156,9 +156,10 @@ def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_
     return frame
 
 
-# Most communication steps of one run (chosen): 1e9 steps are days of stepping at
-# the climb's ~200 us per step; a step of 1e-30 s is a typo, not a run.
-MAX_STEPS = 1e9
+# Most communication steps of one run (chosen): a run of more takes hours even of
+# trivial FMUs at the master's own cost per step (docs/performance.md, docs/
+# architecture.md "Bounded time"); a step of 1e-9 s over 1 s is a typo, not a run.
+MAX_STEPS = 1e7
 
 
 def run_times(experiment, start, stop, step) -> tuple[float, float, float]:

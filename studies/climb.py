@@ -86,15 +86,40 @@ def check_ranges(**values: float) -> None:
                              f"[{lo / scale:g}, {hi / scale:g}] {unit}")
 
 
+# The largest kappa * step the climb accepts: 53 ln 2, where exp(-kappa step) drops
+# below 2^-53, the relative precision of a double. The prefilter (6) gives
+# V_ref - V_inf = (V0 - V_inf) exp(-kappa t) exactly, so past this V_ref reaches
+# V_inf to the last bit within the first communication step: the reference is
+# then a step in V whatever the gain, and a larger kappa changes nothing in it but
+# multiplies the h_ref filter's substeps (their number grows with kappa step,
+# hypersonic.reference.advance) and the reference's derivatives (kappa, kappa^2).
+# The time constant 1/kappa must be at least step / KAPPA_STEP_MAX.
+KAPPA_STEP_MAX = -math.log(sys.float_info.epsilon / 2.0)
+
+
 def check_run(stop: float, step: float, kappa: float | None = None,
               record_every: int = 1, record: str = "figures") -> None:
-    """Refuse a stop time, step, prefilter gain, record_every or record out of range."""
+    """Refuse a stop time, step, prefilter gain, record_every or record out of range,
+    and a run of more communication steps, or of a larger kappa * step, than it can
+    do in bounded time (MAX_STEPS, KAPPA_STEP_MAX)."""
+    from orchestrator.simulation import MAX_STEPS
+
     for label, value in (("stop time", stop), ("communication step", step)) + (
             (("prefilter gain kappa", kappa),) if kappa is not None else ()):
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise ClimbError(f"{label} {value!r} must be a finite number > 0")
     if step > stop:
         raise ClimbError(f"communication step {step:g} must be at most the stop time {stop:g}")
+    if stop / step > MAX_STEPS:
+        raise ClimbError(f"{stop / step:.3g} communication steps to {stop:g} s by {step:g} s: "
+                         f"more than the {MAX_STEPS:.0e} a run may take (a typo in --step?)")
+    if kappa is not None and kappa * step > KAPPA_STEP_MAX:
+        raise ClimbError(
+            f"prefilter gain kappa {kappa:g} 1/s is too large for the step {step:g} s: its "
+            f"time constant 1/kappa = {1.0 / kappa:.3g} s is under step/{KAPPA_STEP_MAX:.3g}, "
+            "so V_ref reaches V_inf to the last bit within one step (exp(-kappa step) < "
+            "2^-53) and a larger gain only multiplies the reference filter's work; at most "
+            f"{KAPPA_STEP_MAX / step:.4g} 1/s at this step")
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         raise ClimbError(f"record_every {record_every!r} must be an integer >= 1")
     if record not in RECORDS:

@@ -350,3 +350,34 @@ def test_a_non_finite_connected_output_in_the_arrays_is_refused(built_system, cl
     line = assert_one_line_error(result, "arrays/Real.npy holds controller.Phi = -inf, not a "
                                  "finite number (a connected output)")
     assert line.startswith("error: controller ")
+
+
+# ----- options whose work cannot finish in reasonable time ------------------------------------
+@pytest.mark.parametrize("options, says", [
+    (["--kappa", "1e9"], "prefilter gain kappa 1e+09 1/s is too large for the step 0.02 s: its "
+                         "time constant 1/kappa = 1e-09 s is under step/36.7"),
+    (["--kappa", "1e12", "--no-guidance"], "at most 1837 1/s at this step"),
+    (["--kappa", "1000", "--step", "0.04"], "at most 918.4 1/s at this step"),
+    (["--step", "1e-9", "--stop", "1"], "1e+09 communication steps to 1 s by 1e-09 s: more "
+                                        "than the 1e+07 a run may take"),
+])
+def test_climb_options_that_cannot_finish_are_refused_up_front(tmp_path, options, says):
+    out, build = tmp_path / "climb", tmp_path / "build"
+    result = subprocess.run([sys.executable, "-m", "orchestrator", "climb", "--quiet",
+                             "--no-figures", "--build", str(build), *options, "--out", str(out)],
+                            env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True,
+                            text=True, timeout=60)
+    assert_one_line_error(result, says)
+    assert not out.exists() and not build.exists()
+
+
+def test_the_limit_on_kappa_keeps_the_seed_and_its_steps():
+    from hypersonic.scenario import SCENARIOS
+    from studies.climb import KAPPA_STEP_MAX, check_run
+
+    for scenario in SCENARIOS.values():
+        for step in (0.01, 0.02, 0.04, scenario.step):
+            check_run(scenario.stop_guided, step, scenario.kappa_star)
+    assert 36 < KAPPA_STEP_MAX < 37 and np.exp(-KAPPA_STEP_MAX) == pytest.approx(2.0 ** -53)
+    # past it V_ref - V_inf (1500 ft/s at most in Table I) vanishes against V_inf in one step
+    assert 9000.0 + 1500.0 * np.exp(-KAPPA_STEP_MAX) == 9000.0

@@ -57,7 +57,9 @@ def run_main(capsys, *args) -> tuple[int, str]:
     (["--stop=-1"], "stop time -1 must be after the start time 0"),
     (["--start", "5", "--stop", "2"], "stop time 2 must be after the start time 5"),
     (["--step", "5", "--stop", "2"], "communication step 5 must be > 0 and at most stop - start = 2"),
-    (["--step", "1e-30"], "more than 1e+09"),
+    (["--step", "1e-30"], "more than 1e+07"),
+    (["--step", "1e-9", "--stop", "1"], "1e+09 communication steps from 0 to 1 by 1e-09: more "
+                                        "than 1e+07"),
     (["--checkpoint-at", "7"], "checkpoint time 7.0 is outside the run (after 0, up to 1)"),
     (["--checkpoint-at", "0"], "checkpoint time 0.0 is outside the run"),
     (["--rate", "damper=0"], "--rate takes INSTANCE=M with an integer M >= 1"),
