@@ -22,6 +22,7 @@ keeps what it held.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import socket
@@ -148,7 +149,24 @@ def build_lock(folder):
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / BUILD_LOCK_NAME, "a+") as lock:
+    path = folder / BUILD_LOCK_NAME
+    try:
+        lock = open(path, "a+")
+    except PermissionError:  # a read-only checkout (EACCES, EPERM; EROFS below)
+        lock = None
+    except OSError as e:
+        if e.errno != errno.EROFS:
+            raise
+        lock = None
+    if lock is None:
+        # we cannot build into this folder, only read it: wait for a build by
+        # someone who can (their lock file, opened for reading, locks as well)
+        try:
+            lock = open(path, "r")
+        except OSError:
+            yield folder  # no lock file, and none can be made: no build to wait for
+            return
+    with lock:
         fcntl.flock(lock.fileno(), fcntl.LOCK_EX)
         try:
             yield folder

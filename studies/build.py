@@ -51,14 +51,21 @@ def ensure_fmus(build_dir: Path = BUILD_DIR, names=COMPONENTS) -> dict[str, Path
         for name in names:
             fmu = build_dir / f"{name}.fmu"
             if is_stale(fmu, name):
-                built, problems = build_one(name, scripts[name], build_dir)
+                try:
+                    built, problems = build_one(name, scripts[name], build_dir)
+                except OSError as e:  # a folder we may read but not write (a read-only checkout)
+                    raise ClimbError(f"cannot build {name}.fmu into {build_dir}: "
+                                     f"{e.strerror or e}") from None
                 if built is None or problems:
                     raise ClimbError(f"cannot build {name}.fmu: {'; '.join(problems)}")
             fmus[name] = fmu
         system = build_dir / "system.ssp"
         if not system.is_file() or any(system.stat().st_mtime < fmus[n].stat().st_mtime
                                        for n in COMPONENTS if n in fmus):
-            write_system_file(build_dir, fmus)
+            try:
+                write_system_file(build_dir, fmus)
+            except OSError as e:
+                raise ClimbError(f"cannot write {system}: {e.strerror or e}") from None
     return fmus
 
 

@@ -381,3 +381,48 @@ def test_the_limit_on_kappa_keeps_the_seed_and_its_steps():
     assert 36 < KAPPA_STEP_MAX < 37 and np.exp(-KAPPA_STEP_MAX) == pytest.approx(2.0 ** -53)
     # past it V_ref - V_inf (1500 ft/s at most in Table I) vanishes against V_inf in one step
     assert 9000.0 + 1500.0 * np.exp(-KAPPA_STEP_MAX) == 9000.0
+
+
+# ----- a read-only checkout -------------------------------------------------------------------------
+@pytest.fixture
+def read_only_build(project_fmus, tmp_path):
+    """A build folder of fresh FMUs that nobody, root included, can write
+    (chattr +i: immutable); made writable again afterwards."""
+    from studies.build import write_system_file
+
+    build = tmp_path / "build"
+    build.mkdir()
+    fmus = {name: Path(shutil.copy(fmu, build / fmu.name)) for name, fmu in project_fmus.items()
+            if name in ("plant", "controller", "guidance")}
+    write_system_file(build, fmus)
+    (build / ".build.lock").touch()
+    frozen = [build / ".build.lock", build]
+    if subprocess.run(["chattr", "+i", *map(str, frozen)], capture_output=True).returncode:
+        pytest.skip("chattr +i is not available here")
+    try:
+        yield build
+    finally:
+        subprocess.run(["chattr", "-i", *map(str, frozen)], check=True)
+
+
+def climb_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "orchestrator", "climb", "--quiet",
+                           "--no-figures", *map(str, args)], cwd=cwd,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_a_read_only_build_folder_of_fresh_fmus_runs(read_only_build, tmp_path):
+    result = climb_cli("--build", read_only_build, "--stop", "0.1", "--out", tmp_path / "out")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "out" / "summary.json").is_file()
+
+
+def test_a_read_only_build_folder_of_stale_fmus_says_it_cannot_build(read_only_build, tmp_path):
+    subprocess.run(["chattr", "-i", str(read_only_build)], check=True)
+    os.utime(read_only_build / "plant.fmu", (946684800, 946684800))  # older than its sources
+    subprocess.run(["chattr", "+i", str(read_only_build)], check=True)
+    result = climb_cli("--build", read_only_build, "--stop", "0.1", "--out", tmp_path / "out")
+    line = assert_one_line_error(result, f"cannot build plant.fmu into {read_only_build}: "
+                                         "Operation not permitted")
+    assert "internal error" not in line
