@@ -450,6 +450,8 @@ def run_campaign(out, samples: int, workers: int = 2, scheduler: str | None = No
     out = Path(out)
     check_campaign(campaign, samples, workers)
     campaign.draw(0)  # checks
+    if scheduler:
+        check_scheduler(scheduler)
     with claim(out):  # one campaign at a time writes a folder's table
         return _run_campaign(out, samples, workers, scheduler, campaign, retry_failed, fmus,
                              build_dir, quiet, figure, on_row)
@@ -476,7 +478,7 @@ def _run_campaign(out, samples, workers, scheduler, campaign, retry_failed, fmus
         if already < samples:
             with dask.config.set(cluster_config()):
                 if scheduler:
-                    client = Client(scheduler)
+                    client = connect(Client, scheduler)
                 else:
                     cluster = local_cluster(LocalCluster, workers)
                     client = Client(cluster)
@@ -522,6 +524,69 @@ def _run_campaign(out, samples, workers, scheduler, campaign, retry_failed, fmus
     if figure and not frame.empty:
         envelope_figure(table, out / "envelope.png", campaign)
     return frame
+
+
+class SchedulerError(ValueError):
+    """--scheduler names no Dask scheduler that answers."""
+
+
+# How long a scheduler may take to accept a connection and to answer it (chosen):
+# one on the same network answers in milliseconds.
+SCHEDULER_TIMEOUT = 5.0
+# The largest first message a Dask scheduler sends (its handshake is a few hundred
+# bytes; chosen with a wide margin): the first 8 bytes are its length, and
+# another server's first bytes read as one are absurd ("HTTP/1.1" is 3.5e18).
+MAX_HANDSHAKE = 1 << 20
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse in SCHEDULER_TIMEOUT an address where no Dask scheduler answers: nothing
+    listening, a host that does not answer, or another server (which distributed
+    would wait on for its own timeout, or read a length from and try to allocate
+    it). A Dask scheduler writes its handshake as soon as it accepts: an 8-byte
+    length, then the message. Only tcp:// (the default) is probed; another scheme
+    is left to the client's own timeout."""
+    import struct
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        if scheme != "tcp":
+            return
+        host, port = parse_host_port(location)
+    except (ValueError, TypeError) as e:
+        raise SchedulerError(f"--scheduler {address!r} is not an address of a Dask "
+                             f"scheduler (tcp://HOST:PORT): {e}") from None
+    try:
+        with socket.create_connection((host, port), timeout=SCHEDULER_TIMEOUT) as sock:
+            head = b""
+            while len(head) < 8:
+                block = sock.recv(8 - len(head))
+                if not block:
+                    break
+                head += block
+    except socket.timeout:
+        raise SchedulerError(f"no Dask scheduler answers at {address}: no answer within "
+                             f"{SCHEDULER_TIMEOUT:g} s") from None
+    except OSError as e:
+        raise SchedulerError(f"no Dask scheduler at {address}: {e.strerror or e}") from None
+    if len(head) < 8:
+        raise SchedulerError(f"{address} is not a Dask scheduler: it closed the connection "
+                             "without a handshake")
+    (length,) = struct.unpack("Q", head)  # as distributed.comm.tcp reads it
+    if not 0 < length <= MAX_HANDSHAKE:
+        raise SchedulerError(f"{address} is not a Dask scheduler: its first bytes "
+                             f"{head!r} are no Dask handshake")
+
+
+def connect(Client, address: str):
+    """A client of the scheduler at address; SchedulerError if it cannot connect in
+    SCHEDULER_TIMEOUT (it answered check_scheduler a moment before)."""
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT)
+    except (OSError, TimeoutError) as e:
+        raise SchedulerError(f"cannot connect to the Dask scheduler at {address}: "
+                             f"{' '.join(str(e).split()) or type(e).__name__}") from None
 
 
 # Samples submitted and not yet collected, per worker thread (chosen): one running

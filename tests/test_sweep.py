@@ -306,3 +306,101 @@ def test_a_billion_samples_run_in_the_memory_of_a_few(tmp_path):
     assert p.returncode == 130, text
     assert "interrupted: the finished samples are in" in text and "Traceback" not in text
     assert len(read_table(out)) >= 1
+
+
+@pytest.fixture
+def fake_server():
+    """fake_server(reply): a TCP server on localhost that accepts, writes reply (None:
+    nothing) and keeps the connection open; yields its tcp:// address."""
+    import socket
+    import threading
+
+    servers = []
+
+    def start(reply):
+        listener = socket.socket()
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        held = []
+
+        def serve():
+            while True:
+                try:
+                    conn, _ = listener.accept()
+                except OSError:
+                    return
+                held.append(conn)
+                if reply is not None:
+                    conn.sendall(reply)
+
+        threading.Thread(target=serve, daemon=True).start()
+        servers.append((listener, held))
+        return f"tcp://127.0.0.1:{listener.getsockname()[1]}"
+
+    yield start
+    for listener, held in servers:
+        listener.close()
+        for conn in held:
+            conn.close()
+
+
+def closed_port() -> str:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp://127.0.0.1:{s.getsockname()[1]}"
+
+
+@pytest.mark.parametrize("server, says", [
+    ("closed", "no Dask scheduler at tcp://127.0.0.1:"),
+    ("http", "is not a Dask scheduler: its first bytes b'HTTP/1.1' are no Dask handshake"),
+    ("silent", "no answer within 5 s"),
+])
+def test_a_scheduler_that_is_not_one_fails_fast_with_one_line(tmp_path, fake_server, server,
+                                                              says):
+    """It took 32 s before (and a non-Dask server had distributed allocate the length
+    its first bytes spell): now a few seconds, one line, a small peak, nothing written."""
+    import subprocess
+    import sys
+
+    address = closed_port() if server == "closed" else fake_server(
+        {"http": b"HTTP/1.1 400 Bad Request\r\n\r\n", "silent": None}[server])
+    out = tmp_path / "campaign"
+    measure = ("import resource, subprocess, sys, time; t = time.monotonic(); "
+               "r = subprocess.run(sys.argv[1:], capture_output=True, text=True, timeout=120); "
+               "sys.stderr.write(r.stderr); print(r.returncode, time.monotonic() - t, "
+               "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    result = subprocess.run([sys.executable, "-c", measure, sys.executable, "-m", "orchestrator",
+                             "sweep", "--samples", "1", "--scheduler", address,
+                             "--out", str(out), "--quiet"], capture_output=True, text=True,
+                            timeout=180)
+    rc, seconds, peak_kib = result.stdout.split()
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert int(rc) == 1 and len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert says in lines[0] and "internal error" not in lines[0]
+    assert float(seconds) < 15.0 and int(peak_kib) < 400 << 10
+    assert not out.exists()
+
+
+def test_a_server_closing_at_once_is_no_scheduler():
+    import socket
+    import threading
+
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+
+    def close_each():
+        conn, _ = listener.accept()
+        conn.close()
+
+    threading.Thread(target=close_each, daemon=True).start()
+    try:
+        with pytest.raises(sweep.SchedulerError, match="closed the connection without a "
+                                                       "handshake"):
+            sweep.check_scheduler(f"127.0.0.1:{listener.getsockname()[1]}")
+    finally:
+        listener.close()
+    with pytest.raises(sweep.SchedulerError, match="is not an address"):
+        sweep.check_scheduler("tcp://no port here")
