@@ -325,3 +325,123 @@ def test_mutated_states_are_applied_or_refused_never_another_exception():
             outcomes["refused"] += 1
         slave._set_fmu_state(ToyIntegrator._fmu_state_from_bytes(data))  # back to valid
     assert outcomes["refused"] > 200 and slave.history == [0.0]
+
+
+# ----- fuzz (issue 21): mutated states of the project's specs, in this process ----------------
+def live_slaves() -> dict:
+    """A PortSlave of each project spec, initialised and stepped a few times (the
+    state then holds evaluations and estimates, not only start values)."""
+    from fmus.framework.slave import spec_slave
+    from hypersonic.components.controller import Controller
+    from hypersonic.components.guidance import Guidance
+    from hypersonic.components.plant import Plant
+
+    slaves = {}
+    for spec in (Plant, Controller, Guidance):
+        slave = spec_slave(spec)(instance_name="fuzz")
+        slave.enter_initialization_mode()
+        slave.exit_initialization_mode()
+        for k in range(3):
+            assert slave.do_step(0.02 * k, 0.02)
+        slaves[spec.__name__] = slave
+    return slaves
+
+
+SPECIAL = [math.nan, math.inf, -math.inf, 1e308, -0.0, 5e-324]
+NODES = [["i", 1], ["i", 2**62], ["b", True], ["n"], ["s", "x"], ["t", []], ["l", []],
+         ["f", "zz"], ["r", "builtins.object", {}], [], "f", None]
+
+
+def nodes_of(node, path=()):
+    """(path, node) of every tagged value in a tree, children before parents."""
+    if isinstance(node, list) and node and node[0] in ("t", "l") and len(node) == 2 \
+            and isinstance(node[1], list):
+        for i, child in enumerate(node[1]):
+            yield from nodes_of(child, path + (1, i))
+    elif isinstance(node, list) and node and node[0] == "r" and len(node) == 3:
+        for name, child in node[2].items():
+            yield from nodes_of(child, path + (2, name))
+    yield path, node
+
+
+def replace_at(node, path, new):
+    if not path:
+        return new
+    node[path[0]][path[1]] = replace_at(node[path[0]][path[1]], path[2:], new)
+    return node
+
+
+def mutation(tree: dict, data) -> None:
+    """One change to a state's tree, drawn with hypothesis' data.draw."""
+    section = data.draw(st.sampled_from(["ports", "state"]))
+    name = data.draw(st.sampled_from(sorted(tree[section])))
+    places = list(nodes_of(tree[section][name]))
+    path, node = data.draw(st.sampled_from(places))
+    how = data.draw(st.sampled_from(["special", "node", "shorter", "longer", "retag"]))
+    if how == "special":
+        new = ["f", struct.pack(">d", data.draw(st.sampled_from(SPECIAL))).hex()]
+    elif how == "node":
+        new = data.draw(st.sampled_from(NODES))
+    elif how in ("shorter", "longer") and node and node[0] in ("t", "l") and len(node) == 2:
+        items = list(node[1])
+        new = [node[0], items[:-1] if how == "shorter" else items + items[-1:]]
+    elif node and node[0] in ("t", "l", "r"):
+        new = ["l" if node[0] == "t" else "t", list(node[2].values()) if node[0] == "r"
+               else node[1]]
+    else:
+        new = ["f", struct.pack(">d", math.nan).hex()]
+    tree[section][name] = replace_at(tree[section][name], path, new)
+
+
+def checked_floats_are_finite(slave) -> None:
+    """What an applied state leaves: finite inputs, parameters and checked state values."""
+    for port in slave.PORTS:
+        value = slave.__dict__[port.name]
+        if port.causality in ("input", "parameter") and type(value) is float:
+            assert math.isfinite(value), port.name
+    for name in slave.state_names:
+        if name not in slave.nonfinite_state:
+            fs.check_finite(name, slave._state_value(name))
+
+
+def state_fuzz(examples: int):
+    from hypothesis import HealthCheck, given, settings
+
+    slaves = {}
+
+    @settings(max_examples=examples, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(data=st.data())
+    def check(data):
+        from fmus.framework.slave import FmuError
+
+        if not slaves:
+            slaves.update(live_slaves())
+        name = data.draw(st.sampled_from(sorted(slaves)))
+        slave = slaves[name]
+        cls = type(slave)
+        valid = slave._get_fmu_state().data
+        tree = fs.read_payload(valid)
+        for _ in range(data.draw(st.integers(1, 3))):
+            mutation(tree, data)
+        payload = json.dumps(tree).encode()
+        blob = fs.HEADER.pack(fs.MAGIC, fs.FORMAT, 0, len(payload),
+                              hashlib.sha256(payload).digest()) + payload
+        if data.draw(st.booleans()):  # and a flipped byte, the digest left as it is
+            at = data.draw(st.integers(0, len(blob) - 1))
+            blob = blob[:at] + bytes([blob[at] ^ data.draw(st.integers(1, 255))]) + blob[at + 1:]
+        try:
+            slave._set_fmu_state(cls._fmu_state_from_bytes(blob))
+        except FmuError as e:
+            assert "\n" not in str(e) and str(e).startswith("FMU state refused"), str(e)
+        else:
+            checked_floats_are_finite(slave)
+            fs.read_payload(slave._get_fmu_state().data)  # and it serializes again
+        slave._set_fmu_state(cls._fmu_state_from_bytes(valid))  # back to the valid state
+        assert slave._get_fmu_state().data == valid
+    return check
+
+
+from hypothesis import strategies as st  # noqa: E402
+
+test_mutated_states_of_the_project_specs = state_fuzz(150)
+test_mutated_states_of_the_project_specs_many = pytest.mark.slow(state_fuzz(3000))

@@ -308,6 +308,7 @@ class PortSlave(Fmi2Slave, Component):
         """
         self.check_parameters()
         self.setup()
+        self._remember_shapes()
         self._deferred = None
         try:
             self.check_inputs()
@@ -407,13 +408,16 @@ class PortSlave(Fmi2Slave, Component):
                 d.update(saved)
                 raise FmuError(f"FMU state refused: {e}") from None
             self.setup()
-        try:  # against the live state of these parameters
+            self._remember_shapes()
+        try:  # against the shapes this FMU's own setup made, for these parameters
+            shapes = d.get("_state_shapes") or self._remember_shapes()
             for name, value in values.items():
-                fmu_state.check_shape(name, value, self._state_value(name))
+                fmu_state.check_shape(name, value, shapes.get(name))
         except fmu_state.StateError as e:
             if changed:
                 d.update(saved)
                 self.setup()
+                self._remember_shapes()
             raise FmuError(f"FMU state refused: {e}") from None
         d.update(ports)
         for name, value in values.items():
@@ -465,6 +469,19 @@ class PortSlave(Fmi2Slave, Component):
                     f"the state's {key} differ from this FMU's: "
                     + "; ".join(x for x in (missing and "missing " + ", ".join(missing),
                                             extra and "unknown " + ", ".join(extra)) if x))
+
+    def _remember_shapes(self) -> dict:
+        """The shape of each state value as setup() made it (fmus.framework.state.
+        shape_of), which a restored state must have: taken from the FMU's own
+        values, never from a state restored since."""
+        shapes = {}
+        for name in self.state_names:
+            try:
+                shapes[name] = fmu_state.shape_of(self._state_value(name))
+            except AttributeError:
+                shapes[name] = None
+        self.__dict__["_state_shapes"] = shapes
+        return shapes
 
     def _state_value(self, name: str):
         value = self

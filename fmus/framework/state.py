@@ -221,25 +221,45 @@ def check_finite(where: str, value) -> None:
                            for i, v in reversed(list(enumerate(value))))
 
 
-def check_shape(where: str, value, live) -> None:
-    """value has the shape of the FMU's live value: a tuple or a record where the
-    live value has one, of the same type and length, recursively (a list may grow:
-    only its type is compared); a number where the live value has a number. None
-    on either side is not compared (a value not computed yet)."""
-    if value is None or live is None:
+def shape_of(value):
+    """What a restored value must look like where the FMU's own is value: None
+    (anything: not computed yet), "bool", "number", "str", "list" (a list may
+    grow), or (type, item shapes) for a tuple or a record (its type and length)."""
+    kind = type(value)
+    if value is None:
+        return None
+    if kind is bool:
+        return "bool"
+    if kind in (int, float):
+        return "number"
+    if kind is str:
+        return "str"
+    if kind is list:
+        return "list"
+    if isinstance(value, tuple):
+        return (kind, tuple(shape_of(v) for v in value))
+    return None
+
+
+def check_shape(where: str, value, shape) -> None:
+    """StateError unless value has the shape (shape_of) of the FMU's own value;
+    None on either side is not compared."""
+    if value is None or shape is None:
         return
-    if isinstance(live, (tuple, list)):
-        fixed = isinstance(live, tuple)
-        if type(value) is not type(live) or (fixed and len(value) != len(live)):
-            have = f"a {type(value).__name__}" + (f" of {len(value)}" if isinstance(
+    kind = type(value)
+    if isinstance(shape, tuple):
+        want, items = shape
+        if kind is not want or len(value) != len(items):
+            have = f"a {kind.__name__}" + (f" of {len(value)}" if isinstance(
                 value, (tuple, list)) else "")
-            want = f"a {type(live).__name__}" + (f" of {len(live)}" if fixed else "")
-            raise StateError(f"state {where} is {have}, not {want} (misshapen)")
-        if fixed:
-            fields = getattr(type(live), "_fields", None) if is_record(live) else None
-            for i, (v, w) in enumerate(zip(value, live)):
-                check_shape(f"{where}.{fields[i]}" if fields else f"{where}[{i}]", v, w)
-    elif isinstance(live, (int, float)) and not isinstance(live, bool):
-        if type(value) not in (int, float):
-            raise StateError(f"state {where} is a {type(value).__name__}, not a number "
-                             "(misshapen)")
+            raise StateError(f"state {where} is {have}, not a {want.__name__} of "
+                             f"{len(items)} (misshapen)")
+        fields = getattr(want, "_fields", None) if is_record(value) else None
+        for i, (v, s) in enumerate(zip(value, items)):
+            check_shape(f"{where}.{fields[i]}" if fields else f"{where}[{i}]", v, s)
+        return
+    ok = {"bool": kind is bool, "number": kind in (int, float), "str": kind is str,
+          "list": kind is list}[shape]
+    if not ok:
+        want = {"bool": "a bool", "number": "a number", "str": "a str", "list": "a list"}[shape]
+        raise StateError(f"state {where} is a {kind.__name__}, not {want} (misshapen)")
