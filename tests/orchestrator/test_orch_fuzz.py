@@ -205,3 +205,102 @@ test_mutated_ssd_files_many = pytest.mark.slow(ssd_examples(300))
 def test_the_checks_can_fail(tmp_path, script, says):
     with pytest.raises(AssertionError, match=says):
         run_cli(["--out", "out"], tmp_path, command=[sys.executable, "-c", script])
+
+
+# --- SSP archives, in this process (issue 21) --------------------------------------------
+# Mutations of the archive itself, beside the XML ones above: flipped bytes (CRC
+# errors, broken headers), a cut, and the central directory's declared sizes,
+# method and name fields rewritten. read_ssp and resolve (which unpacks and reads
+# every FMU's interface) must accept the file or raise an OrchestratorError of one
+# line, in bounded time and memory; any other exception is a bug.
+CENTRAL = b"PK\x01\x02"
+
+
+def archive_mutation(data: bytes, draw) -> bytes:
+    if not data:
+        return data
+    kind = draw(st.sampled_from(["flip", "flip", "cut", "size", "method", "name"]))
+    if kind == "flip":
+        at = draw(st.integers(0, len(data) - 1))
+        return data[:at] + bytes([data[at] ^ draw(st.integers(1, 255))]) + data[at + 1:]
+    if kind == "cut":
+        return data[:draw(st.integers(0, len(data) - 1))]
+    entries = [m.start() for m in re.finditer(re.escape(CENTRAL), data)]
+    if not entries:
+        return data
+    at = draw(st.sampled_from(entries))
+    blob = bytearray(data)
+    if kind == "size":   # uncompressed size (offset 24) or compressed size (20)
+        field = draw(st.sampled_from([20, 24]))
+        blob[at + field:at + field + 4] = draw(st.sampled_from(
+            [0, 1, 1000, 1 << 31, 0xFFFFFFFE, 0xFFFFFFFF])).to_bytes(4, "little")
+    elif kind == "method":
+        blob[at + 10:at + 12] = draw(st.sampled_from([0, 1, 8, 12, 14, 99])).to_bytes(2, "little")
+    else:                # the name's first byte, or its length
+        name_len = int.from_bytes(blob[at + 28:at + 30], "little")
+        if draw(st.booleans()) and name_len:
+            blob[at + 46] = draw(st.sampled_from(list(b"/.\\:\x00a")))
+        else:
+            blob[at + 28:at + 30] = draw(st.integers(0, 0xFFFF)).to_bytes(2, "little")
+    return bytes(blob)
+
+
+_MEMBERS: dict[Path, dict[str, bytes]] = {}
+
+
+def xml_mutated(source: Path, changes) -> bytes:
+    """The SSP's bytes with the XML changes made (mutate), its FMUs stored as they
+    are (no recompression: fast)."""
+    import io
+
+    if source not in _MEMBERS:
+        with zipfile.ZipFile(source) as src:
+            _MEMBERS[source] = {i.filename: src.read(i.filename) for i in src.infolist()}
+    members = dict(_MEMBERS[source])
+    for member, kind, index, value in changes:
+        members[member] = mutate(members[member].decode("utf-8"), kind, index,
+                                 value).encode("utf-8")
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data, zipfile.ZIP_STORED if name.endswith(".fmu")
+                        else zipfile.ZIP_DEFLATED)
+    return buffer.getvalue()
+
+
+def resolve_or_refuse(path: Path, work: Path) -> str:
+    from orchestrator.errors import OrchestratorError
+    from orchestrator.ssp import read_ssp
+    from orchestrator.system import resolve
+
+    try:
+        resolve(read_ssp(path), work)
+    except OrchestratorError as e:
+        assert "\n" not in str(e) and "internal error" not in str(e), str(e)
+        return "refused"
+    return "accepted"
+
+
+def archive_examples(examples: int):
+    @settings(max_examples=examples, deadline=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                     HealthCheck.too_slow])
+    @given(data=st.data())
+    def check(loop_ssp, tmp_path_factory, data):
+        import time
+
+        work = tmp_path_factory.mktemp("fuzz-zip")
+        changes = data.draw(st.lists(mutations(), max_size=2))
+        blob = xml_mutated(loop_ssp, changes)
+        for _ in range(data.draw(st.integers(1, 3))):
+            blob = archive_mutation(blob, data.draw)
+        path = work / "mutated.ssp"
+        path.write_bytes(blob)
+        started = time.monotonic()
+        resolve_or_refuse(path, work / "run")
+        assert time.monotonic() - started < 10.0
+    return check
+
+
+test_mutated_ssp_archives = archive_examples(60)
+test_mutated_ssp_archives_many = pytest.mark.slow(archive_examples(2000))
