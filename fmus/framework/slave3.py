@@ -79,7 +79,7 @@ SHARED = (
     "terminate", "_inputs_finite", "check_inputs", "_fetcher", "_vr_names",
     "_get_fmu_state", "_decode_state", "_state_layout", "_check_layout",
     "_state_value", "_set_state_value", "_state_records", "_fmu_state_to_bytes",
-    "_fmu_state_from_bytes",
+    "_fmu_state_from_bytes", "_remember_shapes",
 )
 
 
