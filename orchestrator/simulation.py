@@ -74,7 +74,9 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         formats = check_formats(formats)
         times = check_checkpoint_times(checkpoint_at, start, stop)
         if resume_from is not None and not Path(resume_from).is_file():
-            raise CheckpointError(f"checkpoint file not found: {resume_from}")
+            raise CheckpointError(f"checkpoint {resume_from} is not a regular file"
+                                  if Path(resume_from).exists() else
+                                  f"checkpoint file not found: {resume_from}")
         if resume_from is not None and out is not None:
             check_resume_out(Path(out))
     except OrchestratorError as error:
@@ -182,9 +184,10 @@ def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_
     return frame
 
 
-# Most communication steps of one run (chosen): 1e9 steps are days of stepping at
-# the climb's ~200 us per step; a step of 1e-30 s is a typo, not a run.
-MAX_STEPS = 1e9
+# Most communication steps of one run (chosen): a run of more takes hours even of
+# trivial FMUs at the master's own cost per step (docs/performance.md, docs/
+# architecture.md "Bounded time"); a step of 1e-9 s over 1 s is a typo, not a run.
+MAX_STEPS = 1e7
 
 
 def run_times(experiment, start, stop, step) -> tuple[float, float, float]:

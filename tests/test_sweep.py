@@ -271,3 +271,169 @@ def test_ctrl_c_keeps_the_finished_samples_and_prints_one_line(tmp_path):
     done = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert sorted(read_table(out)["sample"]) == list(range(40))
+
+
+# --- bounded submission (issue 21) ------------------------------------------------------
+class FakeCompleted:
+    """distributed.as_completed over futures that complete in submission order."""
+
+    def __init__(self, futures):
+        self.queue = list(futures)
+
+    def add(self, future):
+        self.queue.append(future)
+
+    def __iter__(self):
+        while self.queue:
+            yield self.queue.pop(0)
+
+
+def test_the_window_draws_a_sample_only_when_one_is_collected():
+    import itertools
+
+    submitted, outstanding, peak = [], set(), [0]
+
+    def submit(k):
+        submitted.append(k)
+        outstanding.add(k)
+        peak[0] = max(peak[0], len(outstanding))
+        return k
+
+    collected = []
+    for future in sweep.windowed(itertools.count(), submit, 4, FakeCompleted):
+        outstanding.discard(future)
+        collected.append(future)
+        if len(collected) == 1000:
+            break
+    assert collected == list(range(1000))     # an endless iterator: only what was asked
+    assert peak[0] == 4 and len(submitted) == 1003
+    assert list(sweep.windowed(iter([]), submit, 4, FakeCompleted)) == []
+
+
+def test_a_billion_samples_run_in_the_memory_of_a_few(tmp_path):
+    """The samples are neither listed nor submitted up front: with --samples 10**9 the
+    client's peak memory (VmHWM, read while it runs) stays that of a short campaign,
+    the first samples finish, and SIGINT keeps them (it took GBs in seconds before)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "campaign"
+    command = [sys.executable, "-m", "orchestrator", "sweep", "--samples", str(10 ** 9),
+               "--workers", "1", "--no-guidance", "--kappa", "0.005", "--stop", "1",
+               "--out", str(out), "--quiet"]
+    p = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
+    peak_mib, deadline = 0, time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and p.poll() is None:
+            with open(f"/proc/{p.pid}/status") as status:
+                peak_mib = max([int(line.split()[1]) // 1024 for line in status
+                                if line.startswith("VmHWM")] + [peak_mib])
+            if peak_mib > 1024 or list((out / "samples").glob("part-*")):
+                break
+            time.sleep(0.05)
+    finally:
+        os.killpg(p.pid, signal.SIGINT)
+        text, _ = p.communicate(timeout=120)
+    assert peak_mib < 400, f"client peak {peak_mib} MiB"
+    assert p.returncode == 130, text
+    assert "interrupted: the finished samples are in" in text and "Traceback" not in text
+    assert len(read_table(out)) >= 1
+
+
+@pytest.fixture
+def fake_server():
+    """fake_server(reply): a TCP server on localhost that accepts, writes reply (None:
+    nothing) and keeps the connection open; yields its tcp:// address."""
+    import socket
+    import threading
+
+    servers = []
+
+    def start(reply):
+        listener = socket.socket()
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        held = []
+
+        def serve():
+            while True:
+                try:
+                    conn, _ = listener.accept()
+                except OSError:
+                    return
+                held.append(conn)
+                if reply is not None:
+                    conn.sendall(reply)
+
+        threading.Thread(target=serve, daemon=True).start()
+        servers.append((listener, held))
+        return f"tcp://127.0.0.1:{listener.getsockname()[1]}"
+
+    yield start
+    for listener, held in servers:
+        listener.close()
+        for conn in held:
+            conn.close()
+
+
+def closed_port() -> str:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp://127.0.0.1:{s.getsockname()[1]}"
+
+
+@pytest.mark.parametrize("server, says", [
+    ("closed", "no Dask scheduler at tcp://127.0.0.1:"),
+    ("http", "is not a Dask scheduler: its first bytes b'HTTP/1.1' are no Dask handshake"),
+    ("silent", "no answer within 5 s"),
+])
+def test_a_scheduler_that_is_not_one_fails_fast_with_one_line(tmp_path, fake_server, server,
+                                                              says):
+    """It took 32 s before (and a non-Dask server had distributed allocate the length
+    its first bytes spell): now a few seconds, one line, a small peak, nothing written."""
+    import subprocess
+    import sys
+
+    address = closed_port() if server == "closed" else fake_server(
+        {"http": b"HTTP/1.1 400 Bad Request\r\n\r\n", "silent": None}[server])
+    out = tmp_path / "campaign"
+    measure = ("import resource, subprocess, sys, time; t = time.monotonic(); "
+               "r = subprocess.run(sys.argv[1:], capture_output=True, text=True, timeout=120); "
+               "sys.stderr.write(r.stderr); print(r.returncode, time.monotonic() - t, "
+               "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    result = subprocess.run([sys.executable, "-c", measure, sys.executable, "-m", "orchestrator",
+                             "sweep", "--samples", "1", "--scheduler", address,
+                             "--out", str(out), "--quiet"], capture_output=True, text=True,
+                            timeout=180)
+    rc, seconds, peak_kib = result.stdout.split()
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert int(rc) == 1 and len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert says in lines[0] and "internal error" not in lines[0]
+    assert float(seconds) < 15.0 and int(peak_kib) < 400 << 10
+    assert not out.exists()
+
+
+def test_a_server_closing_at_once_is_no_scheduler():
+    import socket
+    import threading
+
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+
+    def close_each():
+        conn, _ = listener.accept()
+        conn.close()
+
+    threading.Thread(target=close_each, daemon=True).start()
+    try:
+        with pytest.raises(sweep.SchedulerError, match="closed the connection without a "
+                                                       "handshake"):
+            sweep.check_scheduler(f"127.0.0.1:{listener.getsockname()[1]}")
+    finally:
+        listener.close()
+    with pytest.raises(sweep.SchedulerError, match="is not an address"):
+        sweep.check_scheduler("tcp://no port here")

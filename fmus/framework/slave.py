@@ -308,6 +308,7 @@ class PortSlave(Fmi2Slave, Component):
         """
         self.check_parameters()
         self.setup()
+        self._remember_shapes()
         self._deferred = None
         try:
             self.check_inputs()
@@ -398,8 +399,8 @@ class PortSlave(Fmi2Slave, Component):
             raise FmuError(f"FMU state refused: {e}") from None
         d = self.__dict__
         changed = [p.name for p in parameters(self.PORTS) if ports[p.name] != d[p.name]]
+        saved = {name: d[name] for name in changed}
         if changed:  # a state of an instance with other parameters: rebuild from them
-            saved = {name: d[name] for name in changed}
             d.update((name, ports[name]) for name in changed)
             try:
                 self.check_parameters()
@@ -407,6 +408,17 @@ class PortSlave(Fmi2Slave, Component):
                 d.update(saved)
                 raise FmuError(f"FMU state refused: {e}") from None
             self.setup()
+            self._remember_shapes()
+        try:  # against the shapes this FMU's own setup made, for these parameters
+            shapes = d.get("_state_shapes") or self._remember_shapes()
+            for name, value in values.items():
+                fmu_state.check_shape(name, value, shapes.get(name))
+        except fmu_state.StateError as e:
+            if changed:
+                d.update(saved)
+                self.setup()
+                self._remember_shapes()
+            raise FmuError(f"FMU state refused: {e}") from None
         d.update(ports)
         for name, value in values.items():
             self._set_state_value(name, value)
@@ -424,10 +436,13 @@ class PortSlave(Fmi2Slave, Component):
         ports = {}
         for port in self.PORTS:
             value = fmu_state.decode_value(tree["ports"][port.name], port.name, records)
-            fmu_state.check_port_value(port.name, port.type, value)
+            fmu_state.check_port_value(port.name, port.type, value, port.causality)
             ports[port.name] = value
         values = {name: fmu_state.decode_value(tree["state"][name], name, records)
                   for name in self.state_names}
+        for name, value in values.items():
+            if name not in getattr(self, "nonfinite_state", ()):
+                fmu_state.check_finite(name, value)
         return ports, values
 
     @classmethod
@@ -454,6 +469,19 @@ class PortSlave(Fmi2Slave, Component):
                     f"the state's {key} differ from this FMU's: "
                     + "; ".join(x for x in (missing and "missing " + ", ".join(missing),
                                             extra and "unknown " + ", ".join(extra)) if x))
+
+    def _remember_shapes(self) -> dict:
+        """The shape of each state value as setup() made it (fmus.framework.state.
+        shape_of), which a restored state must have: taken from the FMU's own
+        values, never from a state restored since."""
+        shapes = {}
+        for name in self.state_names:
+            try:
+                shapes[name] = fmu_state.shape_of(self._state_value(name))
+            except AttributeError:
+                shapes[name] = None
+        self.__dict__["_state_shapes"] = shapes
+        return shapes
 
     def _state_value(self, name: str):
         value = self

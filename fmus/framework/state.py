@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import struct
 
 MAGIC = b"HGFMUST\x00"
@@ -192,10 +193,73 @@ def layout_digest(model: str, ports, state_names) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def check_port_value(name: str, type_name: str, value) -> None:
+def check_port_value(name: str, type_name: str, value, causality: str | None = None) -> None:
+    """A port's value of the right type; an input's or a parameter's Real finite (an
+    output may be NaN or inf: the FMU computed it so and recomputes it)."""
     kind = type(value)
     ok = {"Real": kind is float or kind is int,
           "Integer": kind is int,
           "Boolean": kind is bool or (kind is int and value in (0, 1))}.get(type_name, False)
     if not ok:
         raise StateError(f"state port {name} holds a {kind.__name__}, not a {type_name}")
+    if kind is float and causality in ("input", "parameter") and not math.isfinite(value):
+        raise StateError(f"state port {name} (an {causality}) holds {value!r}, not a finite "
+                         "number")
+
+
+def check_finite(where: str, value) -> None:
+    """Every float in value is finite (StateError naming the first that is not)."""
+    pending = [(where, value)]
+    while pending:
+        where, value = pending.pop()
+        if type(value) is float:
+            if not math.isfinite(value):
+                raise StateError(f"state {where} holds {value!r}, not a finite number")
+        elif isinstance(value, (tuple, list)):
+            fields = getattr(type(value), "_fields", None) if is_record(value) else None
+            pending.extend((f"{where}.{fields[i]}" if fields else f"{where}[{i}]", v)
+                           for i, v in reversed(list(enumerate(value))))
+
+
+def shape_of(value):
+    """What a restored value must look like where the FMU's own is value: None
+    (anything: not computed yet), "bool", "number", "str", "list" (a list may
+    grow), or (type, item shapes) for a tuple or a record (its type and length)."""
+    kind = type(value)
+    if value is None:
+        return None
+    if kind is bool:
+        return "bool"
+    if kind in (int, float):
+        return "number"
+    if kind is str:
+        return "str"
+    if kind is list:
+        return "list"
+    if isinstance(value, tuple):
+        return (kind, tuple(shape_of(v) for v in value))
+    return None
+
+
+def check_shape(where: str, value, shape) -> None:
+    """StateError unless value has the shape (shape_of) of the FMU's own value;
+    None on either side is not compared."""
+    if value is None or shape is None:
+        return
+    kind = type(value)
+    if isinstance(shape, tuple):
+        want, items = shape
+        if kind is not want or len(value) != len(items):
+            have = f"a {kind.__name__}" + (f" of {len(value)}" if isinstance(
+                value, (tuple, list)) else "")
+            raise StateError(f"state {where} is {have}, not a {want.__name__} of "
+                             f"{len(items)} (misshapen)")
+        fields = getattr(want, "_fields", None) if is_record(value) else None
+        for i, (v, s) in enumerate(zip(value, items)):
+            check_shape(f"{where}.{fields[i]}" if fields else f"{where}[{i}]", v, s)
+        return
+    ok = {"bool": kind is bool, "number": kind in (int, float), "str": kind is str,
+          "list": kind is list}[shape]
+    if not ok:
+        want = {"bool": "a bool", "number": "a number", "str": "a str", "list": "a list"}[shape]
+        raise StateError(f"state {where} is a {kind.__name__}, not {want} (misshapen)")
