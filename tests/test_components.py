@@ -167,7 +167,10 @@ def test_fmus_that_share_a_process_import_what_the_first_bundle_lacks(project_fm
         print("ok")
         """)
     run = run_python(code, cwd=ROOT / "tests")
-    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-2000:]
+    # the guidance alone (adaptive, its default) warns that t_x is not connected
+    lines = run.stdout.strip().splitlines()
+    assert run.returncode == 0 and lines[-1] == "ok", run.stderr[-2000:]
+    assert all(line.startswith("[WARNING]") for line in lines[:-1]), lines
 
 
 # ----- a new plant output is one edit to the plant's spec -------------------------

@@ -17,7 +17,8 @@ from hypersonic.reference import SIGNALS, Reference
 from hypersonic.atmosphere import altitude
 from hypersonic.params import DEG
 
-ADAPTIVE = {"fixed_kappa": False}
+ADAPTIVE = {"fixed_kappa": False}   # the FMU's default (the guided climb), said here
+FIXED = {"fixed_kappa": True}       # the fixed-kappa reference of the unguided run
 V_NAMES = [f"v1_{n}" for n in THETA1] + [f"v2_{n}" for n in THETA2]
 GUIDANCE_OUT = ["kappa", "rho", "b", "J", "Phi_guidance", "kappa_dot", "rho_dot", "l0", "l_kappa"]
 
@@ -124,8 +125,8 @@ def test_adaptive_fmu_restores_and_serializes_its_state(project_fmus):
 
 
 def test_fixed_mode_ignores_the_inputs_and_does_not_evaluate_the_barrier(project_fmus):
-    a = SingleFmu(project_fmus["guidance"], {"kappa_star": 0.02, "Vinf_star": 9300.0})
-    b = SingleFmu(project_fmus["guidance"], {"kappa_star": 0.02, "Vinf_star": 9300.0})
+    a = SingleFmu(project_fmus["guidance"], {**FIXED, "kappa_star": 0.02, "Vinf_star": 9300.0})
+    b = SingleFmu(project_fmus["guidance"], {**FIXED, "kappa_star": 0.02, "Vinf_star": 9300.0})
     try:
         b.set({"V": 9100.0, "theta1_CT_Phi_0": 0.5, "delta_e": 0.1})
         for _ in range(20):
@@ -148,7 +149,9 @@ def test_fixed_mode_ignores_the_inputs_and_does_not_evaluate_the_barrier(project
 def test_bad_set_points_are_refused_at_initialisation(project_fmus, parameters):
     with pytest.raises(FMICallException):
         SingleFmu(project_fmus["guidance"], {**ADAPTIVE, **parameters})
-    SingleFmu(project_fmus["guidance"], parameters).close()   # the fixed mode does not check
+    SingleFmu(project_fmus["guidance"], {**FIXED, **parameters}).close()  # the fixed mode does not check
+    with pytest.raises(FMICallException):   # the default is the adaptive mode
+        SingleFmu(project_fmus["guidance"], parameters)
 
 
 def test_zero_inputs_before_any_real_value_hold_the_start_values(project_fmus):

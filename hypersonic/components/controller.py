@@ -149,8 +149,9 @@ def _parameters():
                       description="the design model's V_dot with Parker's deflection drag "
                                   "-qbar S/m C_D^delta(delta), nominal coefficients (off: the "
                                   "seed's D = qbar S C_D(alpha))"))
-    ports.append(Port("saturate", "parameter", type="Boolean", start=False,
-                      description="static saturation at the Table I limits of Phi, delta"))
+    ports.append(Port("saturate", "parameter", type="Boolean", start=SEED.saturate,
+                      description="static saturation at the Table I limits of Phi, delta "
+                                  "(on: the seed's climbs)"))
     ports.append(Port("applied_inputs", "parameter", type="Boolean", start=False,
                       description="the delta law's thrust terms and the update laws' "
                                   "regressors at the plant's applied inputs (Phi_applied, "
@@ -192,7 +193,10 @@ class Controller(Component):
     """The inner loop: law (3) and the update (4) of the estimates."""
 
     default_experiment = SEED_CLIMB  # the FMU's <DefaultExperiment>
-    description = "Robust adaptive inner-loop controller (Serrani et al., eqs. 3-4)"
+    description = ("Robust adaptive inner-loop controller (Serrani et al., eqs. 3-4), with "
+                   "the static saturations of Table I. Alone, with its inputs at their start "
+                   "values (the plant and the references at the initial trim), it commands "
+                   "the trim inputs and holds them.")
     PORTS = tuple(_inputs() + _outputs() + _parameters())
     state_names = ("estimates", "evaluation", "held", "last_read", "_inputs_arrived")
     # the commands the plant holds over a step (Component.held_by_consumers)

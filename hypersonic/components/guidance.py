@@ -177,8 +177,9 @@ def _parameters():
              description="final angle-of-attack set-point (alpha_ref's limit)"),
         Port("kappa_star", "parameter", unit="1/s", start=GUIDED.kappa_star, min=0.0,
              description="prefilter gain (held fixed when fixed_kappa; the desired gain otherwise)"),
-        Port("fixed_kappa", "parameter", type="Boolean", start=True,
-             description="true: kappa = kappa_star, no adaptive guidance"),
+        Port("fixed_kappa", "parameter", type="Boolean", start=False,
+             description="true: kappa = kappa_star, no adaptive guidance (the seed's first, "
+                         "unguided simulation); false: the adaptive guidance (its second)"),
         Port("omega_alpha", "parameter", unit="rad/s", start=OMEGA_A, min=1e-3,
              description="alpha_ref filter natural frequency"),
         Port("zeta_alpha", "parameter", unit="1", start=ZETA_A, min=1e-3,
@@ -248,7 +249,11 @@ class Guidance(Component):
 
     default_experiment = SEED_CLIMB  # the FMU's <DefaultExperiment>
     description = ("Reference generator and adaptive guidance (Serrani et al., eqs. 6-11; "
-                   "fixed-kappa mode for the first simulation)")
+                   "fixed_kappa = true: the fixed-kappa reference of the first simulation). "
+                   "Alone, with the plant's measurements held at the initial trim, V_ref "
+                   "climbs from V0_star to Vinf_star over its default experiment and kappa "
+                   "rises to kappa_star; the barrier, evaluated at those held inputs, leaves "
+                   "its domain.")
     PORTS = tuple(_inputs() + _outputs() + _parameters())
     # kappa_h, rho_h are outputs (ports are in the state already)
     state_names = ("state", "evaluation", "_inputs_arrived", "_warned_t_x",

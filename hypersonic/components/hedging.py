@@ -166,7 +166,9 @@ class Hedging(Component):
 
     default_experiment = SEED_CLIMB  # the FMU's <DefaultExperiment>
     description = ("Reference generator with pseudo-control hedging (Johnson and Calise), "
-                   "a baseline for the adaptive guidance of Serrani et al.")
+                   "a baseline for the adaptive guidance of Serrani et al. (kappa fixed). "
+                   "Alone, with its inputs at their start values (nothing to hedge), V_ref "
+                   "climbs from V0_star to Vinf_star over its default experiment.")
     PORTS = tuple(_inputs() + _outputs() + _parameters())
     state_names = ("state", "hedge", "_previous", "_inputs_arrived", "_warned")
     state_records = (Hedge,)

@@ -192,7 +192,13 @@ class Plant(Component):
     in_envelope."""
 
     default_experiment = SEED_CLIMB  # the FMU's <DefaultExperiment>
-    description = "Flexible air-breathing hypersonic vehicle, longitudinal (Serrani et al., eq. 1)"
+    description = ("Flexible air-breathing hypersonic vehicle, longitudinal (Serrani et al., "
+                   "eq. 1). Alone, with its inputs held at their start values (the initial "
+                   "trim), it is the open-loop airframe, which is unstable: it departs from "
+                   "the trim and its state leaves the model's domain within its default "
+                   "experiment, where it refuses the step with the reason as an error "
+                   "message. The closed loop (system.ssp: with the controller and the "
+                   "guidance) flies the climb.")
     PORTS = _ports()
     # the vehicle itself is rebuilt from the parameters; actuator: the surfaces'
     # actuator positions (delta_c, delta_e), the trim's when the actuators are off
