@@ -18,9 +18,17 @@ prefixes `ssd:`, `ssc:`, `ssv:`) read the file:
   the .ssv file's ssv:ParameterSet name is the set's name (Ecos collects the
   sets by that name: `ecos simulate --parameterSet NAME`), parameter names are
   the FMU's variable names;
+* a Boolean parameter that is false and false in the FMU too (its start value)
+  is left out of the set: it changes nothing, and fmpy.ssp reads every SSV
+  Boolean literal, "false" included, as true (its set_value writes
+  `value != 0.0` of the text). A set then needs "false" only for a Boolean
+  whose start is true;
 * the communication step (SSP 1.0 has no element for it) is an annotation of
-  ssd:DefaultExperiment, and a component's step multiple an annotation of the
-  component, both of type ANNOTATION.
+  ssd:DefaultExperiment twice: ours (ANNOTATION, FixedStepMaster stepSize) and
+  the Open Simulation Platform's (OSP_ANNOTATION, osp:Algorithm/
+  osp:FixedStepAlgorithm baseStepSize), the one libcosim reads when it is given
+  no step; a component's step multiple is an annotation of the component of
+  type ANNOTATION.
 """
 from __future__ import annotations
 
@@ -44,6 +52,10 @@ NS = {
 }
 OWN_NS = "urn:hypersonic-guidance:orchestrator"
 ANNOTATION = "org.hypersonic-guidance.orchestrator"
+# The Open Simulation Platform's annotation (libcosim's ssp_parser matches the
+# literal type and the tag names with the prefix "osp")
+OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+OSP_ANNOTATION = "com.opensimulationplatform"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSV_TYPE = "application/x-ssp-parameter-set"
 TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
@@ -52,6 +64,7 @@ IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 ET.register_namespace("orch", OWN_NS)
+ET.register_namespace("osp", OSP_NS)
 
 
 def tag(prefix: str, name: str) -> str:
@@ -134,7 +147,8 @@ def write_ssp(path, components: dict[str, str | Path], connections: list[Connect
     connections = [orient(c, interfaces) for c in connections]
     check_connections(connections, interfaces)
     parameter_sets = parameter_sets or {}
-    split = {s: split_parameters(values, interfaces) for s, values in parameter_sets.items()}
+    split = {s: without_false_at_start(split_parameters(values, interfaces), interfaces)
+             for s, values in parameter_sets.items()}
     ssd = ssd_document(name, interfaces, connections, split, default_experiment,
                        step_multiples or {})
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -186,6 +200,28 @@ def split_parameters(values: dict[str, object], interfaces: dict[str, Interface]
     return result
 
 
+def without_false_at_start(per_component: dict[str, dict[str, object]],
+                           interfaces: dict[str, Interface]) -> dict[str, dict[str, object]]:
+    """The values without the Booleans that are false where the FMU's start is
+    false too (see the module docstring); a component left with none is dropped."""
+    result = {}
+    for instance, values in per_component.items():
+        variables = interfaces[instance].variables
+        kept = {}
+        for variable, value in values.items():
+            v = variables[variable]
+            if v.type == "Boolean" and v.start is False:
+                try:
+                    if format_value(value, "Boolean") == "false":
+                        continue
+                except ValueError:
+                    pass   # not a Boolean: ssv_document names it
+            kept[variable] = value
+        if kept:
+            result[instance] = kept
+    return result
+
+
 def ssd_document(name, interfaces, connections, split, default_experiment, step_multiples):
     root = ET.Element(tag("ssd", "SystemStructureDescription"),
                       {"version": "1.0", "name": name,
@@ -221,12 +257,19 @@ def ssd_document(name, interfaces, connections, split, default_experiment, step_
         if step:
             annotation = add_annotation(experiment)
             ET.SubElement(annotation, f"{{{OWN_NS}}}FixedStepMaster", stepSize=repr(float(step)))
+            osp = add_annotation(experiment, OSP_ANNOTATION)
+            algorithm = ET.SubElement(osp, f"{{{OSP_NS}}}Algorithm")
+            ET.SubElement(algorithm, f"{{{OSP_NS}}}FixedStepAlgorithm",
+                          baseStepSize=repr(float(step)))
     return root
 
 
-def add_annotation(parent: ET.Element) -> ET.Element:
-    annotations = ET.SubElement(parent, tag("ssd", "Annotations"))
-    return ET.SubElement(annotations, tag("ssc", "Annotation"), type=ANNOTATION)
+def add_annotation(parent: ET.Element, kind: str = ANNOTATION) -> ET.Element:
+    """A new ssc:Annotation of type `kind` in parent's ssd:Annotations (made if missing)."""
+    annotations = parent.find(tag("ssd", "Annotations"))
+    if annotations is None:
+        annotations = ET.SubElement(parent, tag("ssd", "Annotations"))
+    return ET.SubElement(annotations, tag("ssc", "Annotation"), type=kind)
 
 
 def add_connectors(element: ET.Element, interface: Interface) -> dict[str, units.BaseUnit]:
