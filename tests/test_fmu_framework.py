@@ -19,6 +19,8 @@ from orchestrator.external import ecos_executable, read_ecos_csv, run_ecos
 from fmus.framework.ports import Port, check_ports
 
 FMI2_ERROR = 3
+FMI2_DISCARD = 2
+FMI2_TERMINATED = 3   # fmi2StatusKind fmi2Terminated
 TOYS = ("toy_source", "toy_gain", "toy_integrator", "toy_faulty")
 
 
@@ -189,7 +191,10 @@ def test_nan_input_gives_error_status_naming_variable_and_instance_can_be_freed(
     inst.set(u=math.nan)
     with pytest.raises(FMICallException) as info:
         inst.slave.doStep(currentCommunicationPoint=0.03, communicationStepSize=0.01)
-    assert info.value.status >= FMI2_ERROR  # pythonfmu reports every exception as fmi2Fatal
+    # a refusal: fmi2Discard with fmi2Terminated set (pythonfmu 0.7.0 cannot return
+    # fmi2Error from Python, fmus.framework.slave), the reason logged as an error
+    assert info.value.status == FMI2_DISCARD
+    assert inst.slave.getBooleanStatus(FMI2_TERMINATED) is True
     assert "input u = nan is not finite" in inst.log_text()
     inst.close()  # terminate + free still work
 
@@ -225,7 +230,7 @@ def test_faulty_fmu_fails_at_fail_at(toy_faulty_fmu, tmp_path):
         run(inst, 0.0, 5, 0.01, outputs=("y",))  # up to t = 0.05: fine
         with pytest.raises(FMICallException) as info:
             inst.slave.doStep(currentCommunicationPoint=0.05, communicationStepSize=0.01)
-        assert info.value.status >= FMI2_ERROR
+        assert info.value.status == FMI2_DISCARD   # a ComponentError: a refusal
         assert "deliberate failure" in inst.log_text()
 
 

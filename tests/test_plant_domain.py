@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from fmus.framework.slave import FmuError
 from hypersonic.plant import STATE, domain_problem, in_domain
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,18 +53,30 @@ def plant_class():
         sys.modules.pop("plant", None)
 
 
-def test_the_plant_fmu_refuses_to_step_out_of_the_domain(plant_class):
+def test_the_plant_fmu_refuses_to_step_out_of_the_domain(plant_class, capsys):
     p = plant_class(instance_name="plant")
     p.enter_initialization_mode()
     p.exit_initialization_mode()
     assert p.do_step(0.0, 0.02)  # the trim steps
     p.system.x = with_state(0, -1.0)
-    with pytest.raises(FmuError, match=r"velocity V = -1\.\d+ ft/s is not positive at "
-                                       r"t = 0.040000000000000001"):
-        p.do_step(0.02, 0.02)
+    # a refusal: do_step returns False (fmi2Discard, terminated) with the reason
+    # logged at fmi2Error, category logStatusError, and on standard error
+    assert p.do_step(0.02, 0.02) is False
+    assert_refused(p, r"velocity V = -1\.\d+ ft/s is not positive at t = 0.040000000000000001",
+                   capsys)
     p.system.x = with_state(1, -1e12)  # exp overflows in the step: named, not bare
-    with pytest.raises(FmuError, match="left the model's domain during the step from t = 0.04"):
-        p.do_step(0.04, 0.02)
+    assert p.do_step(0.04, 0.02) is False
+    assert_refused(p, "left the model's domain during the step from t = 0.04", capsys)
+
+
+def assert_refused(p, pattern: str, capsys) -> None:
+    import re
+    from pythonfmu.enums import Fmi2Status
+    message = p.log_queue[-1]
+    assert (message.status, message.category) == (Fmi2Status.error, "logStatusError")
+    assert re.search(pattern, message.msg), message.msg
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("[ERROR] plant: ") and re.search(pattern, err[-1]), err
 
 
 def test_the_unguided_set_without_the_choke_stop_ends_at_the_plant(project_fmus, tmp_path):

@@ -123,7 +123,7 @@ def test_non_finite_input_is_an_error_naming_it(plant_fmu, bad):
         fmu.set({"Phi": bad})
         with pytest.raises(FMICallException) as err:
             fmu.step(DT)
-        assert err.value.status >= 3
+        assert err.value.status == 2   # fmi2Discard, terminated: a refusal, not fatal
     finally:
         fmu.close()  # terminate and free still work
 

@@ -35,10 +35,21 @@ recomputes its outputs when they are read after an input was set, and before
 a doStep that follows a set, so results never depend on whether the host read
 the outputs in between. FMUs without feedthrough pay nothing for this.
 
-Errors: any exception raised in a callback makes pythonfmu log
-"Fatal py exception encountered: [doStep] PyObject_CallMethod\\nFmuError('input u =
-nan is not finite')" and return fmi2Fatal (fmpy: FMICallException, status 4);
-pythonfmu 0.7.0 has no way to return fmi2Error from Python.
+Errors. pythonfmu 0.7.0's C++ layer (PySlaveInstance::Step, fmi2DoStep) gives
+fmi2OK when the Python do_step returns a true value, fmi2Discard with the
+slave's fmi2Terminated status set when it returns a false one, and fmi2Fatal
+when it raises (the exception is a pythonfmu::fatal_error there); fmi2Error
+comes only from a C++ exception of another kind, which Python cannot raise. A
+refusal of a step (a ComponentError: an input that is not finite, the state
+leaving the model's domain) leaves the instance valid, so do_step returns
+False: fmi2Discard, "terminated", the instance still fit for fmi2Terminate,
+fmi2Reset and fmi2FreeInstance. Its reason is logged with status fmi2Error at
+category logStatusError and also written to standard error as one line
+"[ERROR] instance: reason": pythonfmu 0.7.0 forwards log messages only when the
+host turned logging on (loggingOn, fmi2SetDebugLogging), which `fmpy simulate`
+does only with --debug-logging. Any other exception in a callback (a bug, a
+state it cannot restore) makes pythonfmu log "Fatal py exception encountered:
+[doStep] PyObject_CallMethod\\n..." and return fmi2Fatal.
 
 pythonfmu 0.7.0 bug worked around here: on every Python exception its C++ layer
 Py_DECREFs the slave instance, its class and its log list (cleanPyObject() in
@@ -337,9 +348,21 @@ class PortSlave(Fmi2Slave, Component):
                 self.prepare_step()
             self._dirty = False
             return self.step(current_time, step_size) is not False
+        except ComponentError as error:  # a refusal: fmi2Discard + terminated, see above
+            self.refuse_step(str(error))
+            return False
         except BaseException as error:
             compensate_decref(self, error)
             raise
+
+    def refuse_step(self, reason: str) -> None:
+        """The reason a step was refused: logged (fmi2Error, logStatusError) and on
+        standard error, where a host that did not turn logging on shows it too."""
+        self.log(reason, Fmi2Status.error, "logStatusError")
+        try:
+            print(f"[ERROR] {self.instance_name}: {reason}", file=sys.stderr, flush=True)
+        except (OSError, ValueError):   # no usable standard error: the log has it
+            pass
 
     def _inputs_finite(self) -> bool:
         """One C-level pass: a sum with a NaN or an infinity in it is not finite. A

@@ -27,8 +27,10 @@ What pythonfmu3 0.3.4 does differently (measured, see docs/fmi3.md):
 - fmi3EnterInitializationMode drops its startTime: no Python callback sees the
   start time. `start_time` stays 0.0; the first doStep from another time is
   refused with a one-line error rather than run with a wrong start time.
-- do_step may return a status: a ComponentError in a step is logged and returned
-  as fmi3Error (pythonfmu 0.7.0 could only give fatal). Callbacks other than
+- do_step may return a status: a ComponentError in a step is logged (category
+  logStatusError; pythonfmu3 forwards it whether or not the host turned logging
+  on) and returned as fmi3Error (pythonfmu 0.7.0's FMI 2.0 layer can give only
+  discard or fatal: PortSlave returns discard). Callbacks other than
   do_step still turn an exception into fmi3Fatal.
 - The reference-count bug of pythonfmu 0.7.0 is there too (handle_py_exception
   Py_DECREFs the instance, its class and its log list on every exception, the
@@ -167,7 +169,7 @@ class PortSlave3(Fmi3Slave, Component):
             self.time = current_time + step_size
             return Fmi3StepResult()
         except ComponentError as error:  # a refusal: fmi3Error and its message, no exception
-            self.log(str(error), Fmi3Status.error)
+            self.log(str(error), Fmi3Status.error, "logStatusError")
             return Fmi3StepResult(status=Fmi3Status.error)
         except BaseException as error:
             compensate_decref(self, error)
