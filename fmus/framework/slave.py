@@ -45,11 +45,12 @@ leaving the model's domain) leaves the instance valid, so do_step returns
 False: fmi2Discard, "terminated", the instance still fit for fmi2Terminate,
 fmi2Reset and fmi2FreeInstance. Its reason is logged with status fmi2Error at
 category logStatusError and also written to standard error as one line
-"[ERROR] instance: reason": pythonfmu 0.7.0 forwards log messages only when the
-host turned logging on (loggingOn, fmi2SetDebugLogging), which `fmpy simulate`
-does only with --debug-logging. Any other exception in a callback (a bug, a
-state it cannot restore) makes pythonfmu log "Fatal py exception encountered:
-[doStep] PyObject_CallMethod\\n..." and return fmi2Fatal.
+"[ERROR] instance: reason" when the host did not turn logging on (loggingOn,
+fmi2SetDebugLogging; `fmpy simulate` does only with --debug-logging):
+pythonfmu 0.7.0 forwards log messages only then (PortSlave.host_logs). Any
+other exception in a callback (a bug, a state it cannot restore) makes
+pythonfmu log "Fatal py exception encountered: [doStep] PyObject_CallMethod\\n..."
+and return fmi2Fatal.
 
 pythonfmu 0.7.0 bug worked around here: on every Python exception its C++ layer
 Py_DECREFs the slave instance, its class and its log list (cleanPyObject() in
@@ -85,6 +86,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from pythonfmu import Fmi2Slave
+from pythonfmu._version import __version__ as PYTHONFMU_VERSION
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
@@ -111,6 +113,8 @@ _incref.restype = None
 # Raised inside a callback, pythonfmu turns it into an error status (the core's
 # ComponentError under the name FMU scripts and tests know).
 FmuError = ComponentError
+# The layout of pythonfmu 0.7.0's C++ logger is known here (PortSlave.host_logs)
+LOGGER_LAYOUT = sys.platform.startswith("linux") and PYTHONFMU_VERSION == "0.7.0"
 
 
 def compensate_decref(slave, error: BaseException) -> None:
@@ -246,6 +250,7 @@ class PortSlave(Fmi2Slave, Component):
         super().__init__(**kwargs)
         if "logger" in kwargs:  # fmi2Instantiate (the builder's instance has no logger)
             exit_guard.install()  # pythonfmu's use after free at exit: see exit_guard.py
+        self._logger_address = kwargs.get("logger")   # see host_logs()
         self.reset_ports()
         for port in self.PORTS:
             self.register_variable(make_variable(port))
@@ -356,13 +361,38 @@ class PortSlave(Fmi2Slave, Component):
             raise
 
     def refuse_step(self, reason: str) -> None:
-        """The reason a step was refused: logged (fmi2Error, logStatusError) and on
-        standard error, where a host that did not turn logging on shows it too."""
+        """The reason a step was refused: logged (fmi2Error, logStatusError), and on
+        standard error unless the host turned logging on (host_logs)."""
         self.log(reason, Fmi2Status.error, "logStatusError")
+        if self.host_logs():
+            return
         try:
             print(f"[ERROR] {self.instance_name}: {reason}", file=sys.stderr, flush=True)
         except (OSError, ValueError):   # no usable standard error: the log has it
             pass
+
+    def host_logs(self) -> bool:
+        """Whether pythonfmu forwards this instance's log messages to the host: its
+        logger's flag (loggingOn of fmi2Instantiate, then fmi2SetDebugLogging).
+
+        pythonfmu 0.7.0 hands the instance the address of its C++ logger
+        (PyLogger: the vtable pointer, `bool debugLogging_`, `std::string
+        instanceName_`, ...) and nothing else about logging. The flag is read
+        only where that layout is verified: pythonfmu 0.7.0 on Linux (libstdc++:
+        a string is its data pointer, then its size), the string at offset 16
+        being this instance's name; otherwise False (standard error then)."""
+        address = self._logger_address
+        if not (LOGGER_LAYOUT and isinstance(address, int) and address > 0):
+            return False
+        name = str(self.instance_name).encode("utf-8")
+        try:
+            data = ctypes.c_void_p.from_address(address + 16).value
+            size = ctypes.c_size_t.from_address(address + 24).value
+            if not data or size != len(name) or ctypes.string_at(data, size) != name:
+                return False
+            return bool(ctypes.c_bool.from_address(address + 8).value)
+        except (ValueError, OSError):
+            return False
 
     def _inputs_finite(self) -> bool:
         """One C-level pass: a sum with a NaN or an infinity in it is not finite. A
