@@ -154,15 +154,23 @@ def write_ssp(path, components: dict[str, str | Path], connections: list[Connect
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("SystemStructure.ssd", xml_bytes(ssd))
+        zf.writestr(member("SystemStructure.ssd"), xml_bytes(ssd))
         for instance, fmu in components.items():
             zf.write(fmu, fmu_source(instance))
         for set_name, per_component in split.items():
             for instance, values in per_component.items():
-                zf.writestr(ssv_source(set_name, instance),
+                zf.writestr(member(ssv_source(set_name, instance)),
                             xml_bytes(ssv_document(set_name, values, interfaces[instance])))
     tmp.replace(path)
     return path
+
+
+def member(name: str) -> zipfile.ZipInfo:
+    """A zip member written from memory, with a fixed time stamp: the same system
+    written twice is the same file (writestr would stamp the clock's second)."""
+    info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+    info.compress_type = zipfile.ZIP_DEFLATED
+    return info
 
 
 def orient(c: Connection, interfaces: dict[str, Interface]) -> Connection:
