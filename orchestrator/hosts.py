@@ -15,9 +15,11 @@ HOST is one of:
 - fmpy-ssp: `fmpy.ssp.simulate_ssp` (Jacobi-like: every component steps with
   the connector values of the previous step, all connectors start at 0.0).
   It applies a ParameterSet object whose names are "instance.variable";
-  fmpy_parameter_set() builds it from the SSD's set (Booleans as 1.0 / 0.0:
-  fmpy.ssp's set_value turns any value that is not 0.0, the strings "true" and
-  "false" alike, into True). Records every connector.
+  fmpy_parameter_set() builds it from the SSD's set with the Booleans as 1.0 /
+  0.0: fmpy.ssp's set_value turns any value that is not the number 0.0, the
+  SSV texts "true" and "false" alike, into True. (The sets the build step
+  writes need no "false", orchestrator.ssp; a set given by hand may.) Records
+  every connector.
 - container: one container FMU of all components made by
   fmu-manipulation-toolbox (its runtime steps the embedded FMUs from the
   values of the previous step and initialises them with inputs at 0), the

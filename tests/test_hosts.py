@@ -153,6 +153,9 @@ def test_fmpy_ssp_maps_the_string_false_to_true_so_booleans_go_as_numbers(system
     set_value(c, "fixed_kappa", "false")
     assert c.written == [True]                  # the host's own behaviour, outside our FMUs
     guided = {p.name: p.value for p in hosts.fmpy_parameter_set(system, "guided").parameters}
-    assert guided["guidance.fixed_kappa"] == 0.0 and guided["controller.saturate"] == 1.0
-    set_value(c, "fixed_kappa", guided["guidance.fixed_kappa"])
+    # false at the FMU's start too: left out of the set (orchestrator.ssp)
+    assert "guidance.fixed_kappa" not in guided and guided["controller.saturate"] == 1.0
+    unguided = {p.name: p.value for p in hosts.fmpy_parameter_set(system, "unguided").parameters}
+    assert unguided["guidance.fixed_kappa"] == 1.0
+    set_value(c, "fixed_kappa", 0.0)            # a false given by hand, as the wrapper passes it
     assert c.written[-1] is False
