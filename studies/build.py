@@ -7,9 +7,12 @@ OUT/NAME.fmu for each folder fmus/NAME/ (fmus.build). OUT/system.ssp (SSP 1.0)
 holds the three FMUs, every connection (derived by port name,
 orchestrator.wiring) and the seed's two runs of Sec. V as parameter sets:
 "guided" (adaptive guidance, eps1 = 0.1, eps2 = 0.05, kappa0 = 0, rho0 = 1,
-kappa* = 75; the default) and "unguided" (kappa fixed at 75, static
-saturations). Third-party tools read it as it is, e.g.
-`ecos simulate --path build/system.ssp --parameterSet guided --stepSize 0.02`.
+kappa* = 75; equal to the FMUs' start values, so a host that applies no set
+runs it too) and "unguided" (kappa fixed at 75, static saturations).
+Third-party tools read it as it is, e.g.
+`ecos simulate --path build/system.ssp --stepSize 0.02 --stopTime 300.01` (ecos
+stops before t would pass stopTime: 300 would end at 299.98 s), or libcosim's
+`CosimExecution.from_ssp_file("build/system.ssp")` (the step from the SSD).
 OUT/fmi3/NAME.fmu are the FMUs' FMI 3.0 variants (pythonfmu3, from the same
 specs: fmus.framework.build3) and OUT/fmi3/system.ssp the same system of them
 (its SSD written from their descriptions, so it equals OUT/system.ssp's);

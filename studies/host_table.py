@@ -161,6 +161,15 @@ largest of rho / rho_ref and rho_ref / rho for t <= 200 s). Wall times are of
 this machine at the time of the run. How the schedules and hosts differ, and
 why the bounds hold in each: docs/guidance.md, section 4b.
 
+The FMUs' defaults are this climb, so a host needs no parameter set. ecos by
+hand, with the three `export` lines that `python -m orchestrator doctor`
+prints and ECOS the path it shows: `ECOS simulate --path build/system.ssp
+--stepSize 0.02 --stopTime 300.01` (ecos adds the step to t and stops before t
+would pass stopTime: `--stopTime 300` ends at 299.98 s). libcosim takes the
+step from the SSD (`CosimExecution.from_ssp_file("build/system.ssp")`). Each
+host driven through its own API alone: tests/test_hosts_without_us.py,
+docs/hosts_without_us.md.
+
 """
 
 

@@ -11,7 +11,8 @@ fixed_kappa = true (the seed's first simulation): kappa = kappa_star held
 constant, the tuning inputs v1, v2 are zero, rho = 0; the barrier outputs (b, J,
 Phi_guidance, l0, l_kappa) are not evaluated (NaN) and the inputs are not used.
 
-fixed_kappa = false (the adaptive guidance): kappa and rho are states, updated
+fixed_kappa = false (the adaptive guidance, the default: the FMU's start values
+are the seed's guided climb): kappa and rho are states, updated
 by (10); v1, v2 by (11) with the weights sigma1, sigma2 (hypersonic/guidance.py,
 SIGMA2). The guidance reads the plant's V, h, gamma, theta, Q, the controller's
 estimates theta1_<name>, theta2_<name> and its applied delta_c, delta_e; it
