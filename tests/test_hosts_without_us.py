@@ -289,3 +289,17 @@ def test_the_reference_alone_climbs_to_v_inf(project_fmus, tmp_path, name):
     assert math.isclose(frame["time"].iloc[-1], SEED.stop_guided)
     assert abs(frame["V_ref"].iloc[-1] - V_FINAL) < V_TOLERANCE
     assert abs(frame["kappa"].iloc[-1] - SEED.kappa_star) < 1e-3
+
+
+def test_the_fmi3_plant_alone_reports_fmi3_error_with_its_reason(tmp_path):
+    """The FMI 3.0 plant (pythonfmu3): the same refusal is fmi3Error, and fmpy
+    prints the message logged at category logStatusError by default."""
+    from fmus.build import build_one, sources
+    fmu, problems = build_one("plant", sources(["plant"])["plant"], tmp_path / "fmi3",
+                              fmi_version="3.0")
+    assert fmu is not None and problems == [], problems
+    done, _ = fmpy_simulate(fmu, tmp_path)
+    said = [line for line in (done.stdout + done.stderr).splitlines()
+            if "the state left the model's domain" in line]
+    assert len(said) == 1 and said[0].startswith("[ERROR] the state left"), said
+    assert "fmi3DoStep failed with status 3 (error)" in done.stderr

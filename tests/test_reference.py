@@ -131,7 +131,9 @@ def test_guidance_fmu_validates_and_has_no_feedthrough(project_fmus):
 
 def test_guidance_fmu_matches_the_reference_and_restores_its_state(project_fmus):
     from fmi_run import SingleFmu
-    fmu = SingleFmu(project_fmus["guidance"], {"kappa_star": 0.02, "Vinf_star": 9300.0})
+    # the fixed-kappa reference (the FMU's default is the adaptive guidance)
+    fmu = SingleFmu(project_fmus["guidance"],
+                    {"fixed_kappa": True, "kappa_star": 0.02, "Vinf_star": 9300.0})
     try:
         ref = reference(9300.0)
         s = ref.initial_state(9000.0, 2 * DEG)
