@@ -142,7 +142,9 @@ def test_command_writes_runs_summary_table_and_figures(command):
         system = read_ssp(out / f"{name}.ssp")
         assert system.name == name
         (values,) = system.parameter_sets.values()
-        assert values["guidance.fixed_kappa"] == fixed_kappa, name
+        # a false Boolean that is also the FMU's start value is left out of a set
+        # (fmpy.ssp reads any Boolean text as true: orchestrator.ssp)
+        assert values.get("guidance.fixed_kappa", False) == fixed_kappa, name
     table = (out / "summary.txt").read_text()
     assert table.strip() and table.strip() in stdout             # the printed table, kept
     # the unguided run chokes at its first step: a real-time factor would measure

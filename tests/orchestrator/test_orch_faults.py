@@ -94,8 +94,8 @@ def foreign_ssp(fmus, foreign_fmu, tmp_path_factory) -> Path:
         "RuntimeError('ForeignFaulty gave up at t = 0.5')"),
     (2, "foreign (t=0.5, stepping): fmi2DoStep failed (discard)"),
     # the NaN reaches the framework's integrator, which refuses it in its next step
-    (3, "integ.u (t=0.5, stepping): fmi2DoStep failed (fatal): ComponentError('input u = nan "
-        "is not finite')"),
+    # (a refusal is fmi2Discard with terminated, its reason the FMU's own message)
+    (3, "integ.u (t=0.5, stepping): fmi2DoStep failed (discard): input u = nan is not finite"),
 ])
 def test_a_failing_foreign_fmu_ends_the_run_with_its_results(foreign_ssp, tmp_path, mode, says):
     out = tmp_path / "out"
