@@ -87,6 +87,30 @@ def _clip_between(values, lower, upper) -> tuple[float, ...]:
                   for v, lo, hi in zip(values, lower, upper)])
 
 
+# --- v1's step rule (hypersonic.params.V1_BOUNDARY_FRACTION), shared by the guidance
+# and the controller: a step may cover at most `fraction` of Phi's distance to each bound
+def fraction_bounds(phi: float, lower: float, upper: float, fraction: float) -> tuple[float, float]:
+    """(lo, hi): the next Phi must stay in [lo, hi] to keep (1 - fraction) of the
+    distance of phi to lower and to upper."""
+    keep = 1.0 - fraction
+    return lower + keep * (phi - lower), upper - keep * (upper - phi)
+
+
+def largest_share(ok, halvings: int) -> float:
+    """The largest lambda in [0, 1] with ok(lambda), by bisection, for a caller that
+    knows ok(1) is false: 0 if ok(0) is false too."""
+    if not ok(0.0):
+        return 0.0
+    a, b = 0.0, 1.0
+    for _ in range(halvings):
+        m = 0.5 * (a + b)
+        if ok(m):
+            a = m
+        else:
+            b = m
+    return a
+
+
 def adaptation_rate(theta_hat, regressor, error: float, gamma, v, box: Box):
     """Proj{Gamma [Psi + B u] e + v}: one line of the update law (4)."""
     if v is None:

@@ -55,7 +55,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from .atmosphere import altitude, dqbar_dh, dqbar_dV
-from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate
+from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate, fraction_bounds, largest_share
 from .design_model import deflection_drag_rate, dot, regressor_parts, regressors, with_phi
 from .params import DEG, PHI_0, PHI_1, V1_BOUNDARY_FRACTION, V1_SCALE_HALVINGS
 from .sampling import predict_measured
@@ -719,9 +719,7 @@ class AdaptiveGuidance:
         drag term law (3) uses; None: Psi1, B1 recomputed from x, and no
         deflection-drag term (the design model as printed)."""
         p = self.p
-        keep = 1.0 - p.v1_fraction
-        phi, ch = s_.phi, s_.phi_ch
-        lo, hi = p.phi_0 + keep * (phi - p.phi_0), ch - keep * (ch - phi)
+        lo, hi = fraction_bounds(s_.phi, p.phi_0, s_.phi_ch, p.v1_fraction)
         if point is not None:   # the same Psi1, B1 as regressors(x, 0.0), to the bit
             psi1, b1, d1 = point.psi1, point.b1, point.d1
         else:
@@ -746,16 +744,7 @@ class AdaptiveGuidance:
         # lambda = 1 with the caller's rate (v1 * 1.0 is v1: the same rate, to the bit)
         if ok(rate if rate is not None else rate_at(1.0)):
             return 1.0
-        if not ok(rate_at(0.0)):
-            return 0.0
-        a, b = 0.0, 1.0
-        for _ in range(iterations):
-            m = 0.5 * (a + b)
-            if ok(rate_at(m)):
-                a = m
-            else:
-                b = m
-        return a
+        return largest_share(lambda lam: ok(rate_at(lam)), iterations)
 
     @property
     def _theta1_bounds(self):

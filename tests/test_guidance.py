@@ -591,7 +591,8 @@ def test_v1_rule_keeps_half_the_distance_to_phi_ch():
     """A v1 that would carry Phi past Phi_ch in one step is scaled so that law (3)
     keeps at least half of its distance to Phi_ch, and no more of it is refused
     (the bisection's lambda is tight). The rule's upper side written
-    `ch + keep (ch - phi)` for `ch - keep (ch - phi)` fails here."""
+    `upper + keep (upper - phi)` for `upper - keep (upper - phi)` in
+    controller.fraction_bounds (which the guidance and the controller share) fails here."""
     g, law, s, x, th1, kappa, sens = _near_phi_ch()
     dt = 0.02
     wgw = sum(gi * wi * wi for gi, wi in zip(g.gamma1, sens.w1))
