@@ -18,6 +18,7 @@ inputs v1_<name>, v2_<name> and the estimates theta<i>_<name> use the names of
 hypersonic.design_model.THETA1..3. Phi, delta_c, delta_e and the tracking
 errors depend directly on the inputs; the estimates are states.
 """
+from functools import cache
 from itertools import chain
 from operator import itemgetter
 
@@ -100,19 +101,24 @@ def _inputs():
     return ports
 
 
-def law_phi_ch() -> float:
-    """Phi_ch at the initial trim of the seed's climb (the start value of the input)."""
+@cache
+def initial_trim():
+    """(VehicleSystem, trim) at the initial trim of the seed's climb, computed once
+    (the start values of law_trim and law_phi_ch)."""
     from hypersonic.plant import VehicleSystem
 
-    system, trim = VehicleSystem.trimmed(SEED.V0, SEED.qbar, SEED.alpha)
+    return VehicleSystem.trimmed(SEED.V0, SEED.qbar, SEED.alpha)
+
+
+def law_phi_ch() -> float:
+    """Phi_ch at the initial trim of the seed's climb (the start value of the input)."""
+    system, trim = initial_trim()
     return float(system.measure(trim.u)["Phi_ch"])
 
 
 def law_trim():
     """(Phi, delta_c, delta_e) of the initial trim of the seed's climb (start values)."""
-    from hypersonic.plant import VehicleSystem
-
-    return tuple(VehicleSystem.trimmed(SEED.V0, SEED.qbar, SEED.alpha)[1].u)
+    return tuple(initial_trim()[1].u)
 
 
 def _outputs():
@@ -360,30 +366,20 @@ class Controller(Component):
     # largest share of it that does. dt |Phi_theta1^T v1| -> 0 as dt -> 0 at any
     # interior point: the rule stops acting, and the continuous laws are the seed's.
     def _keeps_distance(self, phi: float, phi_next: float) -> bool:
-        lo_bound, hi_bound = PHI_0, self.__dict__["Phi_ch"]
-        if not lo_bound < phi < hi_bound:
+        lower, upper = PHI_0, self.__dict__["Phi_ch"]
+        if not lower < phi < upper:
             return True   # outside already (fixed-kappa runs, start-up): no distance to keep
-        keep = 1.0 - self.v1_fraction
-        return (lo_bound + keep * (phi - lo_bound) <= phi_next
-                <= hi_bound - keep * (hi_bound - phi))
+        lo, hi = law.fraction_bounds(phi, lower, upper, self.v1_fraction)
+        return lo <= phi_next <= hi
 
     def _scale_v1(self, t: float, dt: float, held, ev, v1, v2):
-        """The end evaluation with the largest share lambda of v1 that keeps the
-        distance (bisection, V1_SCALE_HALVINGS; 0 if even no v1 does not)."""
+        """The end evaluation with the largest share of v1 that keeps the distance
+        (law.largest_share; 0 if even none does); v1_scale records the share."""
         def at(lam):
             self.estimates = self.loop.advance(held, ev, dt, tuple([lam * v for v in v1]), v2)
             return self._evaluate_at_end(t, dt, held)
 
-        best, lam = 0.0, at(0.0)
-        if self._keeps_distance(ev.Phi_cmd, lam.Phi_cmd):
-            a, b = 0.0, 1.0
-            for _ in range(V1_SCALE_HALVINGS):
-                m = 0.5 * (a + b)
-                if self._keeps_distance(ev.Phi_cmd, at(m).Phi_cmd):
-                    a = m
-                else:
-                    b = m
-            best = a
-        end = at(best)
-        self.__dict__["v1_scale"] = best
-        return end
+        share = law.largest_share(lambda lam: self._keeps_distance(ev.Phi_cmd, at(lam).Phi_cmd),
+                                  V1_SCALE_HALVINGS)
+        self.__dict__["v1_scale"] = share
+        return at(share)
