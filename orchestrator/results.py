@@ -193,12 +193,7 @@ class ResultStream:
 
     def close_parquet(self) -> None:
         """Close and remove the temporary Parquet file."""
-        for closing in (self.parquet, self.parquet_file):
-            if closing is not None:
-                try:
-                    closing.close()
-                except Exception:  # noqa: BLE001 - closing a file that failed to write
-                    pass
+        close_quietly(self.parquet, self.parquet_file)
         self.parquet = self.parquet_file = None
         try:
             self.parquet_tmp.unlink(missing_ok=True)
@@ -238,14 +233,20 @@ class ResultStream:
     def abort(self) -> None:
         """Close what is open and remove the temporary Parquet file (results.csv keeps
         the rows written)."""
-        for closing in (self.csv_writer, self.csv):
-            if closing is not None:
-                try:
-                    closing.close()
-                except Exception:  # noqa: BLE001 - closing a file that failed to write
-                    pass
+        close_quietly(self.csv_writer, self.csv)
         self.csv_writer = self.csv = None
         self.close_parquet()
+
+
+def close_quietly(*files) -> None:
+    """Close each of files that is open (None: not opened), whatever closing raises:
+    they are being given up after a write failed or the run ended."""
+    for f in files:
+        if f is not None:
+            try:
+                f.close()
+            except Exception:  # noqa: BLE001 - closing a file that failed to write
+                pass
 
 
 def reason(error: OSError) -> str:
