@@ -591,6 +591,7 @@ class Evaluation(NamedTuple):
     l1: tuple
     l2: tuple
     inside: bool            # Phi_0 < phi < phi_ch
+    v1_scale: float = 1.0   # the share of (11)'s v1 that v1's step rule let through
 
 
 class AdaptiveGuidance:
@@ -680,24 +681,25 @@ class AdaptiveGuidance:
                               kappa_rate(kappa, rho, 0.0, p.eps1, p.kappa_star), 0.0,
                               math.nan, math.nan, (0.0,) * n1, (0.0,) * n2,
                               (math.nan,) * n1, (math.nan,) * n2, False)
-        v1, l0, r_dot = self._rho_rate(s_, s, kappa, rho, x, theta1_hat, theta2_hat, dt,
-                                       point)
+        v1, l0, r_dot, lam = self._rho_rate(s_, s, kappa, rho, x, theta1_hat, theta2_hat, dt,
+                                            point)
         v2 = tuning_input(s_.l2, rho, self.gamma2, p.sigma2)
         k_dot = kappa_rate(kappa, rho, s_.l_kappa, p.eps1, p.kappa_star)
         return Evaluation(s_.phi, s_.phi_ch, s_.b, cost(kappa, rho, s_.b, p.kappa_star),
-                          k_dot, r_dot, l0, s_.l_kappa, v1, v2, s_.l1, s_.l2, True)
+                          k_dot, r_dot, l0, s_.l_kappa, v1, v2, s_.l1, s_.l2, True, lam)
 
     def _rho_rate(self, s_: Sensitivity, s, kappa: float, rho: float, x, theta1_hat,
                   theta2_hat, dt: float | None = None, point: HeldPoint | None = None):
-        """(v1, l0, rho_dot) inside the barrier's domain (what the rho law needs);
-        with dt, v1 scaled by V1_BOUNDARY_FRACTION's rule (point: as in evaluate)."""
+        """(v1, l0, rho_dot, lambda) inside the barrier's domain (what the rho law
+        needs); with dt, v1 scaled by V1_BOUNDARY_FRACTION's rule by lambda (1: not
+        scaled; point: as in evaluate)."""
         v1 = tuning_input(s_.l1, rho, self.gamma1, self.p.sigma1)
         # theta1_hat_dot: the controller's update law (4), projection included
         # (InnerLoop.rates' first line, with the regressor Psi1 + B1 Phi already at hand)
         V_tilde = x[0] - s[0]
         th1_dot = adaptation_rate(theta1_hat, s_.w1, V_tilde, self.gamma1, v1,
                                   self.theta1_set)
-        frac = self.p.v1_fraction
+        frac, lam = self.p.v1_fraction, 1.0
         if dt is not None and dt > 0.0 and frac > 0.0:
             lam = self.v1_scale(s_, s, kappa, x, theta1_hat, v1, dt, rate=th1_dot,
                                 point=point)
@@ -706,7 +708,8 @@ class AdaptiveGuidance:
                 th1_dot = adaptation_rate(theta1_hat, s_.w1, V_tilde, self.gamma1, v1,
                                           self.theta1_set)
         l0 = s_.l0(th1_dot)
-        return v1, l0, rho_rate(rho, s_.b, l0, s_.l1, s_.l2, theta1_hat, theta2_hat, self.p.eps2)
+        return v1, l0, rho_rate(rho, s_.b, l0, s_.l1, s_.l2, theta1_hat, theta2_hat,
+                                self.p.eps2), lam
 
     def v1_scale(self, s_: Sensitivity, s, kappa: float, x, theta1_hat, v1, dt: float,
                  iterations: int = V1_SCALE_HALVINGS, rate=None, point: HeldPoint | None = None) -> float:

@@ -283,6 +283,7 @@ def summarize(frame, c: Campaign) -> dict:
     nan = float("nan")
     out = {"min_phi_margin": nan, "min_phi_cmd_above_phi0": nan, "min_phi_cmd_margin": nan,
            "steps_phi_cmd_below_phi0": 0, "steps_phi_cmd_above_phi_ch": 0,
+           "steps_v1_scaled_guidance": 0, "steps_v1_scaled_controller": 0,
            "max_phi_ratio": nan, "choked": False, "choke_time": nan,
            "settling_time": nan, "final_V": nan, "final_h": nan, "final_V_tilde": nan,
            "final_h_tilde": nan, "final_V_error": nan, "end_time": nan, "steps": 0,
@@ -302,6 +303,11 @@ def summarize(frame, c: Campaign) -> dict:
     out["steps_phi_cmd_below_phi0"] = int(np.count_nonzero(cmd <= PHI_0))
     out["steps_phi_cmd_above_phi_ch"] = int(np.count_nonzero(cmd >= ch))
     out["max_phi_ratio"] = float(np.max(phi / ch))
+    # how often v1's sampled-data step rule acts (docs/guidance.md, section 6b-2)
+    for side in ("guidance", "controller"):
+        column = f"{side}.v1_scale"
+        if column in frame:
+            out[f"steps_v1_scaled_{side}"] = int(np.count_nonzero(frame[column].to_numpy() < 1.0))
     for event in frame.attrs.get("events", []):
         if event["variable"] == "plant.choked":
             out["choked"], out["choke_time"] = True, float(event["time"])

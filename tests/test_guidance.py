@@ -620,8 +620,8 @@ def test_rho_law_sees_the_v1_the_rule_lets_through():
     v1 = tuning_input(sens.l1, rho, g.gamma1, g.p.sigma1)
     lam = g.v1_scale(sens, s, kappa, x, th1, v1, dt)
     assert lam < 0.9                   # the rule binds at this state
-    v1_out, l0, r_dot = g._rho_rate(sens, s, kappa, rho, x, th1, th2, dt)
-    assert v1_out == tuple(lam * v for v in v1)
+    v1_out, l0, r_dot, used = g._rho_rate(sens, s, kappa, rho, x, th1, th2, dt)
+    assert used == lam and v1_out == tuple(lam * v for v in v1)
     V_tilde = x[0] - s[0]
     scaled = adaptation_rate(th1, sens.w1, V_tilde, g.gamma1, v1_out, g.theta1_set)
     unscaled = adaptation_rate(th1, sens.w1, V_tilde, g.gamma1, v1, g.theta1_set)

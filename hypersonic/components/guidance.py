@@ -129,6 +129,8 @@ def _outputs():
         "Phi_guidance": ("1", "the controller's law (3) at this reference and the held inputs"),
         "l0": ("1/s", "l_0 of the split (8) of b_dot; NaN with fixed kappa"),
         "l_kappa": ("s", "l_kappa of the split (8) of b_dot; NaN with fixed kappa"),
+        "v1_scale": ("1", "share of (11)'s v1 that v1's step rule lets through (1: all; "
+                          "1 with fixed kappa)"),
     }
     ports += [Port(n, "output", unit=u, depends_on=(), description=d) for n, (u, d) in text.items()]
     ports.append(Port("barrier_inside", "output", type="Boolean", depends_on=(),
@@ -412,7 +414,7 @@ class Guidance(Component):
             kappa_dot = ev.kappa_dot
             d["kappa_dot"], d["rho_dot"], d["b"], d["J"] = kappa_dot, ev.rho_dot, ev.b, ev.J
             d["Phi_guidance"], d["l0"], d["l_kappa"] = ev.phi, ev.l0, ev.l_kappa
-            d["barrier_inside"] = ev.inside
+            d["barrier_inside"], d["v1_scale"] = ev.inside, ev.v1_scale
             d.update(zip(self._v_outputs, chain(ev.v1, ev.v2)))
         dev = self.deflection_evaluation
         if dev is None:
