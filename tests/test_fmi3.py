@@ -1,6 +1,7 @@
 """FMI 3.0 variants (pythonfmu3): built from the same specs, valid, equal to FMI 2.0."""
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -109,6 +110,58 @@ def test_the_plant_alone_equals_its_fmi2_variant_over_10_s(fmi3_fmus, project_fm
     if inputs:  # the run moves: the comparison is not of constants
         record = run_single(fmi3_fmus["plant"], inputs=inputs, stop=10.0, step=0.01)
         assert abs(record["V"][-1] - record["V"][0]) > 100.0
+
+
+# Each spec's slave of one FMI version, initialised and stepped three times in a
+# process of its own: the Real values it then reads, as repr. BLOCK: the other
+# version's library, made unimportable.
+STEPPED = textwrap.dedent("""
+    import json, sys
+    sys.modules[{block!r}] = None
+    from fmus.framework.{module} import {make} as make
+    from hypersonic.components.controller import Controller
+    from hypersonic.components.guidance import Guidance
+    from hypersonic.components.plant import Plant
+
+    out = {{}}
+    for spec in (Plant, Controller, Guidance):
+        slave = make(spec)(instance_name="bare")
+        slave.enter_initialization_mode()
+        slave.exit_initialization_mode()
+        for k in range(3):
+            result = slave.do_step(0.02 * k, 0.02)
+            assert result is True or result.status == 0, result
+        vrs = [vr for vr, p in enumerate(spec.PORTS) if p.type == "Real"]
+        out[spec.__name__] = [repr(v) for v in getattr(slave, {get!r})(vrs)]
+    assert not any(m.split(".")[0] == {block!r} for m, v in sys.modules.items()
+                   if v is not None), "{block} imported"
+    print(json.dumps(out))
+""")
+
+
+def stepped(**names) -> dict:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
+    done = subprocess.run([sys.executable, "-c", STEPPED.format(**names)], capture_output=True,
+                          text=True, env=env, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_the_fmi3_slave_needs_no_pythonfmu_and_steps_as_the_fmi2_one(tmp_path):
+    """fmus.framework.slave3 imports and steps with pythonfmu (the FMI 2.0 library)
+    blocked, the FMI 2.0 PortSlave with pythonfmu3 blocked; their Real values
+    after three steps are equal, bit for bit."""
+    from fmus.framework.build import bundled_modules
+    from fmus.framework.build3 import fmi3_script
+
+    fmi3 = stepped(block="pythonfmu", module="slave3", make="spec_slave3", get="get_float64")
+    fmi2 = stepped(block="pythonfmu3", module="slave", make="spec_slave", get="get_real")
+    assert fmi3 == fmi2 and set(fmi3) == {"Plant", "Controller", "Guidance"}
+    # and the FMU bundles neither the FMI 2.0 adapter nor anything importing it
+    script, _ = fmi3_script(ROOT / "fmus" / "plant" / "plant.py", tmp_path)
+    modules = bundled_modules(script)
+    assert "fmus.framework.slave3" in modules and "fmus.framework.slave" not in modules
 
 
 def test_errors_are_statuses_and_the_host_survives_them(fmi3_fmus, tmp_path):

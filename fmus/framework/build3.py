@@ -17,10 +17,10 @@ The generated script is named NAME_fmi3.py: pythonfmu FMUs loaded in one
 process share sys.modules, and the FMI 2.0 FMU's script module is already
 called NAME. The FMU bundles the modules of `hypersonic` and `fmus` the script
 imports (fmus.framework.build.stage_packages) and pythonfmu3's Python modules
-(the pythonfmu3 builder does that). fmus.framework.slave3 shares PortSlave's
-methods, so the FMI 3.0 FMU imports fmus.framework.slave and through it
-pythonfmu 0.7.0's Python package: the host needs pythonfmu installed, as it
-does for the FMI 2.0 FMUs (see docs/fmi3.md).
+(the pythonfmu3 builder does that). fmus.framework.slave3 is the FMI 3.0
+adapter of fmus.framework.behaviour, which imports no FMI library: the FMU
+does not import pythonfmu (the FMI 2.0 library), and a host needs no pythonfmu
+installed to run it.
 """
 from __future__ import annotations
 
@@ -48,11 +48,11 @@ class {name}(_Base, Fmi3Slave):
 
 def component_spec(model_class: type) -> type:
     """The component spec a PortSlave class is made of (fmus.framework.slave.spec_slave)."""
-    from .slave import PortSlave
+    from .behaviour import PortBehaviour
 
     for klass in model_class.__mro__:
         if (issubclass(klass, Component) and klass is not Component
-                and not issubclass(klass, PortSlave)):
+                and not issubclass(klass, PortBehaviour)):
             return klass
     raise TypeError(f"{model_class.__name__} is not made from a component spec")
 
