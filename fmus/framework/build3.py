@@ -10,7 +10,8 @@ bases), writes a three-line FMI 3.0 script over fmus.framework.slave3.spec_slave
 (class X, so the modelIdentifier is the same as the FMI 2.0 FMU's), builds it
 with pythonfmu3 (state get/set and serialization on, variable step size),
 rewrites its modelDescription.xml from the ports, with the FMI 2.0 build's
-header, units and DefaultExperiment (fmus.framework.model_description3), and
+header, units and DefaultExperiment (fmus.framework.model_description, its
+FMI3 dialect), and
 fmpy validates it. The ports exist once, in the spec.
 
 The generated script is named NAME_fmi3.py: pythonfmu FMUs loaded in one
@@ -79,7 +80,7 @@ def build_fmu3(script: Path, dest: Path, header: dict[str, str] | None = None) -
     (fmus.build.project_header), as for the FMI 2.0 build."""
     from pythonfmu3 import FmuBuilder
 
-    from .model_description3 import rewrite
+    from .model_description import FMI3, rewrite
 
     dest = Path(dest)
     saved_path, saved_cwd = list(sys.path), os.getcwd()
@@ -102,6 +103,6 @@ def build_fmu3(script: Path, dest: Path, header: dict[str, str] | None = None) -
                 data = src.read(item.filename)
                 if item.filename == "modelDescription.xml":
                     data = rewrite(data, spec.PORTS, getattr(spec, "description", None), header,
-                                   getattr(spec, "default_experiment", None))
+                                   getattr(spec, "default_experiment", None), FMI3)
                 dst.writestr(item.filename, data)
     return dest

@@ -1,45 +1,114 @@
-"""Rewrite pythonfmu's modelDescription.xml from a PORTS declaration.
+"""Rewrite pythonfmu's (FMI 2.0) or pythonfmu3's (FMI 3.0) modelDescription.xml
+from a PORTS declaration: one writer, two dialects (FMI2, FMI3).
 
-Adds what pythonfmu 0.7.0 leaves out: UnitDefinitions and units, min/max/
-nominal, initial/variability, ModelStructure/Outputs with dependencies and
-ModelStructure/InitialUnknowns, a BaseUnit on every unit (fmus.framework.
-units) and degree DisplayUnits on the angles (displayUnit on their
-variables), the header's version, copyright, license and author (`header`,
-the project's metadata, given by the build step) and a DefaultExperiment.
-Variables are matched by name; value
-references stay as pythonfmu assigned them (PORTS order, from 0).
-`dependencies` lists 1-based ModelVariables indices, as FMI 2.0 requires (here
-index = value reference + 1), with dependenciesKind "dependent".
-InitialUnknowns lists every output, depending on its direct inputs and on all
-parameters.
+From the same port specs, the same unit table (fmus.framework.units) and the
+same header and DefaultExperiment, both versions get what their builders
+leave out or write differently:
+- UnitDefinitions from the ports' units: a <BaseUnit> on every unit
+  (fmus.framework.units.base_unit; a unit it cannot express refuses the
+  build) and the degree <DisplayUnit> of the angles, with displayUnit on
+  their variables (neither builder writes DisplayUnits);
+- the header's version, copyright, license and author (`header`, the
+  project's metadata, given by the build step) and a <DefaultExperiment>;
+- causality, variability, initial, description, unit, min/max/nominal, and
+  start values with 17 significant digits (FMI 2.0: where the port gives one;
+  FMI 3.0: every start, as pythonfmu3 writes 16 digits and not every float64
+  survives those);
+- ModelStructure outputs with their `dependencies` (dependenciesKind
+  "dependent"; pythonfmu3 writes none, so an importer would have to assume
+  every output depends on every input), and the initial unknowns: every
+  output, depending on its direct inputs and on all parameters.
+
+The dialects differ where the standards do: FMI 2.0 keeps a variable's
+attributes on its type element (<Real unit=.../>) and names a variable in
+ModelStructure by its 1-based ModelVariables index (<Outputs><Unknown
+index=.../>, here index = value reference + 1); FMI 3.0 keeps them on the
+variable (<Float64 unit=.../>), names it by value reference (<Output
+valueReference=.../>) and has an independent variable (`time`), which is not
+a port and is left as written. Variables are matched by name; value
+references stay as the builder assigned them (PORTS order, from 0).
 """
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 
 from hypersonic.components.ports import Port, inputs, outputs, parameters
 
 from .units import base_unit, display_unit
 
-GENERATION_TOOL = "hypersonic-guidance FMU framework (fmus.framework, on PythonFMU {version})"
 INITIAL = {"parameter": "exact", "input": None, "output": "calculated"}
 HEADER = ("version", "copyright", "license", "author")  # fmiModelDescription attributes
 EXPERIMENT = (("startTime", "start_time"), ("stopTime", "stop_time"),
               ("stepSize", "step_size"), ("tolerance", "tolerance"))
 
 
+@dataclass(frozen=True)
+class Dialect:
+    """What an FMI version's modelDescription.xml spells its own way."""
+
+    fmi_version: str | None      # the fmiVersion a description must have (None: any)
+    tool: str                    # generationTool, {version}: the builder's version
+    builder: str                 # the builder's generationTool before its version
+    before_units: tuple[str, ...]  # the children UnitDefinitions follow
+    types: dict[str, str]        # port type -> the variable's type element
+    on_variable: bool            # attributes on the variable (FMI 3.0), not its type element
+    every_start: bool            # write every start value (else only those a port gives)
+    reference: str               # the attribute that names a variable in ModelStructure
+    outputs: tuple[str | None, str]  # (container or None, element) of the outputs
+    initial_unknowns: tuple[str | None, str]  # the same for the initial unknowns
+
+    def key(self, variable: ET.Element, index: int) -> int:
+        """How ModelStructure names the variable (index: its 1-based position)."""
+        return index if self.reference == "index" else int(variable.get("valueReference"))
+
+    def type_node(self, variable: ET.Element, port: Port) -> ET.Element:
+        """The element that carries the variable's start, unit, min, max, nominal."""
+        wanted = self.types[port.type]
+        if self.on_variable:
+            if variable.tag != wanted:
+                raise ValueError(f"variable {port.name} is a {variable.tag}, "
+                                 f"its port a {port.type}")
+            return variable
+        node = variable.find(wanted)
+        if node is None:
+            raise ValueError(f"variable {port.name} is not of type {port.type}")
+        return node
+
+
+FMI2 = Dialect(
+    fmi_version=None,
+    tool="hypersonic-guidance FMU framework (fmus.framework, on PythonFMU {version})",
+    builder="PythonFMU ", before_units=("CoSimulation",),
+    types={"Real": "Real", "Integer": "Integer", "Boolean": "Boolean"},
+    on_variable=False, every_start=False, reference="index",
+    outputs=("Outputs", "Unknown"), initial_unknowns=("InitialUnknowns", "Unknown"))
+FMI3 = Dialect(
+    fmi_version="3.0",
+    tool="hypersonic-guidance FMU framework (fmus.framework, on PythonFMU3 {version})",
+    builder="PythonFMU3 ", before_units=("ModelExchange", "CoSimulation", "ScheduledExecution"),
+    types={"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"},
+    on_variable=True, every_start=True, reference="valueReference",
+    outputs=(None, "Output"), initial_unknowns=(None, "InitialUnknown"))
+GENERATION_TOOL = FMI2.tool
+
+
 def rewrite(xml_bytes: bytes, ports: tuple[Port, ...], description: str | None = None,
-            header: dict[str, str] | None = None, default_experiment=None) -> bytes:
-    """header: {version, copyright, license, author} (those given replace
-    pythonfmu's); default_experiment: an object with start_time, stop_time,
+            header: dict[str, str] | None = None, default_experiment=None,
+            dialect: Dialect = FMI2) -> bytes:
+    """header: {version, copyright, license, author} (those given replace the
+    builder's); default_experiment: an object with start_time, stop_time,
     step_size and tolerance (None: left out), e.g.
     hypersonic.components.experiment.DefaultExperiment."""
     root = ET.fromstring(xml_bytes)
-    set_header(root, GENERATION_TOOL, "PythonFMU ", description, header)
-    add_unit_definitions(root, ports)
+    if dialect.fmi_version is not None and root.get("fmiVersion") != dialect.fmi_version:
+        raise ValueError(f"not an FMI {dialect.fmi_version} modelDescription "
+                         f"(fmiVersion {root.get('fmiVersion')!r})")
+    set_header(root, dialect.tool, dialect.builder, description, header)
+    add_unit_definitions(root, ports, dialect)
     set_default_experiment(root, default_experiment)
-    indices = update_variables(root, ports)
-    replace_model_structure(root, ports, indices)
+    keys = update_variables(root, ports, dialect)
+    replace_model_structure(root, ports, keys, dialect)
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
@@ -58,7 +127,7 @@ def set_header(root: ET.Element, tool: str, builder: str, description: str | Non
         root.set(key, value)
 
 
-def add_unit_definitions(root: ET.Element, ports) -> None:
+def add_unit_definitions(root: ET.Element, ports, dialect: Dialect = FMI2) -> None:
     units = sorted({p.unit for p in ports if p.unit})
     old = root.find("UnitDefinitions")
     if old is not None:
@@ -72,7 +141,8 @@ def add_unit_definitions(root: ET.Element, ports) -> None:
         display = display_unit(unit)
         if display is not None:
             ET.SubElement(element, "DisplayUnit", name=display[0], factor=repr(display[1]))
-    position = list(root).index(root.find("CoSimulation")) + 1
+    children = list(root)
+    position = max(children.index(c) for c in children if c.tag in dialect.before_units) + 1
     root.insert(position, node)
 
 
@@ -90,30 +160,37 @@ def set_default_experiment(root: ET.Element, experiment) -> None:
     root.insert(list(root).index(root.find("ModelVariables")), node)
 
 
-def update_variables(root: ET.Element, ports) -> dict[str, int]:
-    """Set attributes from the ports; return the 1-based index of each variable."""
+def update_variables(root: ET.Element, ports, dialect: Dialect = FMI2) -> dict[str, int]:
+    """Set attributes from the ports; return how ModelStructure names each
+    variable (Dialect.key)."""
     by_name = {p.name: p for p in ports}
-    indices = {}
+    keys = {}
     for index, variable in enumerate(root.find("ModelVariables"), start=1):
-        port = by_name[variable.get("name")]
-        indices[port.name] = index
-        update_variable(variable, port)
-    missing = set(by_name) - set(indices)
+        name = variable.get("name")
+        if variable.get("causality") == "independent":
+            continue
+        if name not in by_name:
+            raise ValueError(f"variable {name} of modelDescription.xml is not a port")
+        port = by_name[name]
+        type_node = dialect.type_node(variable, port)
+        keys[name] = dialect.key(variable, index)
+        update_variable(variable, type_node, port, dialect)
+    missing = set(by_name) - set(keys)
     if missing:
         raise ValueError(f"ports missing from modelDescription.xml: {sorted(missing)}")
-    return indices
+    return keys
 
 
-def update_variable(variable: ET.Element, port: Port) -> None:
+def update_variable(variable: ET.Element, type_node: ET.Element, port: Port,
+                    dialect: Dialect = FMI2) -> None:
     variable.set("causality", port.causality)
     variable.set("variability", port.variability)
     set_or_drop(variable, "initial", INITIAL[port.causality])
     set_or_drop(variable, "description", port.description or None)
-    type_node = variable.find(port.type)
-    if type_node is None:
-        raise ValueError(f"variable {port.name} is not of type {port.type}")
     if port.causality == "output":
         set_or_drop(type_node, "start", None)
+    elif dialect.every_start:
+        type_node.set("start", format_value(port.initial_value, port.type))
     elif port.start is not None:
         type_node.set("start", format_value(port.start, port.type))
     for key in ("unit", "min", "max", "nominal"):
@@ -140,7 +217,8 @@ def set_or_drop(node: ET.Element, key: str, value: str | None) -> None:
         node.set(key, value)
 
 
-def replace_model_structure(root: ET.Element, ports, indices: dict[str, int]) -> None:
+def replace_model_structure(root: ET.Element, ports, keys: dict[str, int],
+                            dialect: Dialect = FMI2) -> None:
     old = root.find("ModelStructure")
     if old is not None:
         root.remove(old)
@@ -149,21 +227,18 @@ def replace_model_structure(root: ET.Element, ports, indices: dict[str, int]) ->
     if not output_ports:
         return
     all_inputs = tuple(p.name for p in inputs(ports))
-    node = ET.SubElement(structure, "Outputs")
-    for port in output_ports:
-        direct = all_inputs if port.depends_on is None else port.depends_on
-        add_unknown(node, indices[port.name], [indices[n] for n in direct])
-    # InitialUnknowns: outputs at initialisation may depend on their direct
-    # inputs and on every parameter (initial="exact").
-    node = ET.SubElement(structure, "InitialUnknowns")
-    parameter_indices = [indices[p.name] for p in parameters(ports)]
-    for port in output_ports:
-        direct = all_inputs if port.depends_on is None else port.depends_on
-        add_unknown(node, indices[port.name], sorted([indices[n] for n in direct] + parameter_indices))
-
-
-def add_unknown(parent: ET.Element, index: int, dependencies: list[int]) -> None:
-    unknown = ET.SubElement(parent, "Unknown", index=str(index))
-    unknown.set("dependencies", " ".join(map(str, dependencies)))
-    if dependencies:
-        unknown.set("dependenciesKind", " ".join(["dependent"] * len(dependencies)))
+    parameter_keys = [keys[p.name] for p in parameters(ports)]
+    # initial unknowns: outputs at initialisation may depend on their direct
+    # inputs and on every parameter (initial="exact")
+    for (container, tag), initial in ((dialect.outputs, False),
+                                      (dialect.initial_unknowns, True)):
+        parent = structure if container is None else ET.SubElement(structure, container)
+        for port in output_ports:
+            direct = all_inputs if port.depends_on is None else port.depends_on
+            dependencies = [keys[n] for n in direct]
+            if initial:
+                dependencies = sorted(dependencies + parameter_keys)
+            unknown = ET.SubElement(parent, tag, {dialect.reference: str(keys[port.name])})
+            unknown.set("dependencies", " ".join(map(str, dependencies)))
+            if dependencies:
+                unknown.set("dependenciesKind", " ".join(["dependent"] * len(dependencies)))
