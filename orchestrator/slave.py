@@ -1,15 +1,21 @@
-"""One loaded FMU: fmpy's FMU2Slave (FMI 2.0) or FMU3Slave (FMI 3.0, Slave3)
-plus raw FMI calls on preallocated buffers.
+"""One loaded FMU: fmpy's FMU2Slave (FMI 2.0) or FMU3Slave (FMI 3.0) plus raw
+FMI calls on preallocated buffers.
 
 fmpy's FMU2Slave.getReal/setReal build new ctypes arrays on every call. The
 master instead calls the FMI functions themselves (the ctypes functions fmpy
 loaded, `fmu.dll.fmi2GetReal` ...) with value-reference arrays and value
 pointers prepared once (see `Transfer`), and checks the returned status.
 
+One `Slave` drives both versions from a table of the version's calls
+(`FmiCalls`: FMI2, FMI3): the function names, the fmpy class and how it is
+instantiated, the doStep and get/set calls as the master calls them, whether
+the start time goes to setupExperiment or enterInitializationMode.
+`open_slave` picks the table by the FMU's fmiVersion.
+
 Log messages of all FMI 2.0 FMUs go to one logger callback that keeps the
 last messages of each instance, so that an error can quote what the FMU said
-(an FMI 3.0 logger is told no instance name: Slave3 gives each instance a
-callback of its own). `open_slave` picks the class by the FMU's fmiVersion.
+(an FMI 3.0 logger is told no instance name: each FMI 3.0 instance gets a
+callback of its own).
 """
 from __future__ import annotations
 
@@ -112,36 +118,148 @@ class Transfer:
         self.function = None  # the raw fmi2Get/SetXXX, bound by the slave
 
 
-class Slave:
-    """An instantiated FMU2Slave with its raw FMI functions."""
+class FmiCalls:
+    """The calls of one FMI version, as the master's Slave makes them.
 
-    def __init__(self, name: str, fmu_path: Path, interface: Interface, workdir: Path):
+    fmi_version; prefix of the C functions (fmi2, fmi3); access: port type ->
+    the name fmpy and the C functions give it (fmi2GetReal / fmi3GetFloat64,
+    fmpy setReal / setFloat64); renamed: fmpy's FMI 2.0 method names -> this
+    version's; instantiate: the C function named when loading fails;
+    open(slave, unzip): the instantiated fmpy FMU; do_step(slave, dll): the
+    function the master calls as do_step(instance, t, dt, noSetPrior);
+    transfer(raw, t, get): the function the master calls as f(instance, vrs,
+    n, pointer) for the Transfer t (get: an output); setup_experiment: the
+    start and stop time go to setupExperiment (FMI 2.0) or else to
+    enterInitializationMode (FMI 3.0)."""
+
+    def __init__(self, fmi_version, prefix, access, renamed, instantiate, open, do_step,
+                 transfer, setup_experiment):
+        self.fmi_version, self.prefix = fmi_version, prefix
+        self.access, self.renamed = access, renamed
+        self.instantiate, self.open, self.do_step = instantiate, open, do_step
+        self.transfer, self.setup_experiment = transfer, setup_experiment
+
+    def function_name(self, kind: str, type_name: str) -> str:
+        """The C function of a get or set (kind "Get", "Set") of a port type."""
+        return f"{self.prefix}{kind}{self.access[type_name]}"
+
+
+def _open_fmi2(slave: Slave, unzip: Path):
+    interface = slave.interface
+    fmu = FMU2Slave(guid=interface.guid, unzipDirectory=str(unzip),
+                    modelIdentifier=interface.model_identifier, instanceName=slave.name)
+    fmu.instantiate(callbacks=CALLBACKS, loggingOn=True)
+    return fmu
+
+
+def _open_fmi3(slave: Slave, unzip: Path):
+    from fmpy.fmi3 import FMU3Slave
+
+    messages = MESSAGES.setdefault(slave.name, collections.deque(maxlen=20))
+
+    def log(env, status, category, message):  # FMI 3.0 passes no instance name
+        messages.append((status, message.decode("utf-8", "replace") if message else ""))
+
+    interface = slave.interface
+    fmu = FMU3Slave(guid=interface.guid, unzipDirectory=str(unzip),
+                    modelIdentifier=interface.model_identifier, instanceName=slave.name)
+    fmu.instantiate(loggingOn=True, logMessage=log)
+    return fmu
+
+
+def _do_step_fmi3(slave: Slave, dll):
+    """fmi3DoStep with its four out-arguments prepared once; terminateSimulation
+    turns the step into a failure (status discard)."""
+    from fmpy.fmi3 import fmi3Boolean, fmi3Float64
+
+    messages = MESSAGES.setdefault(slave.name, collections.deque(maxlen=20))
+    event, terminate, early, last = fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()
+    slave._step_flags = (event, terminate, early, last)  # kept alive with the slave
+    pointers = tuple(ctypes.byref(f) for f in slave._step_flags)
+    raw_step = dll.fmi3DoStep
+
+    def do_step(instance, t, dt, no_set_prior):
+        status = raw_step(instance, t, dt, no_set_prior, *pointers)
+        if status <= 1 and terminate.value:
+            messages.append((2, "the FMU asked to terminate the simulation "
+                                "(terminateSimulation)"))
+            return 2
+        return status
+
+    return do_step
+
+
+def _transfer_fmi3(raw, t: Transfer, get: bool):
+    """fmi3Get/SetXXX take nValues as well; fmi3Boolean is a C bool (1 byte) while
+    the master keeps Booleans as int32 (fmi2Boolean): Booleans go through a bool
+    buffer of their own (kept alive with the transfer)."""
+    if t.type != "Boolean":
+        def call(instance, vrs, n, pointer):
+            return raw(instance, vrs, n, pointer, n)
+        return call
+    staging = t.staging = np.zeros(t.n, dtype=np.bool_)
+    bools = staging.ctypes.data_as(ctypes.POINTER(ctypes.c_bool))
+    view = t.view
+    if get:
+        def call(instance, vrs, n, pointer):
+            status = raw(instance, vrs, n, bools, n)
+            if status <= 1:
+                view[:] = staging
+            return status
+    else:
+        def call(instance, vrs, n, pointer):
+            staging[:] = view
+            return raw(instance, vrs, n, bools, n)
+    return call
+
+
+FMI2 = FmiCalls(
+    "2.0", "fmi2",
+    {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"},
+    {}, "fmi2Instantiate", _open_fmi2, lambda slave, dll: dll.fmi2DoStep,
+    lambda raw, t, get: raw, setup_experiment=True)
+FMI3 = FmiCalls(
+    "3.0", "fmi3",
+    {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"},
+    {"setReal": "setFloat64", "getReal": "getFloat64", "setInteger": "setInt32",
+     "getInteger": "getInt32", "getFMUstate": "getFMUState", "setFMUstate": "setFMUState",
+     "freeFMUstate": "freeFMUState", "serializeFMUstate": "serializeFMUState",
+     "deSerializeFMUstate": "deserializeFMUState"},
+    "fmi3InstantiateCoSimulation", _open_fmi3, _do_step_fmi3, _transfer_fmi3,
+    setup_experiment=False)
+FMI_CALLS = {"2.0": FMI2, "3.0": FMI3}
+
+
+class Slave:
+    """An instantiated FMU with its raw FMI functions; `fmi`: the version's calls
+    (FMI2 or FMI3), the master drives both alike."""
+
+    def __init__(self, name: str, fmu_path: Path, interface: Interface, workdir: Path,
+                 fmi: FmiCalls = FMI2):
         self.name = name
         self.interface = interface
+        self.fmi = fmi
         self.step_multiple = 1
         unzip = unpacked(Path(fmu_path), name) \
             if Path(fmu_path).is_file() else Path(fmu_path)
         check_pythonfmu_script(unzip, name, Path(fmu_path).name)
         MESSAGES.pop(name, None)  # messages of an earlier instance of that name
         try:
-            self.fmu = FMU2Slave(guid=interface.guid, unzipDirectory=str(unzip),
-                                 modelIdentifier=interface.model_identifier, instanceName=name)
-            self.fmu.instantiate(callbacks=CALLBACKS, loggingOn=True)
+            self.fmu = fmi.open(self, unzip)
         except Exception as e:
             raise FMUCallError(f"cannot load {Path(fmu_path).name}: {e}", name,
-                               function="fmi2Instantiate") from None
+                               function=fmi.instantiate) from None
         self.instance = self.fmu.component
         dll = self.fmu.dll
-        self.get = {"Real": dll.fmi2GetReal, "Integer": dll.fmi2GetInteger,
-                    "Boolean": dll.fmi2GetBoolean}
-        self.set = {"Real": dll.fmi2SetReal, "Integer": dll.fmi2SetInteger,
-                    "Boolean": dll.fmi2SetBoolean}
-        self.do_step = dll.fmi2DoStep
-        self.step_function = "fmi2DoStep"  # named in a failed step's error
+        self.get = {t: getattr(dll, fmi.function_name("Get", t)) for t in NP_TYPES}
+        self.set = {t: getattr(dll, fmi.function_name("Set", t)) for t in NP_TYPES}
+        self.do_step = fmi.do_step(self, dll)
+        self.step_function = f"{fmi.prefix}DoStep"  # named in a failed step's error
         self.outputs: list[Transfer] = []
         self.inputs: list[Transfer] = []
         self.terminated = False
         self.worst = 0  # the worst status a call returned (FMI_ERROR, FMI_FATAL: see close)
+        self.start_time, self.stop_time = 0.0, None
 
     # ----- errors ---------------------------------------------------------------------
     def failure(self, function: str, status: int, time: float | None,
@@ -174,15 +292,20 @@ class Slave:
         return None
 
     def call(self, function: str, time: float | None, *args):
-        """Call an fmpy FMU2Slave method; FMI errors become FMUCallError."""
+        """Call an fmpy method by its FMU2Slave name (the version's name is called);
+        FMI errors become FMUCallError."""
+        if function == "enterInitializationMode" and not self.fmi.setup_experiment:
+            args = (None, self.start_time, self.stop_time)  # FMI 3.0: the times go here
         try:
-            return getattr(self.fmu, function)(*args)
+            return getattr(self.fmu, self.fmi.renamed.get(function, function))(*args)
         except FMICallException as e:
             raise self.failure(e.function, e.status, time) from None
 
     # ----- life cycle -------------------------------------------------------------------
     def setup(self, start: float, stop: float | None) -> None:
-        self.call("setupExperiment", start, None, start, stop)
+        self.start_time, self.stop_time = start, stop
+        if self.fmi.setup_experiment:  # FMI 3.0 has none: see call
+            self.call("setupExperiment", start, None, start, stop)
 
     def write(self, values: dict[str, object], time: float | None) -> None:
         """Set named variables, one call per type (initialisation only)."""
@@ -193,10 +316,8 @@ class Slave:
             vrs.append(v.value_reference)
             vals.append(value)
         for kind, (vrs, vals) in by_type.items():
-            method = {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean",
-                      "String": "setString"}[kind]
             try:
-                getattr(self.fmu, method)(vrs, vals)
+                getattr(self.fmu, f"set{self.fmi.access[kind]}")(vrs, vals)
             except FMICallException as e:
                 names = [n for n in values if self.interface.variables[n].transport == kind]
                 raise self.failure(e.function, e.status, time,
@@ -207,10 +328,9 @@ class Slave:
         result = {}
         for name in names:
             v = self.interface.variables[name]
-            method = {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean",
-                      "String": "getString"}[v.transport]
             try:
-                result[name] = getattr(self.fmu, method)([v.value_reference])[0]
+                result[name] = getattr(self.fmu, f"get{self.fmi.access[v.transport]}")(
+                    [v.value_reference])[0]
             except FMICallException as e:
                 raise self.failure(e.function, e.status, None, name) from None
         return result
@@ -218,19 +338,23 @@ class Slave:
     def bind(self, arrays: dict[str, np.ndarray]) -> None:
         """Prepare the per-step call lists (after the master laid out its arrays).
 
-        pulls: (fmi2GetXXX, instance, vrs, n, pointer, name)
-        pushes: (source array, sources, view, factor, offset, fmi2SetXXX, instance,
+        pulls: (get, instance, vrs, n, pointer, name)
+        pushes: (source array, sources, view, factor, offset, set, instance,
                  vrs, n, pointer, name)
+        get, set: called as f(instance, vrs, n, pointer), the raw fmi2Get/SetXXX
+        itself (FMI 2.0) or what the version's table makes of fmi3Get/SetXXX
+        (FmiCalls.transfer); name: the C function, named in an error.
         """
         for t in self.outputs:
             t.function = self.get[t.type]
         for t in self.inputs:
             t.function = self.set[t.type]
-        self.pulls = tuple((t.function, self.instance, t.vrs, t.n, t.pointer, f"fmi2Get{t.type}")
-                           for t in self.outputs)
-        self.pushes = tuple((arrays[t.type], t.sources, t.view, t.factor, t.offset, t.function,
-                             self.instance, t.vrs, t.n, t.pointer, f"fmi2Set{t.type}")
-                            for t in self.inputs)
+        fmi = self.fmi
+        self.pulls = tuple((fmi.transfer(t.function, t, True), self.instance, t.vrs, t.n,
+                            t.pointer, fmi.function_name("Get", t.type)) for t in self.outputs)
+        self.pushes = tuple((arrays[t.type], t.sources, t.view, t.factor, t.offset,
+                             fmi.transfer(t.function, t, False), self.instance, t.vrs, t.n,
+                             t.pointer, fmi.function_name("Set", t.type)) for t in self.inputs)
 
     def pull(self, time: float | None) -> None:
         """Read all outputs into the master's arrays."""
@@ -305,160 +429,8 @@ class Slave:
             pass
 
 
-# FMI 2.0 names of the fmpy calls (Slave's), and their FMI 3.0 counterparts
-FMI3_CALLS = {"setReal": "setFloat64", "getReal": "getFloat64", "setInteger": "setInt32",
-              "getInteger": "getInt32", "getFMUstate": "getFMUState",
-              "setFMUstate": "setFMUState", "freeFMUstate": "freeFMUState",
-              "serializeFMUstate": "serializeFMUState",
-              "deSerializeFMUstate": "deserializeFMUState"}
-FMI3_ACCESS = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
-
-
-class Slave3(Slave):
-    """An instantiated FMI 3.0 co-simulation FMU (fmpy's FMU3Slave), with the
-    interface of Slave: the master drives both alike.
-
-    What differs from FMI 2.0: fmi3Get/SetXXX take nValues as well; fmi3Boolean
-    is a C bool (1 byte) while the master keeps Booleans as int32 (fmi2Boolean),
-    so Boolean transfers go through a bool buffer of their own; fmi3DoStep has
-    four more out-arguments (prepared once; terminateSimulation turns the step
-    into a failure, status discard); there is no setupExperiment: the start and
-    stop time go to fmi3EnterInitializationMode; the FMU state functions are
-    spelt with a capital S.
-    """
-
-    def __init__(self, name: str, fmu_path: Path, interface: Interface, workdir: Path):
-        from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
-
-        self.name = name
-        self.interface = interface
-        self.step_multiple = 1
-        unzip = unpacked(Path(fmu_path), name) \
-            if Path(fmu_path).is_file() else Path(fmu_path)
-        check_pythonfmu_script(unzip, name, Path(fmu_path).name)
-        MESSAGES.pop(name, None)
-        messages = MESSAGES.setdefault(name, collections.deque(maxlen=20))
-
-        def log(env, status, category, message):  # FMI 3.0 passes no instance name
-            messages.append((status, message.decode("utf-8", "replace") if message else ""))
-
-        try:
-            self.fmu = FMU3Slave(guid=interface.guid, unzipDirectory=str(unzip),
-                                 modelIdentifier=interface.model_identifier, instanceName=name)
-            self.fmu.instantiate(loggingOn=True, logMessage=log)
-        except Exception as e:
-            raise FMUCallError(f"cannot load {Path(fmu_path).name}: {e}", name,
-                               function="fmi3InstantiateCoSimulation") from None
-        self.instance = self.fmu.component
-        dll = self.fmu.dll
-        self.get = {t: getattr(dll, f"fmi3Get{a}") for t, a in FMI3_ACCESS.items()
-                    if t != "String"}
-        self.set = {t: getattr(dll, f"fmi3Set{a}") for t, a in FMI3_ACCESS.items()
-                    if t != "String"}
-        event, terminate, early, last = fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()
-        self._step_flags = (event, terminate, early, last)  # kept alive with the slave
-        pointers = tuple(ctypes.byref(f) for f in self._step_flags)
-        raw_step = dll.fmi3DoStep
-
-        def do_step(instance, t, dt, no_set_prior):
-            status = raw_step(instance, t, dt, no_set_prior, *pointers)
-            if status <= 1 and terminate.value:
-                messages.append((2, "the FMU asked to terminate the simulation "
-                                    "(terminateSimulation)"))
-                return 2
-            return status
-
-        self.do_step = do_step
-        self.step_function = "fmi3DoStep"
-        self.outputs = []
-        self.inputs = []
-        self.terminated = False
-        self.worst = 0
-        self.start_time, self.stop_time = 0.0, None
-
-    def setup(self, start: float, stop: float | None) -> None:
-        self.start_time, self.stop_time = start, stop  # FMI 3.0 has no setupExperiment
-
-    def call(self, function: str, time: float | None, *args):
-        if function == "enterInitializationMode":
-            args = (None, self.start_time, self.stop_time)
-        try:
-            return getattr(self.fmu, FMI3_CALLS.get(function, function))(*args)
-        except FMICallException as e:
-            raise self.failure(e.function, e.status, time) from None
-
-    def write(self, values: dict[str, object], time: float | None) -> None:
-        by_type: dict[str, tuple[list[int], list]] = {}
-        for name, value in values.items():
-            v = self.interface.variables[name]
-            vrs, vals = by_type.setdefault(v.transport, ([], []))
-            vrs.append(v.value_reference)
-            vals.append(value)
-        for kind, (vrs, vals) in by_type.items():
-            try:
-                getattr(self.fmu, f"set{FMI3_ACCESS[kind]}")(vrs, vals)
-            except FMICallException as e:
-                names = [n for n in values if self.interface.variables[n].transport == kind]
-                raise self.failure(e.function, e.status, time,
-                                   names[0] if len(names) == 1 else None) from None
-
-    def read(self, names: list[str]) -> dict[str, object]:
-        result = {}
-        for name in names:
-            v = self.interface.variables[name]
-            try:
-                value = getattr(self.fmu, f"get{FMI3_ACCESS[v.transport]}")([v.value_reference])[0]
-            except FMICallException as e:
-                raise self.failure(e.function, e.status, None, name) from None
-            result[name] = value
-        return result
-
-    def bind(self, arrays: dict[str, np.ndarray]) -> None:
-        """As Slave.bind, with nValues and a bool buffer for Booleans:
-        pulls: (fmi3GetXXX, instance, vrs, n, bool buffer or None, pointer, view, name)
-        pushes: (source array, sources, view, factor, offset, fmi3SetXXX, instance,
-                 vrs, n, bool buffer or None, pointer, name)"""
-        for t in self.outputs:
-            t.function = self.get[t.type]
-        for t in self.inputs:
-            t.function = self.set[t.type]
-
-        def buffer(t):
-            if t.type != "Boolean":
-                return None, t.pointer
-            staging = np.zeros(t.n, dtype=np.bool_)
-            t.staging = staging  # kept alive with the transfer
-            return staging, staging.ctypes.data_as(ctypes.POINTER(ctypes.c_bool))
-
-        self.pulls = tuple((t.function, self.instance, t.vrs, t.n, *buffer(t), t.view,
-                            f"fmi3Get{FMI3_ACCESS[t.type]}") for t in self.outputs)
-        self.pushes = tuple((arrays[t.type], t.sources, t.view, t.factor, t.offset, t.function,
-                             self.instance, t.vrs, t.n, *buffer(t),
-                             f"fmi3Set{FMI3_ACCESS[t.type]}") for t in self.inputs)
-
-    def pull(self, time: float | None) -> None:
-        for function, instance, vrs, n, staging, pointer, view, name in self.pulls:
-            status = function(instance, vrs, n, pointer, n)
-            if status > 1:
-                raise self.failure(name, status, time)
-            if staging is not None:
-                view[:] = staging
-
-    def push(self, time: float | None) -> None:
-        for array, sources, view, factor, offset, function, instance, vrs, n, staging, \
-                pointer, name in self.pushes:
-            array.take(sources, out=view)
-            if factor is not None:
-                view *= factor
-                view += offset
-            if staging is not None:
-                staging[:] = view
-            status = function(instance, vrs, n, pointer, n)
-            if status > 1:
-                raise self.failure(name, status, time)
-
-
 def open_slave(name: str, fmu_path: Path, interface: Interface, workdir: Path) -> Slave:
-    """The Slave of an FMU: Slave3 for an FMI 3.0 FMU, Slave for FMI 2.0."""
-    cls = Slave3 if interface.fmi_version == "3.0" else Slave
-    return cls(name, fmu_path, interface, workdir)
+    """The Slave of an FMU, with the calls of its FMI version (FMI3 for an FMI 3.0
+    FMU, FMI2 otherwise)."""
+    fmi = FMI3 if interface.fmi_version == "3.0" else FMI2
+    return Slave(name, fmu_path, interface, workdir, fmi)

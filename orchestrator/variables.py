@@ -32,8 +32,8 @@ TRANSPORT = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
              "Boolean": "Boolean", "String": "String"}
 # FMI 3.0 types the master moves, by their FMI 2.0 names (fmi3Float64 is a C
 # double and fmi3Int32 a C int, like fmi2Real and fmi2Integer; fmi3Boolean is
-# a C bool, which orchestrator.slave.Slave3 converts; FMI 3.0's Enumeration is
-# an Int64 and is not moved)
+# a C bool, which orchestrator.slave's FMI3 calls convert; FMI 3.0's
+# Enumeration is an Int64 and is not moved)
 FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
 VERSIONS = ("2.0", "3.0")
 
