@@ -53,3 +53,33 @@ class SingleFmu:
         finally:
             self.fmu.freeInstance()
             shutil.rmtree(self.dir, ignore_errors=True)
+
+
+# A host process for the exit-guard tests (also run under valgrind): argv[1] goes
+# first on sys.path, each FMU of argv[3:] is instantiated once with fmpy, then all
+# are terminated and freed; it prints how many FMU libraries the version's exit
+# guard took ("guarded N") and "done". argv[2] "unguarded" turns the guard off
+# (the FMUs then use this process's fmus package, which has it turned off).
+EXIT_HOST = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from fmpy import extract, read_model_description
+from fmpy.{fmi} import {slave_class} as Slave
+from fmus.framework import {guard} as guard
+if sys.argv[2] == "unguarded":
+    guard.install = lambda *args: []
+slaves = []
+for i, fmu in enumerate(sys.argv[3:]):
+    md = read_model_description(fmu)
+    s = Slave(guid=md.guid, unzipDirectory=extract(fmu), instanceName=f"i{{i}}",
+              modelIdentifier=md.coSimulation.modelIdentifier)
+    s.instantiate()
+    slaves.append(s)
+for s in slaves:
+    s.terminate()
+    s.freeInstance()
+print("guarded", len(guard.GUARDED))
+print("done")
+"""
+FMI2_EXIT_HOST = EXIT_HOST.format(fmi="fmi2", slave_class="FMU2Slave", guard="exit_guard")
+FMI3_EXIT_HOST = EXIT_HOST.format(fmi="fmi3", slave_class="FMU3Slave", guard="exit_guard3")

@@ -20,6 +20,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
+from fmi_run import FMI2_EXIT_HOST  # noqa: I001 (tests/ is on sys.path)
 from fmus.framework import exit_guard
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -104,24 +105,6 @@ def test_exception_compensation_is_exact(toy_integrator_fmu, tmp_path):
     assert alive() is None
 
 
-VALGRIND_HOST = """
-import sys
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-slaves = []
-for i, fmu in enumerate(sys.argv[1:]):
-    md = read_model_description(fmu)
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu), instanceName=f"i{i}",
-                  modelIdentifier=md.coSimulation.modelIdentifier)
-    s.instantiate()
-    slaves.append(s)
-for s in slaves:
-    s.terminate()
-    s.freeInstance()
-print("done")
-"""
-
-
 def pythonfmu_errors(log: str) -> list[str]:
     """valgrind error records that happen in a pythonfmu library (the exit bug's read:
     'Invalid read of size 4 at finalizePythonInterpreter ... free'd')."""
@@ -141,11 +124,12 @@ def test_exit_has_no_use_after_free_under_valgrind(toy_gain_fmu, toy_source_fmu,
     log = tmp_path / "valgrind.log"
     result = subprocess.run(
         ["valgrind", "--undef-value-errors=no", f"--log-file={log}",
-         sys.executable, "-c", VALGRIND_HOST, str(toy_gain_fmu), str(toy_source_fmu)],
+         sys.executable, "-c", FMI2_EXIT_HOST, str(ROOT), "guard", str(toy_gain_fmu),
+         str(toy_source_fmu)],
         cwd=tmp_path, capture_output=True, text=True, timeout=600,
         env={**os.environ, "PYTHONMALLOC": "malloc"})
     assert result.returncode == 0, result.stderr[-2000:]
-    assert result.stdout.strip() == "done"
+    assert result.stdout.split() == ["guarded", "2", "done"]
     errors = pythonfmu_errors(log.read_text())
     assert errors == [], errors[0][:3000]
 

@@ -21,6 +21,7 @@ pytest.importorskip("pythonfmu3")
 from fmpy import read_model_description  # noqa: E402
 
 from fmi3_compare import compare, run_single  # noqa: E402
+from fmi_run import FMI3_EXIT_HOST  # noqa: E402
 from fmus.build import build_one, sources  # noqa: E402
 from fmus.framework.build3 import component_spec  # noqa: E402
 
@@ -268,32 +269,9 @@ def test_fmu_state_round_trips_and_refuses_garbage(fmi3_fmus):
         fmu.freeInstance()
 
 
-EXIT_HOST = """
-import sys
-sys.path.insert(0, sys.argv[1])
-from fmpy import extract, read_model_description
-from fmpy.fmi3 import FMU3Slave
-from fmus.framework import exit_guard3
-if sys.argv[2] == "unguarded":  # the FMUs use this process's fmus: no guard
-    exit_guard3.install = lambda: []
-slaves = []
-for i, fmu in enumerate(sys.argv[3:]):
-    md = read_model_description(fmu)
-    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(fmu), instanceName=f"i{i}",
-                  modelIdentifier=md.coSimulation.modelIdentifier)
-    s.instantiate()
-    slaves.append(s)
-for s in slaves:
-    s.terminate()
-    s.freeInstance()
-print("guarded", len(exit_guard3.GUARDED))
-print("done")
-"""
-
-
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the exit guard is Linux-only")
 def test_instantiating_an_fmi3_fmu_guards_its_library(fmi3_fmus, tmp_path):
-    run = subprocess.run([sys.executable, "-c", EXIT_HOST, str(ROOT), "guard",
+    run = subprocess.run([sys.executable, "-c", FMI3_EXIT_HOST, str(ROOT), "guard",
                           str(fmi3_fmus["plant"]), str(fmi3_fmus["controller"])],
                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-2000:]
@@ -311,7 +289,7 @@ def test_fmi3_exit_has_no_use_after_free_under_valgrind(fmi3_fmus, tmp_path, mod
     log = tmp_path / "valgrind.log"
     run = subprocess.run(
         ["valgrind", "--undef-value-errors=no", f"--log-file={log}", sys.executable, "-c",
-         EXIT_HOST, str(ROOT), mode, str(fmi3_fmus["plant"]), str(fmi3_fmus["controller"])],
+         FMI3_EXIT_HOST, str(ROOT), mode, str(fmi3_fmus["plant"]), str(fmi3_fmus["controller"])],
         cwd=tmp_path, capture_output=True, text=True, timeout=1200,
         env={**os.environ, "PYTHONMALLOC": "malloc"})
     assert run.returncode == 0, run.stderr[-2000:]
