@@ -59,12 +59,12 @@ def build_ring(folder: Path, count: int) -> Path:
                      default_experiment=(0.0, 1.0, 0.001))
 
 
-def time_master(ssp: Path, workdir: Path, steps: int, jacobi: bool, repeats: int = 3):
+def time_master(ssp: Path, workdir: Path, steps: int, algorithm: str, repeats: int = 3):
     best = None
     for repeat in range(repeats):
         folder = workdir / str(repeat)  # never overwrite a loaded library
         plan = resolve(read_ssp(ssp), folder)
-        master = Master(plan, 0.001, folder, stop=steps * 0.001, jacobi=jacobi)
+        master = Master(plan, 0.001, folder, stop=steps * 0.001, algorithm=algorithm)
         master.load()
         master.initialize()
         for _ in range(200):  # warm up
@@ -117,13 +117,12 @@ def main(argv=None) -> int:
         ssp = build_ring(tmp, args.fmus)
         print(f"{args.fmus} trivial pythonfmu FMUs in a ring, {args.steps} communication steps"
               " (best of 3)\n")
-        for jacobi in (False, True):
-            step, master = time_master(ssp, tmp / ("j" if jacobi else "gs"), args.steps, jacobi)
+        for algorithm, name in (("gauss-seidel", "Gauss-Seidel"), ("jacobi", "Jacobi")):
+            step, master = time_master(ssp, tmp / algorithm, args.steps, algorithm)
             calls = time_calls(master, args.steps)
             fmpy_get = time_fmpy_get(master, args.steps)
             fmi = args.fmus * sum(calls.values())
             own = step - fmi
-            name = "Jacobi" if jacobi else "Gauss-Seidel"
             print(f"{name}:")
             print(f"  per communication step      {step * 1e6:7.2f} us")
             print(f"  FMI calls of one step       {fmi * 1e6:7.2f} us  "

@@ -5,7 +5,8 @@
 
 Modules: ssp (SSP 1.0 files), wiring (connections by port name), system
 (checks and plan), graph (algebraic loops, Gauss-Seidel order), slave (one
-FMU), master (stepping), results, checkpoint, cli, doctor.
+FMU), algorithms (Gauss-Seidel, Jacobi: the order and each communication step),
+master (stepping), results, checkpoint, cli, doctor.
 """
 import sys
 

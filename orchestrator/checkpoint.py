@@ -2,7 +2,7 @@
 
 A checkpoint is a zip file:
 
-    checkpoint.json       time, step index, step, algorithm, parameter set,
+    checkpoint.json       time, step index, step, algorithm (name), parameter set,
                           parameters, --set values, components (GUIDs, FMU
                           SHA-256), each state's length and SHA-256
     arrays/<Type>.npy     the master's value arrays (outputs and inputs)
@@ -70,7 +70,7 @@ def save_checkpoint(master, path: Path) -> Path:
         "step_index": master.k,
         "start": master.start,
         "step": master.h,
-        "algorithm": master.algorithm,
+        "algorithm": master.algorithm.name,
         "step_multiples": {n: s.step_multiple for n, s in master.slaves.items()},
         "components": {n: {"guid": s.interface.guid, "model": s.interface.model_name,
                            "sha256": fmu_digest(master.plan.components[n].fmu_path)}
@@ -194,7 +194,7 @@ def check_fits(master, meta: dict, path: Path | str = "") -> None:
         refuse("it was taken with other parameters: "
                + differences(flat(meta["parameters"]), flat(master.plan.parameters)))
     for key, mine in (("step", master.h), ("start", master.start),
-                      ("algorithm", master.algorithm)):
+                      ("algorithm", master.algorithm.name)):
         if meta[key] != mine:
             refuse(f"{key} {meta[key]!r} differs from this run's {mine!r}")
     if meta["variables"] != master.names:

@@ -18,7 +18,7 @@ from importlib import metadata
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from . import interrupt
+from . import algorithms, interrupt
 from .errors import OptionError, OrchestratorError, format_time
 
 COMMANDS_GROUP = "orchestrator.commands"
@@ -66,13 +66,24 @@ def integer_at_least(low: int):
 at_least_one = integer_at_least(1)
 
 
+def add_algorithm_options(parser: argparse.ArgumentParser,
+                          jacobi_help: str = "the same as --algorithm jacobi") -> None:
+    """--algorithm NAME (a name of algorithms.REGISTRY) and its alias --jacobi,
+    into args.algorithm (default: gauss-seidel)."""
+    group = parser.add_mutually_exclusive_group()
+    names = algorithms.names()
+    group.add_argument("--algorithm", choices=names, default="gauss-seidel", metavar="NAME",
+                       help=f"master algorithm: {', '.join(names)} (default: gauss-seidel)")
+    group.add_argument("--jacobi", dest="algorithm", action="store_const", const="jacobi",
+                       help=jacobi_help)
+
+
 def add_run_options(parser: argparse.ArgumentParser) -> None:
     """Options shared by every command that runs a system."""
     parser.add_argument("--stop", type=finite, help="stop time (default: the SSP's)")
     parser.add_argument("--step", type=positive, help="communication step (default: the SSP's)")
     parser.add_argument("--start", type=finite, help="start time (default: the SSP's, else 0)")
-    parser.add_argument("--jacobi", action="store_true",
-                        help="Jacobi instead of Gauss-Seidel")
+    add_algorithm_options(parser)
     parser.add_argument("--set", type=key_value, action="append", default=[],
                         metavar="INSTANCE.VARIABLE=VALUE", help="set a parameter or start value")
     parser.add_argument("--fmu", type=key_value, action="append", default=[],
@@ -100,7 +111,7 @@ def simulate_options(args) -> dict:
         raise OptionError("--rate takes INSTANCE=M with an integer M") from None
     if any(m < 1 for m in rates.values()):
         raise OptionError("--rate takes INSTANCE=M with an integer M >= 1")
-    return dict(stop=args.stop, step=args.step, start=args.start, jacobi=args.jacobi,
+    return dict(stop=args.stop, step=args.step, start=args.start, algorithm=args.algorithm,
                 set=dict(args.set), fmus=dict(args.fmu), parameter_set=args.parameter_set,
                 step_multiples=rates, out=args.out, quiet=args.quiet,
                 record_every=args.record_every, record=args.record,

@@ -1,4 +1,4 @@
-"""The stepping master: fixed communication step, Gauss-Seidel or Jacobi.
+"""The stepping master: fixed communication step, Gauss-Seidel, Jacobi or another algorithm.
 
 Data layout: every value the master moves lives in one numpy array per FMI
 type (Real: float64; Integer, Boolean: int32 as fmi2Integer/fmi2Boolean).
@@ -14,12 +14,14 @@ its connection: its value at t is the source's at t).
 Time: t_k = start + k * step (never accumulated), so that a run resumed from
 a checkpoint computes the same times as the run it continues.
 
-Gauss-Seidel: components step in `plan.order` (producers before the
-components whose outputs depend directly on them); each sets its inputs from
-the newest outputs just before its doStep. Jacobi: every component sets its
-inputs from the outputs at t_k, all step, then all outputs are read.
-A component with step multiple m steps at every m-th communication point,
-over m steps; in between its outputs hold.
+The algorithm (orchestrator.algorithms: Gauss-Seidel, Jacobi, or one
+registered there) gives the order the components step in, and steps the due
+slaves of each communication step in one call: Gauss-Seidel in `plan.order`
+(producers before the components whose outputs depend directly on them), each
+setting its inputs from the newest outputs just before its doStep; Jacobi every
+input from the outputs at t_k, all step, then all outputs are read. A component
+with step multiple m steps at every m-th communication point, over m steps; in
+between its outputs hold.
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from . import algorithms
 from .errors import OrchestratorError, WiringError
 from .interrupt import Flag
 from .results import CHUNK, ResultBuffer
@@ -67,7 +70,7 @@ class StopRun(Exception):
 
 class Master:
     def __init__(self, plan: Plan, step: float, workdir: Path, start: float = 0.0,
-                 stop: float | None = None, jacobi: bool = False, record_every: int = 1,
+                 stop: float | None = None, algorithm="gauss-seidel", record_every: int = 1,
                  record: Iterable[str] | None = None):
         if not (step > 0 and math.isfinite(step)):
             raise OrchestratorError(f"communication step {step} must be positive")
@@ -75,7 +78,7 @@ class Master:
         self.h = float(step)
         self.start = float(start)
         self.stop = stop
-        self.jacobi = jacobi
+        self.algorithm = algorithms.get(algorithm)  # a name of algorithms.REGISTRY, or one
         self.workdir = Path(workdir)
         self.record_every = int(record_every)
         self.record = None if record is None else set(record)
@@ -101,10 +104,6 @@ class Master:
         """Index of the communication point at time t (rounding up past 1e-9 steps)."""
         return max(0, math.ceil((t - self.start) / self.h - 1e-9))
 
-    @property
-    def algorithm(self) -> str:
-        return "jacobi" if self.jacobi else "gauss-seidel"
-
     # ----- loading and layout ------------------------------------------------------------
     def load(self) -> None:
         """Instantiate every FMU (one at a time) and lay out the value arrays."""
@@ -114,8 +113,9 @@ class Master:
             slave.step_multiple = component.step_multiple
             self.slaves[name] = slave
         self.layout()
-        self.sequence = [self.slaves[n] for n in
-                         (self.plan.components if self.jacobi else self.plan.order)]
+        self.sequence = [self.slaves[n]
+                         for n in algorithms.check_order(self.algorithm, self.plan)]
+        self.advance = self.algorithm.step  # bound once: the loop calls it every step
         self.schedule = make_schedule(self.sequence, self.h)
         self.period = len(self.schedule)
 
@@ -262,22 +262,7 @@ class Master:
         """One communication step. Returns False when an event stopped the run."""
         k = self.k
         t = self.start + k * self.h
-        due = self.schedule[k % self.period]
-        if self.jacobi:
-            for slave, dt, push, do_step, instance, pull in due:
-                push(t)
-                status = do_step(instance, t, dt, 1)
-                if status > 1:
-                    raise slave.failure(slave.step_function, status, t)
-            for slave, dt, push, do_step, instance, pull in due:
-                pull(t + dt)
-        else:
-            for slave, dt, push, do_step, instance, pull in due:
-                push(t)
-                status = do_step(instance, t, dt, 1)
-                if status > 1:
-                    raise slave.failure(slave.step_function, status, t)
-                pull(t + dt)
+        self.advance(self.schedule[k % self.period], t)
         self.k = k = k + 1
         if k % self.record_every == 0:
             self.buffer.append(self.start + k * self.h, self.recorded)
@@ -351,8 +336,10 @@ def append_names(names: dict[str, list[str]], ports: dict[str, list[tuple[str, l
             names[kind] += [f"{name}.{v.name}" for v in variables]
 
 
-def make_schedule(sequence: list[Slave], h: float) -> list[list[tuple[Slave, float]]]:
-    """Which slaves step at each phase k mod L (L: the least common step multiple)."""
+def make_schedule(sequence: list[Slave], h: float) -> list[tuple[tuple, ...]]:
+    """Which slaves step at each phase k mod L (L: the least common step multiple),
+    in the sequence's order, each as the entry the algorithm's step takes
+    (algorithms.DUE names its fields)."""
     period = 1
     for slave in sequence:
         period = math.lcm(period, slave.step_multiple)

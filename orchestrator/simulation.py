@@ -8,7 +8,7 @@ import time as clock
 from pathlib import Path
 from typing import Callable, Iterable
 
-from . import interrupt, provenance
+from . import algorithms, interrupt, provenance
 from .checkpoint import check_can_checkpoint, restore_checkpoint
 from .errors import CheckpointError, OptionError, OrchestratorError
 from .master import Event, Master
@@ -20,7 +20,7 @@ from .system import resolve
 
 
 def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
-             start: float | None = None, jacobi: bool = False,
+             start: float | None = None, algorithm="gauss-seidel",
              set: dict[str, object] | None = None, fmus: dict[str, str | Path] | None = None,
              parameter_set: str | None = None, step_multiples: dict[str, int] | None = None,
              out: str | Path | None = None, quiet: bool = True, record_every: int = 1,
@@ -35,7 +35,8 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
 
     stop, step: stop time and communication step (default: the SSP's default
         experiment). start: start time (default: the SSP's, else 0).
-    jacobi: Jacobi instead of Gauss-Seidel.
+    algorithm: the master algorithm, a name of orchestrator.algorithms.REGISTRY
+        ("gauss-seidel", the default; "jacobi") or an algorithm object.
     set: {"instance.variable": value} on top of the parameter set (strings are
         converted to the variable's type). fmus: {"instance": "other.fmu"}
         replaces components. parameter_set: which SSP parameter set (default:
@@ -71,6 +72,7 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         system = read_ssp(ssp_path)
         start, stop, step = run_times(system.default_experiment, start, stop, step)
         record_every = check_record_every(record_every)
+        algorithm = algorithms.get(algorithm)
         formats = check_formats(formats)
         times = check_checkpoint_times(checkpoint_at, start, stop)
         if resume_from is not None and not Path(resume_from).is_file():
@@ -83,7 +85,7 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         describe_error(error, None, start if isinstance(start, float) else None)
         raise
     run = dict(system=system, ssp_path=ssp_path, start=start, stop=stop, step=step,
-               jacobi=jacobi, set=set, fmus=fmus, parameter_set=parameter_set,
+               algorithm=algorithm, set=set, fmus=fmus, parameter_set=parameter_set,
                step_multiples=step_multiples, out=out, quiet=quiet, record_every=record_every,
                record=record, checkpoint_at=times, checkpoint_dir=checkpoint_dir,
                resume_from=resume_from, stop_when=stop_when, keep_going=keep_going,
@@ -94,7 +96,7 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         return _simulate(**run)
 
 
-def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_set,
+def _simulate(system, ssp_path, start, stop, step, algorithm, set, fmus, parameter_set,
               step_multiples, out, quiet, record_every, record, checkpoint_at, checkpoint_dir,
               resume_from, stop_when, keep_going, on_event, wall, keep_results, formats):
     info: dict = {"ssp": str(ssp_path), "ssp_sha256": provenance.sha256(Path(ssp_path)),
@@ -108,12 +110,12 @@ def _simulate(system, ssp_path, start, stop, step, jacobi, set, fmus, parameter_
             interrupt.guard() as interrupted:
         try:
             plan = resolve(system, Path(workdir), fmus, parameter_set, set, step_multiples)
-            info.update(describe_plan(plan, start, stop, step, jacobi, set))
+            info.update(describe_plan(plan, start, stop, step, algorithm, set))
             if record is not None:
                 info["record"] = as_list(record)
             wanted = None if record is None else list(dict.fromkeys(
                 [*as_list(record), *as_list(stop_when)]))
-            master = Master(plan, step, Path(workdir), start, stop, jacobi, record_every,
+            master = Master(plan, step, Path(workdir), start, stop, algorithm, record_every,
                             wanted)
             master.interrupted = interrupted
             master.load()
@@ -281,7 +283,7 @@ def plan_checkpoints(master: Master, times, folder) -> None:
         master.checkpoint_steps[k] = Path(folder) / f"checkpoint_{k:09d}.ckpt"
 
 
-def describe_plan(plan, start, stop, step, jacobi, overrides) -> dict:
+def describe_plan(plan, start, stop, step, algorithm, overrides) -> dict:
     components = {}
     for name, c in plan.components.items():
         i = c.interface
@@ -294,8 +296,8 @@ def describe_plan(plan, start, stop, step, jacobi, overrides) -> dict:
         }
     return {
         "system": plan.system.name, "start": start, "stop": stop, "step": step,
-        "algorithm": "jacobi" if jacobi else "gauss-seidel",
-        "order": list(plan.components) if jacobi else plan.order,
+        "algorithm": algorithm.name,
+        "order": algorithms.check_order(algorithm, plan),
         "parameter_set": plan.parameter_set,
         "parameters": {f"{n}.{k}": v for n, values in plan.parameters.items()
                        for k, v in values.items()},

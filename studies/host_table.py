@@ -104,9 +104,9 @@ def rho_factor(t, rho, t_ref, rho_ref, until: float = RHO_UNTIL) -> float:
     return float(np.max(np.maximum(r / q, q / r)))
 
 
-def ours(ssp: Path, name: str, step: float, jacobi: bool, workdir: Path) -> Row:
+def ours(ssp: Path, name: str, step: float, algorithm: str, workdir: Path) -> Row:
     start = time.perf_counter()
-    frame = simulate(ssp, stop=STOP, step=step, jacobi=jacobi, parameter_set="guided",
+    frame = simulate(ssp, stop=STOP, step=step, algorithm=algorithm, parameter_set="guided",
                      record=RECORD, out=workdir / f"{name}-{step}", quiet=True)
     return Row(name, step, frame, time.perf_counter() - start)
 
@@ -122,8 +122,8 @@ def our_rows(ssp: Path, workdir: Path, steps=STEPS) -> list[Row]:
     rows = []
     for order, step in itertools.product(ORDERS, steps):
         ordered = reorder(ssp, ORDERS[order], workdir / f"system-{order}.ssp")
-        rows.append(ours(ordered, f"Gauss-Seidel {order}", step, False, workdir))
-    rows += [ours(ssp, "Jacobi", step, True, workdir) for step in steps]
+        rows.append(ours(ordered, f"Gauss-Seidel {order}", step, "gauss-seidel", workdir))
+    rows += [ours(ssp, "Jacobi", step, "jacobi", workdir) for step in steps]
     return rows
 
 
@@ -143,7 +143,7 @@ def table(rows: list[Row], jacobi: Row, reference: Row) -> str:
 def measure(ssp: Path, workdir: Path) -> tuple[list[Row], Row, Row]:
     """(rows, our Jacobi run at 0.02 s, the reference run)."""
     reference = ours(reorder(ssp, ORDERS["PGC"], workdir / "system-ref.ssp"),
-                     "reference: Gauss-Seidel PGC", REFERENCE_STEP, False, workdir)
+                     "reference: Gauss-Seidel PGC", REFERENCE_STEP, "gauss-seidel", workdir)
     rows = our_rows(ssp, workdir)
     rows += [theirs(ssp, host) for host in hosts.HOSTS]
     jacobi = next(r for r in rows if r.name == "Jacobi" and r.step == STEP)

@@ -122,11 +122,11 @@ class Run:
 
 def ours(ssp: Path, schedule: str, step: float, case: str, workdir: Path) -> Run:
     """Our master: schedule "Jacobi" or a Gauss-Seidel order of ORDERS (PGC, GPC)."""
-    jacobi = schedule == "Jacobi"
-    if not jacobi:
+    algorithm = "jacobi" if schedule == "Jacobi" else "gauss-seidel"
+    if algorithm == "gauss-seidel":
         ssp = reorder(ssp, ORDERS[schedule], workdir / f"{case}-{schedule}.ssp")
     start = time.perf_counter()
-    frame = simulate(ssp, stop=STOP, step=step, jacobi=jacobi, parameter_set=case,
+    frame = simulate(ssp, stop=STOP, step=step, algorithm=algorithm, parameter_set=case,
                      record=RECORD + ("plant.choked",), stop_when="plant.choked", quiet=True,
                      out=workdir / f"{case}-{schedule}-{step}")
     return Run(schedule, step, case, frame, time.perf_counter() - start)

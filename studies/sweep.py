@@ -80,6 +80,7 @@ from hypersonic.scenario import SEED
 
 from .campaign_table import CampaignTable
 from .parameter_sets import one_system
+from orchestrator import algorithms
 from orchestrator.errors import OrchestratorError
 from orchestrator.outdir import claim
 
@@ -93,7 +94,6 @@ MAX_DRAWS = 1000             # redraws before a sample is refused (a level too w
 DEFAULT_LEVEL = 0.1          # chosen: the spread the controller's sets Theta_i contain
 SETTLING_BAND = 0.01         # chosen: 1% of |V_final - V0| (15 ft/s on the seed's climb)
 TRACE_EVERY = 0.5            # s, chosen: trace points for the envelope (800 per 400 s climb)
-ALGORITHMS = ("gauss-seidel", "jacobi")
 STOP = max(SEED.stop_guided, SEED.stop_unguided)   # each climb: as long as the seed's longer run
 
 
@@ -187,8 +187,9 @@ class Campaign:
     step: float | None = None
     keep_going: bool = False
     extra: dict = field(default_factory=dict)
-    # the master algorithm ("gauss-seidel" in the climb's plant-first order, or "jacobi",
-    # how ecos and libcosim step): a campaign is one schedule, recorded in every row
+    # the master algorithm, a name of orchestrator.algorithms.REGISTRY ("gauss-seidel" in
+    # the climb's plant-first order, or "jacobi", how ecos and libcosim step): a campaign
+    # is one schedule, recorded in every row
     algorithm: str = "gauss-seidel"
 
     def key(self) -> dict:
@@ -268,7 +269,7 @@ def run_climb(task: SampleTask, out: Path):
     try:
         frame = simulate(ssp, stop=c.stop, step=step, stop_when="plant.choked",
                          keep_going=c.keep_going, quiet=True,
-                         jacobi=c.algorithm == "jacobi")
+                         algorithm=c.algorithm)
     except OrchestratorError as e:
         if e.results is None or e.results.empty:
             return None, str(e)
@@ -742,7 +743,8 @@ def envelope_figure(table: CampaignTable, path: Path, campaign: Campaign,
 
 # --- command line -----------------------------------------------------------------------
 def register(subparsers) -> None:
-    from orchestrator.cli import at_least_one, finite, integer_at_least, positive
+    from orchestrator.cli import (add_algorithm_options, at_least_one, finite, integer_at_least,
+                                  positive)
 
     non_negative = integer_at_least(0)
     p = subparsers.add_parser(
@@ -784,9 +786,8 @@ def register(subparsers) -> None:
                    help=f"stop time of each climb [s] ({d.stop:g})")
     p.add_argument("--step", type=positive, default=None,
                    help="communication step [s] (the climb's default)")
-    p.add_argument("--jacobi", action="store_true",
-                   help="step every FMU from the same inputs (Jacobi, as ecos and libcosim "
-                        "do) instead of Gauss-Seidel in the climb's order")
+    add_algorithm_options(p, jacobi_help="step every FMU from the same inputs (Jacobi, as "
+                          "ecos and libcosim do) instead of Gauss-Seidel in the climb's order")
     p.add_argument("--keep-going", action="store_true", help="do not stop a climb at its first choke")
     p.add_argument("--retry-failed", action="store_true",
                    help="rerun the samples recorded as failed")
@@ -806,8 +807,9 @@ def check_campaign(campaign: Campaign, samples: int, workers: int) -> None:
         raise ValueError(f"samples {samples!r} must be an integer >= 0")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers {workers!r} must be an integer >= 1")
-    if campaign.algorithm not in ALGORITHMS:
-        raise ValueError(f"algorithm {campaign.algorithm!r} must be one of {', '.join(ALGORITHMS)}")
+    if campaign.algorithm not in algorithms.REGISTRY:
+        raise ValueError(f"algorithm {campaign.algorithm!r} must be one of "
+                         f"{', '.join(algorithms.names())}")
     climb.check_run(campaign.stop, campaign.step or climb.STEP, campaign.kappa)
     climb.check_ranges(v_initial=campaign.v_initial, v_final=campaign.v_final,
                        qbar=campaign.qbar, alpha=campaign.alpha_deg * DEG)
@@ -840,7 +842,7 @@ def command_sweep(args) -> int:
                         v_initial=args.v_initial, v_final=args.v_final, qbar=args.qbar,
                         alpha_deg=args.alpha_deg, stop=args.stop, step=args.step,
                         keep_going=args.keep_going,
-                        algorithm="jacobi" if args.jacobi else "gauss-seidel")
+                        algorithm=args.algorithm)
     try:
         frame = run_campaign(args.out, args.samples, args.workers, args.scheduler, campaign,
                              retry_failed=args.retry_failed, build_dir=args.build,

@@ -255,7 +255,7 @@ def actuated_system(project_fmus, tmp_path_factory):
 def our_jacobi(actuated_system, tmp_path_factory):
     from orchestrator.simulation import simulate
 
-    return simulate(actuated_system, stop=HOST_STOP, step=DT, jacobi=True,
+    return simulate(actuated_system, stop=HOST_STOP, step=DT, algorithm="jacobi",
                     parameter_set="guided", record=HOST_RECORD, quiet=True,
                     out=tmp_path_factory.mktemp("jacobi"))
 

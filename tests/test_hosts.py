@@ -43,7 +43,7 @@ def system(built_system):
 
 @pytest.fixture(scope="module")
 def jacobi_row(system, tmp_path_factory):
-    return ours(system, "Jacobi", 0.02, True, tmp_path_factory.mktemp("jacobi"))
+    return ours(system, "Jacobi", 0.02, "jacobi", tmp_path_factory.mktemp("jacobi"))
 
 
 def test_jacobi_keeps_phi_inside_both_bounds(jacobi_row):
@@ -54,8 +54,10 @@ def test_guidance_before_plant_keeps_phi_inside_and_rho_as_plant_first(system, j
                                                                       tmp_path):
     """GPC (the order our master takes from the SSD as built) against PGC (the climb's):
     the guidance predicts the state it is a step behind, so rho is the same curve."""
-    gpc = ours(reorder(system, ORDERS["GPC"], tmp_path / "gpc.ssp"), "GPC", 0.02, False, tmp_path)
-    pgc = ours(reorder(system, ORDERS["PGC"], tmp_path / "pgc.ssp"), "PGC", 0.02, False, tmp_path)
+    gpc = ours(reorder(system, ORDERS["GPC"], tmp_path / "gpc.ssp"), "GPC", 0.02,
+               "gauss-seidel", tmp_path)
+    pgc = ours(reorder(system, ORDERS["PGC"], tmp_path / "pgc.ssp"), "PGC", 0.02,
+               "gauss-seidel", tmp_path)
     assert_climb_holds(pgc)
     m = assert_climb_holds(gpc, reference=pgc)
     assert m["rho_factor"] < 1.05
@@ -92,27 +94,27 @@ def test_hosts_that_start_inputs_at_zero_run(system, jacobi_row, host):
 def reference_row(system, tmp_path_factory):
     work = tmp_path_factory.mktemp("reference")
     return ours(reorder(system, ORDERS["PGC"], work / "ref.ssp"), "reference",
-                host_table.REFERENCE_STEP, False, work)
+                host_table.REFERENCE_STEP, "gauss-seidel", work)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("order, step", list(itertools.product(ORDERS, host_table.STEPS)))
 def test_gauss_seidel_rows(system, reference_row, tmp_path, order, step):
     ssp = reorder(system, ORDERS[order], tmp_path / "system.ssp")
-    assert_climb_holds(ours(ssp, order, step, False, tmp_path), reference_row)
+    assert_climb_holds(ours(ssp, order, step, "gauss-seidel", tmp_path), reference_row)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("step", host_table.STEPS)
 def test_jacobi_rows(system, reference_row, tmp_path, step):
-    assert_climb_holds(ours(system, "Jacobi", step, True, tmp_path), reference_row)
+    assert_climb_holds(ours(system, "Jacobi", step, "jacobi", tmp_path), reference_row)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("order", list(itertools.permutations(("plant", "controller", "guidance"))))
 def test_every_ssd_order_gives_a_valid_schedule(system, reference_row, tmp_path, order):
     ssp = reorder(system, order, tmp_path / "system.ssp")
-    assert_climb_holds(ours(ssp, "-".join(order), 0.02, False, tmp_path), reference_row)
+    assert_climb_holds(ours(ssp, "-".join(order), 0.02, "gauss-seidel", tmp_path), reference_row)
 
 
 @pytest.mark.slow

@@ -98,7 +98,7 @@ def hedging_system(project_fmus, tmp_path_factory) -> Path:
 def ours_short(system, tmp_path_factory):
     """Our master's Jacobi run of the SSP with no parameter set, over SHORT."""
     from orchestrator import simulate
-    return simulate(system, stop=SHORT, step=SEED.step, jacobi=True, parameter_set="",
+    return simulate(system, stop=SHORT, step=SEED.step, algorithm="jacobi", parameter_set="",
                     record=["plant.V"], out=tmp_path_factory.mktemp("ours_short"))
 
 

@@ -47,7 +47,7 @@ def test_ecos_runs_system_ssp_and_matches_our_jacobi_run(system_ssp, tmp_path):
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     ecos = read_ecos_csv(tmp_path / f"{system_ssp.stem}.csv")
-    ours = orchestrator.simulate(system_ssp, stop=STOP, step=STEP, jacobi=True,
+    ours = orchestrator.simulate(system_ssp, stop=STOP, step=STEP, algorithm="jacobi",
                                  parameter_set="guided")
     V_ecos, V_ours = np.array(ecos["plant.V"]), ours["plant.V"].to_numpy()
     assert len(V_ecos) == len(V_ours) == round(STOP / STEP) + 1

@@ -21,7 +21,7 @@ def assert_identical(resumed: pd.DataFrame, full: pd.DataFrame) -> None:
 
 @pytest.mark.parametrize("options", [
     {},
-    {"jacobi": True},
+    {"algorithm": "jacobi"},
     {"step_multiples": {"damper": 3}},  # checkpoint between two damper steps
 ])
 def test_resume_equals_the_uninterrupted_run(loop_ssp, tmp_path, options):
@@ -59,7 +59,7 @@ def test_checkpoint_of_another_run_is_refused(loop_ssp, fmus, tmp_path):
     with pytest.raises(CheckpointError, match="step"):
         orchestrator.simulate(loop_ssp, step=0.02, resume_from=checkpoint)
     with pytest.raises(CheckpointError, match="algorithm"):
-        orchestrator.simulate(loop_ssp, jacobi=True, resume_from=checkpoint)
+        orchestrator.simulate(loop_ssp, algorithm="jacobi", resume_from=checkpoint)
     with pytest.raises(CheckpointError, match="parameters"):
         orchestrator.simulate(loop_ssp, set={"damper.c": 1.0}, resume_from=checkpoint)
     with pytest.raises(CheckpointError, match="GUID"):

@@ -46,7 +46,7 @@ def run_ecos(ssp, workdir, parameter_set: str) -> dict[str, np.ndarray]:
 
 def test_ecos_runs_our_ssp_and_matches_our_jacobi_run(chain_ssp, tmp_path):
     ecos = run_ecos(chain_ssp, tmp_path, "test")
-    ours = orchestrator.simulate(chain_ssp, stop=STOP, step=STEP, jacobi=True)
+    ours = orchestrator.simulate(chain_ssp, stop=STOP, step=STEP, algorithm="jacobi")
     assert len(ecos["time"]) == len(ours) == 101
     np.testing.assert_allclose(ecos["time"], ours["time"], rtol=0, atol=1e-9)
     compared = 0

@@ -27,7 +27,7 @@ def test_gauss_seidel_follows_the_dependency_order_exactly(loop_ssp):
 
 
 def test_jacobi_uses_the_outputs_at_the_start_of_each_step(loop_ssp):
-    frame = orchestrator.simulate(loop_ssp, jacobi=True)
+    frame = orchestrator.simulate(loop_ssp, algorithm="jacobi")
     assert frame.attrs["run"]["algorithm"] == "jacobi"
     assert frame["integ.x"].tolist() == jacobi_loop(100)
 
