@@ -9,11 +9,13 @@
                 hypersonic.guidance)
     hedging     the reference with pseudo-control hedging, a baseline that
                 replaces the guidance                  (hypersonic.hedging)
+    loop        Diagram: components wired by port name, stepped in one process
+                on the master's schedule (the monolithic reference's loop)
 
 A spec declares its ports, parameters and state and implements setup(),
 compute_outputs() and step(t, dt). The FMUs (fmus/*/*.py, over
 fmus.framework.slave.spec_slave) and the monolithic references
-(hypersonic.closed_loop) are thin users of the same specs. This package
+(hypersonic.closed_loop, over loop.Diagram) are thin users of the same specs. This package
 imports the specs lazily (import hypersonic.components.plant): an FMU bundles
 only the modules it imports.
 """
