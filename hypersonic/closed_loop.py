@@ -5,18 +5,16 @@ InnerLoop; guidance: Reference), built by the same component specs
 (hypersonic.components: Component.create runs the setup() the FMUs run) from
 the same parameters, in one process:
 
-(a) SampledLoop: stepped exactly as the Gauss-Seidel master steps the FMUs
-    (order plant, guidance, controller), with the same communication step and
-    zero-order holds: the plant integrates over [t_k, t_k+1] with the inputs
-    the controller output at t_k; the reference advances over the step; the
-    controller, given the plant's and the reference's newest outputs (at
-    t_k+1), evaluates law (3) from them with its estimates of t_k (PortSlave
-    recomputes a feedthrough FMU's outputs from newly set inputs before its
-    doStep), advances its estimates with that evaluation's rates (forward
-    Euler, clipped into Theta_i), and evaluates law (3) again with the new
-    estimates: its output at t_k+1. Its results equal the
-    co-simulation's to rounding (tests/test_monolithic.py): what differs is
-    only the FMI layer and the master.
+(a) SampledLoop: the specs' instances in a hypersonic.components.loop.Diagram,
+    wired by port name as the SSP is and stepped as the master steps the FMUs
+    (Gauss-Seidel in the order plant, guidance, controller, or Jacobi), with the
+    same communication step and zero-order holds, and what the FMU adapter does
+    around each call (initialisation, prepare_step after a set, the held
+    commands). It has no step of its own, so it runs every loop the specs make
+    (the hedging guidance too: specs={"guidance": Hedging}) and equals the
+    co-simulation bit for bit (tests/test_loop.py, tests/test_monolithic.py):
+    the same Python methods on the same doubles in the same order; the FMI
+    layer only copies doubles.
 
 (b) ContinuousLoop: the same equations as one continuous system, with law (3)
     evaluated at every instant (no hold) and the update laws (4) as ODEs,
@@ -41,21 +39,14 @@ fixed_kappa = true, the seed's first simulation) and the guided climb (the
 adaptive guidance, fixed_kappa = false, the seed's second simulation: the
 parameter set of studies.climb.guided_parameters):
 
-(a) guided: the guidance is hypersonic.guidance.AdaptiveGuidance built by
-    Guidance.setup (hypersonic.components.guidance) (its own copies of k_V, Gamma1, Gamma2, Theta1),
-    stepped as the FMU steps it: one AdaptiveGuidance.advance per step (RK4 of
-    the reference filters, exponential Euler of rho, backward Euler of kappa)
-    with inputs held at the plant's state of t_k+1 (the plant steps first) and
-    the controller's estimates and applied deflections of t_k (the controller
-    steps after it); its signals carry V_ref_ddot with the step's kappa_dot and
+(a) guided: the guidance spec's step (Guidance.step: one AdaptiveGuidance.advance,
+    with the plant's state of t_k+1, as the plant steps first, and the
+    controller's estimates and applied deflections of t_k, as it steps after
+    the guidance); its signals carry V_ref_ddot with the step's kappa_dot and
     its v1, v2 feed the controller's update of the same step. Initialisation as
     the master's: the guidance evaluates its laws with the deflections of the
-    controller's first evaluation at its inputs' start values (read in
-    initialisation mode, before the controller has its real inputs), then the
-    controller evaluates law (3) at the guidance's initial signals. Equal to
-    the co-simulation bit for bit (tests/test_monolithic.py: every recorded
-    column, differences exactly 0), because it runs the same Python functions
-    on the same doubles in the same order; the FMI layer only copies doubles.
+    controller's first evaluation at its inputs' start values, then the
+    controller evaluates law (3) at the guidance's initial signals.
 
 (b) guided: z also holds kappa and rho, z = (x, s, kappa, rho, theta), with
     kappa_dot, rho_dot the laws (10) and v1, v2 the tuning inputs (11) at each
@@ -74,6 +65,7 @@ from operator import attrgetter, itemgetter
 
 from .components.controller import Controller, shared_values
 from .components.guidance import Guidance
+from .components.loop import Diagram
 from .components.plant import Plant
 from .components.ports import inputs, names, outputs
 from .design_model import THETA1, THETA2
@@ -112,6 +104,10 @@ GUIDED_COLUMNS = ("guidance.rho", "guidance.kappa_dot", "guidance.rho_dot", "gui
 DEFLECTION_COLUMNS = ("guidance.kappa_h", "guidance.rho_h", "guidance.b_h",
                       "guidance.delta_c_guidance", "guidance.delta_e_guidance",
                       "guidance.deflection_inside")
+# ... and, with the hedging guidance in the guidance's place (specs={"guidance":
+# Hedging}), its hedges
+HEDGING_OUTPUTS = ("nu_V", "nu_gamma", "nu_Q", "hedging")
+HEDGING_COLUMNS = tuple(f"guidance.{n}" for n in HEDGING_OUTPUTS)
 # the controller's commands before saturation (SampledLoop.run(commands=True))
 COMMAND_COLUMNS = ("controller.delta_c_cmd", "controller.delta_e_cmd")
 
@@ -172,14 +168,17 @@ class Parts:
         self.x0 = self.plant.x
         self.actuator0 = getattr(plant, "actuator", None)  # the actuators' initial positions
         self.loop, self.theta0 = controller.loop, controller.estimates
-        self.ref, self.guide = guidance.ref, guidance.guide
-        self.deflection = guidance.deflection   # the deflection guidance, or None
+        # the guidance's objects (a spec in its place, e.g. the hedging guidance,
+        # may have no adaptive guidance, deflection guidance or rho)
+        self.ref, self.guide = guidance.ref, getattr(guidance, "guide", None)
+        self.deflection = getattr(guidance, "deflection", None)  # the deflection guidance
         self.ref_substep = float(guidance.substep)
         # tuning inputs of (11): zero with fixed kappa (the guidance FMU's outputs)
         self.v1 = (0.0,) * len(THETA1)
         self.v2 = (0.0,) * len(THETA2)
         self.guided = self.guide is not None
-        self.s0, self.kappa, self.rho0 = guidance.state, guidance.kappa, guidance.rho
+        self.s0, self.kappa = guidance.state, guidance.kappa
+        self.rho0 = getattr(guidance, "rho", 0.0)
         # the controller's law (3) at its inputs' start values, as the master's first
         # read in initialisation mode computes it: the plant's inputs when it computes
         # its outputs at initialisation, and (guided) its applied delta_c, delta_e are
@@ -193,8 +192,10 @@ class Parts:
         guided, the guidance's (and the deflection guidance's); commands: the
         controller's delta commands after them."""
         spec = self.specs["plant"]
+        hedged = all(n in self.components["guidance"].__dict__ for n in HEDGING_OUTPUTS)
         return (plant_columns(spec) + LOOP_COLUMNS + (GUIDED_COLUMNS if self.guided else ())
                 + (DEFLECTION_COLUMNS if self.deflection is not None else ())
+                + (HEDGING_COLUMNS if hedged else ())
                 + (COMMAND_COLUMNS if commands else ()))
 
 
@@ -231,126 +232,41 @@ class PlantRecord:
 
 # --- (a) sampled data, the co-simulation's schedule --------------------------------
 class SampledLoop:
-    """Monolithic reference (a): see the module docstring."""
+    """Monolithic reference (a): the specs' components in a Diagram (see the module
+    docstring), recording Parts.columns()."""
 
     def __init__(self, values: dict[str, object] | None = None,
                  specs: dict[str, type] | None = None):
         self.parts = Parts(values, specs)
 
+    def diagram(self, jacobi: bool = False) -> Diagram:
+        """New instances of the specs with the parameters, wired and scheduled."""
+        P = self.parts
+        return Diagram.create(P.specs, P.parameters, jacobi)
+
     def run(self, stop: float, step: float, record_every: int = 1,
-            stop_when_choked: bool = False, commands: bool = False):
+            stop_when_choked: bool = False, commands: bool = False, jacobi: bool = False):
         """Step from t = 0 to stop; return a DataFrame of Parts.columns() (attrs: wall
-        time, events).
+        time, events, the controller's last estimates).
 
         Times t_k = k * step, as the master computes them; stop_when_choked stops
         at the first communication point where plant.choked is true (the
         climb's stop_when="plant.choked"); commands: record the controller's
-        delta_c_cmd, delta_e_cmd too (COMMAND_COLUMNS)."""
-        import numpy as np
-        import pandas as pd
-
+        delta_c_cmd, delta_e_cmd too (COMMAND_COLUMNS); jacobi: the Jacobi
+        schedule instead of Gauss-Seidel."""
         if not step > 0.0:
             raise ValueError(f"step {step} must be positive")
         wall = clock.perf_counter()
-        P = self.parts
-        vehicle, loop, ref, guide = P.plant, P.loop, P.ref, P.guide
-        defl, kh, rho_h, dev = P.deflection, None, 0.0, None
-        plant = PlantRecord(P.plant_spec)
-        vehicle.x = P.x0
-        if P.actuator0 is not None:
-            P.plant_spec.actuator = P.actuator0
-        kappa, dt, sub = P.kappa, float(step), P.ref_substep
-        v1, v2 = P.v1, P.v2
-        s, theta, rho = P.s0, P.theta0, P.rho0
-        if guide is None:
-            gev = None
-            sig = ref.signals(s, kappa)
-            start_u = plant.inputs(P.ev_start)
-        else:
-            # initialisation in the master's order: the guidance evaluates its laws at
-            # the plant's trim, the controller's initial estimates and the deflections
-            # of the controller's first (start-input) evaluation; the controller then
-            # evaluates law (3) at the guidance's signals (kappa_dot included)
-            start_u = plant.inputs(P.ev_start)
-            kappa, gev = guide.start(s, kappa, rho, vehicle.x[:5], theta[0], theta[1],
-                                     start_u[1:])
-            if defl is not None:
-                kh, rho_h, dev = defl.start(s, kappa, gev.kappa_dot, vehicle.x[:5], theta[1],
-                                            theta[2], gev.phi)
-            sig = guide.signals(s, kappa, gev.kappa_dot, kh)
-            v1, v2 = gev.v1, gev.v2
-        columns = P.columns(commands)
-        ev = loop.evaluate(vehicle.x[:5], sig, theta)
-        u = plant.inputs(ev)
-        end = max(0, math.ceil(stop / dt - 1e-9))
-        rows = end // record_every + 2
-        data = np.empty((rows, len(columns) + 1))
-        # t = 0: the plant has held no input yet; its outputs at initialisation are
-        # computed with the inputs set then (plant.choked and the applied inputs
-        # depend on them): the controller's start-input evaluation, as the master
-        # sets them (the applied inputs record them at t = 0)
-        measured = plant.outputs_at(start_u, P.plant_spec.start_time)
-
-        def row(t, measured, u, ev, sig, kappa, rho, gev):
-            r = (t,) + measured + u + _loop_row(ev, sig, kappa)
-            r = r if gev is None else r + _guided_row(rho, gev)
-            r = r if dev is None else r + _deflection_row(dev)
-            return (r + (ev.delta_c_cmd, ev.delta_e_cmd)) if commands else r
-
-        n = 0
-        data[n] = row(0.0, measured, u, ev, sig, kappa, rho, gev)
-        n += 1
-        events = []
-        if stop_when_choked and P.plant_spec.choked:
-            events.append({"time": 0.0, "variable": "plant.choked", "stopped": True})
-            end = 0
-        k = 0
-        advance_ref, advance_theta, evaluate = ref.advance, loop.advance, loop.evaluate
-        step_plant, inputs_of, spec = plant.step, plant.inputs, P.plant_spec
-        while k < end:
-            measured = step_plant(u, k * dt, dt)
-            x5 = vehicle.x[:5]
-            if guide is None:
-                s = advance_ref(s, kappa, dt, sub)
-                sig = ref.signals(s, kappa)
-            else:
-                # the guidance FMU: inputs held over the step = the plant's newest
-                # state, the controller's estimates and applied deflections of t_k
-                s, kappa, rho, gev = guide.advance(s, kappa, rho, x5, theta[0], theta[1],
-                                                   u[1:], dt, 0.0, None, kh)
-                if defl is not None:
-                    kh, rho_h, dev = defl.advance(s, kappa, gev.kappa_dot, kh, rho_h, dev, x5,
-                                                  theta[1], theta[2], gev.phi, dt)
-                sig = guide.signals(s, kappa, gev.kappa_dot, kh)
-                v1, v2 = gev.v1, gev.v2
-            # the controller FMU: its outputs are recomputed from the inputs just set
-            # (x, signals at t_k+1) before its doStep, which adapts from that evaluation
-            ev = evaluate(x5, sig, theta)
-            theta = advance_theta(theta, ev, dt, v1, v2)
-            ev = evaluate(x5, sig, theta, False)   # outputs only (the FMU's step)
-            k += 1
-            # recorded at t_k: the plant's outputs (held inputs u over the step that
-            # ended at t_k), the controller's new outputs; the plant's input columns
-            # are their connection's value at t_k (as the master records them)
-            u_new = inputs_of(ev)
-            if k % record_every == 0:
-                data[n] = row(k * dt, measured, u_new, ev, sig, kappa, rho, gev)
-                n += 1
-            if stop_when_choked and spec.choked:
-                events.append({"time": k * dt, "variable": "plant.choked", "stopped": True})
-                if k % record_every:
-                    data[n] = row(k * dt, measured, u_new, ev, sig, kappa, rho, gev)
-                    n += 1
-                break
-            u = u_new
-        frame = pd.DataFrame(data[:n], columns=("time",) + columns)
-        _booleans(frame, P.specs["plant"])
+        diagram = self.diagram(jacobi)
+        frame = diagram.frame(stop, step, self.parts.columns(commands), record_every,
+                              ("plant.choked",) if stop_when_choked else ())
+        k, dt = frame.attrs["run"]["steps"], float(step)
         frame.attrs["run"] = {"engine": "monolithic-sampled", "step": dt,
+                              "algorithm": frame.attrs["run"]["algorithm"],
                               "wall_time_s": clock.perf_counter() - wall, "steps": k,
                               "end_time": k * dt}
-        frame.attrs["events"] = events
         # the estimates at the last step (the frame records none): (theta1, theta2, theta3)
-        frame.attrs["estimates"] = theta
+        frame.attrs["estimates"] = diagram.components["controller"].estimates
         return frame
 
 
@@ -360,10 +276,6 @@ def plant_inputs(ev) -> tuple[float, float, float]:
 
 def _guided_row(rho, gev):
     return (rho, gev.kappa_dot, gev.rho_dot, gev.b, gev.phi, gev.l_kappa, float(gev.inside))
-
-
-def _deflection_row(dev):
-    return (dev.kappa_h, dev.rho_h, dev.b_h, dev.delta[0], dev.delta[1], float(dev.inside))
 
 
 def _booleans(frame, plant_spec=Plant):

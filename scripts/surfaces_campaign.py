@@ -18,7 +18,6 @@ commanded rate (backward difference) past the rate limit.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import sys
@@ -30,7 +29,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from hypersonic.closed_loop import SampledLoop  # noqa: E402
-from hypersonic.deflection_guidance import HORIZON, DeflectionGuidance  # noqa: E402
+from hypersonic.components.guidance import with_horizon  # noqa: E402
+from hypersonic.deflection_guidance import HORIZON  # noqa: E402
 from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX  # noqa: E402
 from hypersonic.scenario import SURFACES  # noqa: E402
 
@@ -57,11 +57,8 @@ def run(sample: int, horizon: float = HORIZON, fuel_limiter: bool = True,
     """One vehicle's climb: its row (see the module docstring)."""
     import numpy as np
 
-    loop = SampledLoop(parameters(sample, fuel_limiter))
-    d = loop.parts.deflection
-    if horizon != d.p.horizon:
-        loop.parts.deflection = DeflectionGuidance(dataclasses.replace(d.p, horizon=horizon),
-                                                   d.ref, d.gains, d.phi_limits)
+    loop = SampledLoop(parameters(sample, fuel_limiter),
+                       specs={"guidance": with_horizon(horizon)})
     wall = time.perf_counter()
     frame = loop.run(stop, step, stop_when_choked=True, commands=True)
     wall = time.perf_counter() - wall

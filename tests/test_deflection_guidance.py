@@ -379,8 +379,7 @@ def test_certified_step_along_the_surfaces_climb_is_the_search(monkeypatch):
 def sample_18_run(horizon: float, stop: float):
     """studies.hedging_compare's adaptive run of the `surfaces` campaign's vehicle 18
     (studies.sweep's draw 18: seed 0, level 0.1), monolithic, T_p = horizon."""
-    import dataclasses
-
+    from hypersonic.components.guidance import with_horizon
     from studies.hedging_compare import adaptive_extra
     from studies.parameter_sets import guided_parameters
     from studies.sweep import draw_multipliers
@@ -389,10 +388,7 @@ def sample_18_run(horizon: float, stop: float):
     values = guided_parameters(s.V0, s.V_inf, s.qbar, s.alpha, s.saturate, draw_multipliers(18),
                                s.kappa_star,
                                extra={**s.vehicle_parameters(), **adaptive_extra(s)})
-    loop = SampledLoop(values)
-    d = loop.parts.deflection
-    loop.parts.deflection = DeflectionGuidance(dataclasses.replace(d.p, horizon=horizon),
-                                               d.ref, d.gains, d.phi_limits)
+    loop = SampledLoop(values, specs={"guidance": with_horizon(horizon)})
     return loop.run(stop, s.step, stop_when_choked=True, commands=True)
 
 

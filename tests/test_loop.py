@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hypersonic.closed_loop import SPECS, component_parameters
+from hypersonic.closed_loop import SPECS, SampledLoop, component_parameters
 from hypersonic.components import loop
 from hypersonic.components.base import ComponentError
 from hypersonic.components.hedging import Hedging
@@ -97,11 +97,17 @@ def test_an_input_with_two_producers_is_refused():
         loop.connections({**SPECS, "hedging": Hedging})
 
 
-def test_a_rerun_is_the_first_run():
-    """Diagram.run starts each run from fresh ports and setup()."""
+def test_a_rerun_is_the_first_run_and_sampled_loop_records_the_diagram():
+    """Diagram.run starts each run from fresh ports and setup() (a second run equals
+    the first); SampledLoop's columns are the diagram's."""
     values = scenario_parameters(SEED, True)
     d = loop.Diagram.create(SPECS, component_parameters(values))
-    assert d.frame(1.0, SEED.step).equals(d.frame(1.0, SEED.step))
+    first, second = d.frame(1.0, SEED.step), d.frame(1.0, SEED.step)
+    assert first.equals(second)
+    sampled = SampledLoop(values).run(1.0, SEED.step)
+    for column in sampled.columns:
+        assert np.array_equal(sampled[column].to_numpy(float),
+                              first[column].to_numpy(float)), column
 
 
 def test_a_non_finite_input_is_refused_before_the_step():
@@ -111,3 +117,11 @@ def test_a_non_finite_input_is_refused_before_the_step():
     d.components["controller"].Phi = float("nan")   # the plant's input, fed from here
     with pytest.raises(ComponentError, match="input Phi = nan is not finite"):
         d.step(0.0, SEED.step)
+
+
+def test_sampled_loop_runs_the_hedged_climb():
+    values = hedging_parameters(SEED)
+    frame = SampledLoop(values, specs={"guidance": Hedging}).run(2.0, SEED.step,
+                                                                  commands=True)
+    assert "guidance.nu_V" in frame and frame["guidance.hedging"].dtype == bool
+    assert frame.attrs["run"]["steps"] == 100

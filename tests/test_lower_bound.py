@@ -20,8 +20,11 @@ DEG = math.pi / 180.0
 
 
 def climb(multipliers, fraction, stop=300.0):
+    """The rule at `fraction` where it acts: the guidance's scale of v1 and the
+    controller's check of the step it takes (both off at 0: v1 as eq. (11))."""
     values = guided_parameters(9000.0, 10500.0, 1800.0, 2.0 * DEG, True, multipliers,
-                               extra={"guidance.v1_fraction": fraction})
+                               extra={"guidance.v1_fraction": fraction,
+                                      "controller.v1_fraction": fraction})
     frame = SampledLoop(values).run(stop, 0.02, stop_when_choked=True)
     return frame, run_summary(frame, 10500.0)
 

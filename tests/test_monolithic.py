@@ -1,7 +1,8 @@
 """The monolithic references of hypersonic.closed_loop against the co-simulation.
 
-(a) must reproduce the co-simulation to rounding (same core objects, same
-schedule, same holds); (b) must be the continuous limit of the same equations.
+(a) must reproduce the co-simulation bit for bit (the same components, same
+schedule, same holds: hypersonic.components.loop; every loop and schedule in
+tests/test_loop.py); (b) must be the continuous limit of the same equations.
 """
 from __future__ import annotations
 
@@ -49,8 +50,8 @@ def test_sampled_loop_reproduces_the_cosimulation(case, project_fmus, tmp_path):
                             multipliers=multipliers)
     mono = SampledLoop(values(multipliers=multipliers)).run(3.0, 0.02)
     worst = compare(mono, cosim)
-    # the same floating-point operations in the same order: equal to rounding
-    assert max(worst.values()) < 1e-12, worst
+    # the same floating-point operations in the same order: equal, not only to rounding
+    assert max(worst.values()) == 0.0, worst
     # and the run did something (the reference moved, the estimates adapted)
     assert mono["guidance.V_ref"].iloc[-1] > 9000.0 + 10.0
 
@@ -60,8 +61,8 @@ def test_sampled_loop_stops_at_the_first_choke_as_the_climb_does(project_fmus, t
     cosim, summary = run_unguided(tmp_path, kappa=75.0, stop=2.0, step=0.02, fmus=project_fmus)
     mono = SampledLoop(values(kappa=75.0)).run(2.0, 0.02, stop_when_choked=True)
     assert summary["choke"] is not None
-    assert mono.attrs["events"][0]["time"] == pytest.approx(summary["choke"]["time"], abs=1e-12)
-    assert max(compare(mono, cosim).values()) < 1e-12
+    assert mono.attrs["events"][0]["time"] == summary["choke"]["time"]
+    assert max(compare(mono, cosim).values()) == 0.0
     assert bool(mono["plant.choked"].iloc[-1])
     assert mono["plant.Phi"].iloc[-1] == pytest.approx(1.5)  # Table I saturation
 

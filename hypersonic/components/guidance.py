@@ -453,3 +453,21 @@ class Guidance(Component):
                     self.deflection_evaluation, x, th2, self._read_th3(self.__dict__), ev.phi,
                     dt)
         self.compute_outputs()
+
+
+def with_horizon(horizon: float) -> type:
+    """The Guidance spec with its deflection guidance's T_p (DeflectionParams.horizon,
+    not a parameter of the FMU) at `horizon`: a variant for the monolithic runs
+    (closed_loop.SampledLoop(values, specs={"guidance": with_horizon(T)}))."""
+    import dataclasses
+
+    class Variant(Guidance):
+        def setup(self):
+            super().setup()
+            d = self.deflection
+            if d is not None and d.p.horizon != horizon:
+                self.deflection = DeflectionGuidance(dataclasses.replace(d.p, horizon=horizon),
+                                                     d.ref, d.gains, d.phi_limits)
+
+    Variant.__name__ = Variant.__qualname__ = f"Guidance_horizon_{horizon:g}"
+    return Variant
