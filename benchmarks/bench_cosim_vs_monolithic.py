@@ -6,9 +6,10 @@
 Side by side in one process, best of `repeat` alternating runs: the climb as a
 co-simulation (orchestrator.simulate on the climb's system.ssp: FMU loading,
 initialisation, stepping, results frame) and as hypersonic.closed_loop's
-SampledLoop (the same core objects stepped in the same order with the same
-holds, no FMI). Their results are equal to rounding (tests/test_monolithic.py),
-so the ratio is the cost of the FMI layer and the master. Prints
+SampledLoop (the same component specs in a hypersonic.components.loop.Diagram,
+stepped in the same order with the same holds, no FMI). Their results are equal
+bit for bit (tests/test_loop.py), so the ratio is the cost of the FMI layer and
+the master. Prints
 
     co-simulation / monolithic (a) wall time        (target <= 1.5)
 
