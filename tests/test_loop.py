@@ -36,7 +36,8 @@ def cosimulation(values, guidance_fmu, project_fmus, tmp_path, jacobi):
     fmus = {"plant": project_fmus["plant"], "controller": project_fmus["controller"],
             "guidance": project_fmus[guidance_fmu]}
     ssp = write_system(tmp_path, fmus, values, (0.0, STOP, SEED.step))
-    return simulate(ssp, stop=STOP, step=SEED.step, jacobi=jacobi)
+    return simulate(ssp, stop=STOP, step=SEED.step,
+                    algorithm="jacobi" if jacobi else "gauss-seidel")
 
 
 @pytest.mark.parametrize("jacobi", [False, True], ids=["gauss-seidel", "jacobi"])
