@@ -34,6 +34,15 @@ from .errors import OptionError
 DUE = ("slave", "dt", "push", "do_step", "instance", "pull")
 
 
+def advance(slave, dt: float, push, do_step, instance, t: float) -> None:
+    """One component's part of a communication step: set its inputs, doStep
+    (noSetFMUStatePriorToCurrentPoint = true), and raise on an error status."""
+    push(t)
+    status = do_step(instance, t, dt, 1)
+    if status > 1:
+        raise slave.failure(slave.step_function, status, t)
+
+
 class GaussSeidel:
     """Each component steps in the dependency order (graph.py: producers before the
     components whose outputs depend directly on them), its inputs set from the
@@ -45,10 +54,7 @@ class GaussSeidel:
 
     def step(self, due, t: float) -> None:
         for slave, dt, push, do_step, instance, pull in due:
-            push(t)
-            status = do_step(instance, t, dt, 1)
-            if status > 1:
-                raise slave.failure(slave.step_function, status, t)
+            advance(slave, dt, push, do_step, instance, t)
             pull(t + dt)
 
 
@@ -62,10 +68,7 @@ class Jacobi:
 
     def step(self, due, t: float) -> None:
         for slave, dt, push, do_step, instance, pull in due:
-            push(t)
-            status = do_step(instance, t, dt, 1)
-            if status > 1:
-                raise slave.failure(slave.step_function, status, t)
+            advance(slave, dt, push, do_step, instance, t)
         for slave, dt, push, do_step, instance, pull in due:
             pull(t + dt)
 
