@@ -39,24 +39,18 @@ def toy_fmus(tmp_path_factory) -> dict[str, Path]:
     return fmus
 
 
-@pytest.fixture(scope="session")
-def toy_source_fmu(toy_fmus):
-    return toy_fmus["toy_source"]
+def toy_fixture(name: str):
+    """A session fixture giving the path of one toy FMU of toy_fmus."""
+    @pytest.fixture(scope="session", name=f"{name}_fmu")
+    def fixture(toy_fmus):
+        return toy_fmus[name]
+    return fixture
 
 
-@pytest.fixture(scope="session")
-def toy_gain_fmu(toy_fmus):
-    return toy_fmus["toy_gain"]
-
-
-@pytest.fixture(scope="session")
-def toy_integrator_fmu(toy_fmus):
-    return toy_fmus["toy_integrator"]
-
-
-@pytest.fixture(scope="session")
-def toy_faulty_fmu(toy_fmus):
-    return toy_fmus["toy_faulty"]
+toy_source_fmu = toy_fixture("toy_source")
+toy_gain_fmu = toy_fixture("toy_gain")
+toy_integrator_fmu = toy_fixture("toy_integrator")
+toy_faulty_fmu = toy_fixture("toy_faulty")
 
 
 def pytest_terminal_summary(terminalreporter):
