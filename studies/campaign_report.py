@@ -25,6 +25,8 @@ import json
 import sys
 from pathlib import Path
 
+from hypersonic.scenario import SEED
+
 ROW_COLUMNS = ("sample", "status", "draws", "inside_theta", "min_phi_margin",
                "min_phi_cmd_above_phi0", "min_phi_cmd_margin", "steps_phi_cmd_below_phi0",
                "steps_phi_cmd_above_phi_ch", "choked", "final_V", "settling_time", "error")
@@ -47,6 +49,13 @@ def subset_summary(rows, v_final: float) -> dict:
         "steps_below_phi0_max": int(ok["steps_phi_cmd_below_phi0"].max()),
         "max_abs_final_V_error": float((ok["final_V"] - v_final).abs().max()),
         "settling_time_median": float(ok["settling_time"].median()),
+        # how often v1's sampled-data step rule acts (docs/guidance.md, 6b): campaigns
+        # from before the rule's counters have no such columns
+        **{f"rule_{side}_{what}": int(f(ok[column]))
+           for side in ("controller", "guidance")
+           if (column := f"steps_v1_scaled_{side}") in ok
+           for what, f in (("samples", lambda c: (c > 0).sum()), ("steps", lambda c: c.sum()),
+                           ("max", lambda c: c.max()))},
     }
 
 
@@ -70,7 +79,9 @@ def markdown(label: str, s: dict, rows, names, figure: str, csv: str, campaign: 
         (f" and {len(campaign['groups'])} groups" if campaign["groups"] else "")
     lines = [f"**{label}**: {s['samples']} samples, seed {campaign['seed']}, level "
              f"{campaign['level']:g} ({what.strip()}), "
-             f"{'guided' if campaign['guided'] else 'fixed kappa'}, {campaign['stop']:g} s climbs. "
+             f"{'guided' if campaign['guided'] else 'fixed kappa'}, {campaign['stop']:g} s climbs, "
+             f"{campaign.get('algorithm', 'gauss-seidel')}, step "
+             f"{campaign.get('step') or SEED.step:g} s. "
              f"Every sample's row: [{Path(csv).name}]({csv}); envelope: "
              f"[{Path(figure).name}]({figure}).", "",
              "| figure | value | acceptance |", "|---|---|---|",
@@ -85,7 +96,13 @@ def markdown(label: str, s: dict, rows, names, figure: str, csv: str, campaign: 
              f"| samples with Phi_cmd >= Phi_ch at some step | {s['reach_phi_ch']} | 0 |",
              f"| samples redrawn into Theta (draws in all) | {s['redrawn']} ({s['draws_total']}) | |",
              f"| largest abs(V(T) - V_final) [ft/s] | {s['max_abs_final_V_error']:.3f} | |",
-             f"| median settling time [s] | {s['settling_time_median']:.1f} | |", ""]
+             f"| median settling time [s] | {s['settling_time_median']:.1f} | |"]
+    for side in ("controller", "guidance"):
+        if f"rule_{side}_samples" in s:
+            lines.append(f"| v1's step rule in the {side}: samples where it acts, steps in all "
+                         f"(most in a sample) | {s[f'rule_{side}_samples']}, "
+                         f"{s[f'rule_{side}_steps']} ({s[f'rule_{side}_max']}) | |")
+    lines.append("")
     if s["reach_phi0"]:
         low = rows[(rows["status"] == "ok") & (rows["steps_phi_cmd_below_phi0"] > 0)]
         low = low.sort_values("min_phi_cmd_above_phi0")
