@@ -286,7 +286,7 @@ def add_annotation(parent: ET.Element, kind: str = ANNOTATION) -> ET.Element:
 
 def add_connectors(element: ET.Element, interface: Interface) -> dict[str, units.BaseUnit]:
     """The connectors of a component, each Real with its FMU's unit when that
-    has a BaseUnit (the FMU's own, else parsed from the name; orchestrator.units);
+    has a BaseUnit (the FMU's own, else parsed from the name; fmi_units);
     returns {unit: BaseUnit} of the units used."""
     connectors = ET.SubElement(element, tag("ssd", "Connectors"))
     unit_names = {}

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("hypersonic", "orchestrator", "fmus", "studies")
+PACKAGES = ("hypersonic", "orchestrator", "fmus", "studies", "fmi_units")
 
 
 def modules() -> dict[str, Path]:
@@ -102,19 +102,21 @@ def test_the_cycle_finder_finds_a_cycle():
 
 
 def test_package_layers_point_one_way():
-    """core <- fmus <- studies, core <- studies, orchestrator <- studies: the
-    physics core imports none of the others, the master none but for the
-    doctor's probe FMU (built with fmus.framework)."""
+    """core <- fmus <- studies, core <- studies, orchestrator <- studies, and
+    fmi_units under fmus and orchestrator: the physics core and fmi_units
+    import none of the others, the master only fmi_units but for the doctor's
+    probe FMU (built with fmus.framework)."""
     graph = import_graph()
     for name, deps in graph.items():
         layer = name.split(".")[0]
         tops = {d.split(".")[0] for d in deps} - {layer}
-        if layer == "hypersonic":
+        if layer in ("hypersonic", "fmi_units"):
             assert not tops, (name, tops)
         elif layer == "orchestrator":
-            assert tops <= ({"fmus"} if name == "orchestrator.doctor" else set()), (name, tops)
+            allowed = {"fmi_units", "fmus"} if name == "orchestrator.doctor" else {"fmi_units"}
+            assert tops <= allowed, (name, tops)
         elif layer == "fmus":
-            assert tops <= {"hypersonic"}, (name, tops)
+            assert tops <= {"hypersonic", "fmi_units"}, (name, tops)
 
 
 def run_python(code: str, **kwargs) -> subprocess.CompletedProcess:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+import fmi_units
 from fmus.framework import units as fmu_units
 from fmus.framework.model_description import add_unit_definitions
 from hypersonic.components.experiment import SEED_CLIMB
@@ -26,7 +27,7 @@ SSD_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
           "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
 BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
-# Independent of fmus.framework.units: the definitions (international foot,
+# Independent of fmi_units: the definitions (international foot,
 # avoirdupois pound, standard gravity) and, for each unit string the FMUs use,
 # its exponents written out by hand.
 FT, LB, G0 = 0.3048, 0.45359237, 9.80665
@@ -94,7 +95,7 @@ def test_every_unit_has_its_base_unit_with_the_right_factor(descriptions):
             factor, exponents = EXPECTED[unit]
             assert {k: int(v) for k, v in base.items() if k != "factor"} == exponents, (name, unit)
             assert float(base.get("factor", "1")) == pytest.approx(factor, rel=1e-14), (name, unit)
-            # the master's table (for FMUs without BaseUnits) agrees with the FMUs'
+            # the master parses with the same parser (for FMUs without BaseUnits)
             parsed = master_units.parse(unit)
             assert parsed is not None, unit
             assert dict(zip(BASE, parsed.exponents)) == {k: exponents.get(k, 0) for k in BASE}
@@ -167,19 +168,23 @@ def test_ssd_connectors_carry_exactly_the_fmus_units(built_system, descriptions)
 
 
 def test_unit_parser_refuses_what_base_unit_cannot_express():
-    with pytest.raises(fmu_units.UnitError, match="not an integer"):
-        fmu_units.base_unit("ft.slug0.5")
-    with pytest.raises(fmu_units.UnitError, match="unknown symbol 'furlong'"):
-        fmu_units.base_unit("furlong/s")
-    with pytest.raises(fmu_units.UnitError, match="at most one denominator"):
-        fmu_units.base_unit("m/s/s")
-    assert fmu_units.base_unit("kg*m/s^2") == fmu_units.base_unit("N")
+    with pytest.raises(fmi_units.UnitError, match="not an integer"):
+        fmi_units.base_unit("ft.slug0.5")
+    with pytest.raises(fmi_units.UnitError, match="unknown symbol 'furlong'"):
+        fmi_units.base_unit("furlong/s")
+    with pytest.raises(fmi_units.UnitError, match="at most one denominator"):
+        fmi_units.base_unit("m/s/s")
+    with pytest.raises(fmi_units.UnitError, match="offset"):
+        fmi_units.base_unit("degC/s")
+    assert fmi_units.base_unit("degC").offset == 273.15
+    assert fmi_units.base_unit("kg*m/s^2") == fmi_units.base_unit("N")
+    assert master_units.parse("m/s/s") is None  # the master's form of the refusal
     assert fmu_units.display_unit("rad/s2") == ("deg/s2", 180.0 / math.pi)
     assert fmu_units.display_unit("1/rad2") is None and fmu_units.display_unit("s2/rad2") is None
     # the builder refuses the FMU rather than write a unit without BaseUnit
     root = ET.fromstring("<fmiModelDescription><CoSimulation/><ModelVariables/>"
                          "</fmiModelDescription>")
-    with pytest.raises(fmu_units.UnitError, match="slug0.5"):
+    with pytest.raises(fmi_units.UnitError, match="slug0.5"):
         add_unit_definitions(root, (Port("eta", "output", unit="ft.slug0.5"),))
 
 

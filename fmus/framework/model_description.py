@@ -1,13 +1,13 @@
 """Rewrite pythonfmu's (FMI 2.0) or pythonfmu3's (FMI 3.0) modelDescription.xml
 from a PORTS declaration: one writer, two dialects (FMI2, FMI3).
 
-From the same port specs, the same unit table (fmus.framework.units) and the
-same header and DefaultExperiment, both versions get what their builders
-leave out or write differently:
+From the same port specs, the same unit parser (fmi_units) and the same
+header and DefaultExperiment, both versions get what their builders leave
+out or write differently:
 - UnitDefinitions from the ports' units: a <BaseUnit> on every unit
-  (fmus.framework.units.base_unit; a unit it cannot express refuses the
-  build) and the degree <DisplayUnit> of the angles, with displayUnit on
-  their variables (neither builder writes DisplayUnits);
+  (fmi_units.base_unit; a unit it cannot express refuses the build) and
+  the degree <DisplayUnit> of the angles (fmus.framework.units), with
+  displayUnit on their variables (neither builder writes DisplayUnits);
 - the header's version, copyright, license and author (`header`, the
   project's metadata, given by the build step) and a <DefaultExperiment>;
 - causality, variability, initial, description, unit, min/max/nominal, and
@@ -33,9 +33,11 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
+from fmi_units import base_unit
+
 from hypersonic.components.ports import Port, inputs, outputs, parameters
 
-from .units import base_unit, display_unit
+from .units import display_unit
 
 INITIAL = {"parameter": "exact", "input": None, "output": "calculated"}
 HEADER = ("version", "copyright", "license", "author")  # fmiModelDescription attributes

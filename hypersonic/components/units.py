@@ -1,7 +1,7 @@
 """The unit and the meaning of every named signal the components exchange (one table each).
 
 Units: ft, slug, lbf, s, rad (FMI unit names, as in modelDescription.xml;
-fmus.framework.units gives each its BaseUnit).
+fmi_units gives each its BaseUnit).
 
 The modal coordinates eta_i (hypersonic.plant) of the mass-normalised bending
 modes have a unit with half-integer powers (ft sqrt(slug/ft), as
