@@ -3,120 +3,77 @@ paper, a core without FMI, and a non-editable install that runs the climb from
 anywhere."""
 from __future__ import annotations
 
-import ast
 import os
 import shutil
 import subprocess
 import site
 import sys
+import tomllib
 import venv
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("hypersonic", "orchestrator", "fmus", "studies", "fmi_units")
 
 
-def modules() -> dict[str, Path]:
-    """Every module of our packages (and build_fmus.py), by dotted name."""
-    found = {"build_fmus": ROOT / "build_fmus.py"}
-    for package in PACKAGES:
-        for file in (ROOT / package).rglob("*.py"):
-            parts = list(file.relative_to(ROOT).with_suffix("").parts)
-            if parts[-1] == "__init__":
-                parts.pop()
-            found[".".join(parts)] = file
-    return found
-
-
-def imports(name: str, file: Path, known: dict[str, Path]) -> set[str]:
-    """The modules of ours that a module imports, anywhere in its source: `from
-    pkg import name` counts pkg.name when that is a module, else pkg."""
-    is_package = file.name == "__init__.py"
-    found = set()
-    for node in ast.walk(ast.parse(file.read_text(encoding="utf-8"))):
-        targets = []
-        if isinstance(node, ast.Import):
-            targets = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                package = name.split(".") if is_package else name.split(".")[:-1]
-                package = package[:len(package) - (node.level - 1)]
-                base = ".".join(package + ([base] if base else []))
-            subs = [f"{base}.{a.name}" for a in node.names if f"{base}.{a.name}" in known]
-            targets = subs if len(subs) == len(node.names) else subs + [base]
-        for target in targets:
-            while target and target not in known:
-                target = target.rpartition(".")[0]
-            if target and target != name:
-                found.add(target)
-    return found
-
-
-def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
-    """The strongly connected components of more than one module (Tarjan)."""
-    index, low, stack, on_stack, found = {}, {}, [], set(), []
-
-    def visit(v):
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        on_stack.add(v)
-        for w in sorted(graph[v]):
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on_stack:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            component = []
-            while True:
-                w = stack.pop()
-                on_stack.discard(w)
-                component.append(w)
-                if w == v:
-                    break
-            if len(component) > 1:
-                found.append(sorted(component))
-
-    for v in sorted(graph):
-        if v not in index:
-            visit(v)
-    return found
-
-
-def import_graph() -> dict[str, set[str]]:
-    known = modules()
-    return {name: imports(name, file, known) for name, file in known.items()}
-
-
-def test_there_are_no_import_cycles():
-    graph = import_graph()
-    assert len(graph) > 60
-    assert cycles(graph) == []
-
-
-def test_the_cycle_finder_finds_a_cycle():
-    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+def lint_imports(cwd: Path, config: Path) -> subprocess.CompletedProcess:
+    """import-linter on config, the packages imported from cwd (the linter puts
+    it first on sys.path, ahead of an editable install elsewhere), no cache."""
+    code = ("import sys; from importlinter.cli import lint_imports; "
+            f"sys.exit(lint_imports(config_filename={str(config)!r}, no_cache=True, "
+            "no_logo=True))")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(cwd)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
+    return subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=300)
 
 
 def test_package_layers_point_one_way():
-    """core <- fmus <- studies, core <- studies, orchestrator <- studies, and
-    fmi_units under fmus and orchestrator: the physics core and fmi_units
-    import none of the others, the master only fmi_units but for the doctor's
-    probe FMU (built with fmus.framework)."""
-    graph = import_graph()
-    for name, deps in graph.items():
-        layer = name.split(".")[0]
-        tops = {d.split(".")[0] for d in deps} - {layer}
-        if layer in ("hypersonic", "fmi_units"):
-            assert not tops, (name, tops)
-        elif layer == "orchestrator":
-            allowed = {"fmi_units", "fmus"} if name == "orchestrator.doctor" else {"fmi_units"}
-            assert tops <= allowed, (name, tops)
-        elif layer == "fmus":
-            assert tops <= {"hypersonic", "fmi_units"}, (name, tops)
+    """The contracts of pyproject.toml ([tool.importlinter]): core <- fmus <-
+    studies -> orchestrator, fmi_units under fmus and orchestrator, the doctor's
+    probe FMU the one exception, and no cycle between the modules of a package."""
+    run = lint_imports(ROOT, ROOT / "pyproject.toml")
+    assert run.returncode == 0, run.stdout[-4000:] + run.stderr[-2000:]
+    contracts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    for contract in contracts["contracts"]:
+        assert f"{contract['name']} KEPT" in run.stdout, (contract["name"], run.stdout[-3000:])
+    assert "0 broken" in run.stdout
+
+
+def test_the_linter_reports_a_broken_layer_and_a_cycle(tmp_path):
+    """The linter can fail: a contract that forbids an import the studies make
+    (studies -> orchestrator), and a cycle between two modules of a package."""
+    config = tmp_path / "forbids_a_real_import.toml"
+    config.write_text('''[tool.importlinter]
+root_packages = ["studies", "orchestrator"]
+[[tool.importlinter.contracts]]
+name = "studies may not use the master"
+type = "forbidden"
+source_modules = ["studies"]
+forbidden_modules = ["orchestrator"]
+''')
+    run = lint_imports(ROOT, config)
+    assert run.returncode == 1, run.stdout[-3000:] + run.stderr[-2000:]
+    assert "studies may not use the master BROKEN" in run.stdout
+    assert "studies.climb -> orchestrator" in run.stdout
+
+    package = tmp_path / "loop_pkg"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "a.py").write_text("def f():\n    from loop_pkg import b  # function-local\n")
+    (package / "b.py").write_text("from loop_pkg import a\n")
+    config = tmp_path / "acyclic.toml"
+    config.write_text('''[tool.importlinter]
+root_packages = ["loop_pkg"]
+[[tool.importlinter.contracts]]
+name = "no cycle"
+type = "acyclic_siblings"
+ancestors = ["loop_pkg"]
+''')
+    run = lint_imports(tmp_path, config)
+    assert run.returncode == 1, run.stdout[-3000:] + run.stderr[-2000:]
+    assert "no cycle BROKEN" in run.stdout
 
 
 def run_python(code: str, **kwargs) -> subprocess.CompletedProcess:
