@@ -108,9 +108,10 @@ KAPPA_MAX_FACTOR = 10.0
 # and near either bound c_1 is dominated by b_Phi Phi_V = -k_V b_Phi / den: the direct
 # rate points towards the nearer bound and grows like 1 / distance. In continuous
 # time the rho law's l_0 (which contains it) collapses rho first; over a sampled
-# step it cannot (seed 6 of the campaigns crossed Phi_0 this way once V_ref had
-# reached V_inf and kappa had no lever left). So the guidance scales v_1 by the
-# largest lambda in [0, 1] for which law (3) at the controller's estimate after
+# step it cannot (a climb of the campaigns crossed Phi_0 this way once V_ref had
+# reached V_inf and kappa had no lever left: the mechanism, docs/guidance.md,
+# 6b). So the guidance scales v_1 by the largest lambda in [0, 1] for which law
+# (3) at the controller's estimate after
 # the step (theta1_hat + dt theta1_hat_dot, clipped into Theta_1, as the
 # controller steps it) keeps at least (1 - V1_BOUNDARY_FRACTION) of the present
 # distance to each bound: the fraction-to-the-boundary rule of interior-point

@@ -100,10 +100,10 @@ class Scenario:
 #   (saturate).
 # - step (chosen, docs/controller.md): the largest round step whose Nyquist
 #   frequency (157 rad/s) is above the third bending mode (109.1 rad/s).
-# - stop_guided (chosen): the climb itself takes ~140 s (V within 1 ft/s of V_inf by
-#   ~190 s); by 300 s kappa is within 1e-4 of kappa_star and rho below 5% of its peak
-#   (its final decay is like 1/t, docs/guidance.md). The seed's Fig. 4 shows rho
-#   settling "very rapidly after t = 200 s".
+# - stop_guided (chosen): long enough for the climb to end and for kappa and rho to
+#   settle after it (measured: docs/architecture.md, "The scenario"; rho's final
+#   decay is like 1/t, docs/guidance.md). The seed's Fig. 4 shows rho settling
+#   "very rapidly after t = 200 s".
 # - stop_unguided, assess_from (chosen): the unguided run chokes at once with the
 #   default options (the seed: "during the first few seconds"); with --keep-going or
 #   --no-saturation it runs on, and 400 s leaves 200 s of settled tracking after

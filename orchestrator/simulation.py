@@ -186,9 +186,9 @@ def _simulate(system, ssp_path, start, stop, step, algorithm, set, fmus, paramet
     return frame
 
 
-# Most communication steps of one run (chosen): a run of more takes hours even of
-# trivial FMUs at the master's own cost per step (docs/performance.md, docs/
-# architecture.md "Bounded time"); a step of 1e-9 s over 1 s is a typo, not a run.
+# Most communication steps of one run (chosen): more is almost always a typo in
+# the step or the stop time (a step of 1e-9 s over 1 s), and would run for long at
+# the master's own cost per step (docs/architecture.md "Bounded time" has the cost).
 MAX_STEPS = 1e7
 
 

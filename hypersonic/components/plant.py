@@ -47,12 +47,12 @@ V0, QBAR0, ALPHA0 = SEED.V0, SEED.qbar, SEED.alpha  # the initial trim of the se
 _DEFAULT_TRIM = VehicleSystem.trimmed(V0, QBAR0, ALPHA0)[1]
 
 
-# The fuel limiter's margin below Phi_ch, chosen (docs/actuators.md): below the
-# seed's guided climb's smallest margin (0.0561, docs/guidance.md), so that the
+# The fuel limiter's margin below Phi_ch, chosen (docs/actuators.md has the
+# measurements): below the seed's guided climb's smallest margin, so that the
 # limiter does not act on that climb; about twice the largest fall of Phi_ch over
-# one 0.02 s step measured while the vehicle is inside Table I (0.0089, the
-# unguided climb with the limiter on, which departs in pitch), so that Phi clamped
-# at the step's start stays below Phi_ch at its end.
+# one communication step while the vehicle is inside Table I (on the unguided
+# climb with the limiter on, which departs in pitch), so that Phi clamped at the
+# step's start stays below Phi_ch at its end.
 FUEL_LIMITER_MARGIN = 0.02
 
 
