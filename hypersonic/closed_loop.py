@@ -63,6 +63,8 @@ import math
 import time as clock
 from operator import attrgetter, itemgetter
 
+import numpy as np
+
 from .components.controller import Controller, shared_values
 from .components.guidance import Guidance
 from .components.loop import Diagram
@@ -386,7 +388,8 @@ class ContinuousLoop:
 
         method: solve_ivp's; default DOP853 with fixed kappa, LSODA (stiff) with
         the adaptive guidance (the kappa law's time constant is microseconds)."""
-        import numpy as np
+        # here, not at the top: SampledLoop, the FMUs' twin, needs neither pandas
+        # nor scipy, and importing the core loads neither
         import pandas as pd
         from scipy.integrate import solve_ivp
 

@@ -16,11 +16,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import random
 from pathlib import Path
+
+import numpy as np
 
 from hypersonic import atmosphere as atm
 from hypersonic import choking, spline
-from hypersonic.params import DEG
+from hypersonic.params import DEG, ENGINE_NAMES, ENVELOPE, TABLE, engine as engine_values
 from hypersonic.spline import N_ALPHA, N_QBAR, N_V
 
 
@@ -28,7 +31,7 @@ def _axis_transforms(t, n):
     """Per cell of a cubic B-spline basis with knots t (n functions): the 4x4
     matrix T[r][s] taking the cell's 4 active coefficients to power-form
     coefficients of the scaled local coordinate (x - b_m) / h_m."""
-    import numpy as np
+    # scipy here, not at the top: the fit is offline, and importing the core loads no scipy
     from scipy.interpolate import BSpline
 
     basis = BSpline(t, np.eye(n), 3)
@@ -45,9 +48,8 @@ def _axis_transforms(t, n):
 def fit(n_alpha: int = N_ALPHA, n_qbar: int = N_QBAR, n_v: int = N_V,
         engine: str = "seed") -> dict:
     """Fit the spline to first principles over Table I; return the JSON dict."""
-    import numpy as np
+    # scipy here, not at the top: the fit is offline, and importing the core loads no scipy
     from scipy.interpolate import make_interp_spline
-    from hypersonic.params import ENVELOPE, TABLE
 
     axes = [np.linspace(*ENVELOPE["alpha"][:2], n_alpha),
             np.linspace(*np.log(ENVELOPE["qbar"][:2]), n_qbar),
@@ -68,8 +70,6 @@ def fit(n_alpha: int = N_ALPHA, n_qbar: int = N_QBAR, n_v: int = N_V,
                 block = coef[m1:m1 + 4, m2:m2 + 4, m3:m3 + 4]
                 a = np.einsum("ri,sj,tk,rst->ijk", ta[m1], tq[m2], tv[m3], block)
                 cells.append(a.ravel().tolist())
-    from hypersonic.params import engine as engine_values
-
     constants = ("tau1", "A2_A1", "eta_c", "f_st", "H_f", "gamma_air", "R_air",
                  "rho0", "h0", "hs")
     used = {**{k: TABLE[k].value for k in constants}, **engine_values(engine)}
@@ -91,10 +91,6 @@ def fit(n_alpha: int = N_ALPHA, n_qbar: int = N_QBAR, n_v: int = N_V,
 
 def max_relative_error(n: int = 2000, seed: int = 0, engine: str = "seed") -> float:
     """Largest |spline - exact| / exact at n random points of Table I's box."""
-    import random
-
-    from hypersonic.params import ENVELOPE
-
     rng, worst = random.Random(seed), 0.0
     value = spline.functions(engine)[0]
     exact_engine = None if engine == "seed" else engine
@@ -131,6 +127,7 @@ def plot_fig1(out: str, qbar: float = 1800.0,
               alphas_deg=(-4.0, -2.0, 0.0, 2.0, 4.0), engine: str = "seed") -> None:
     """Phi_ch (spline and first principles) against Mach for several alpha
     (engine: the variant of params.ENGINES)."""
+    # matplotlib here, not at the top: only the figure needs it
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -170,7 +167,6 @@ def main(argv=None) -> None:
     p_plot.add_argument("--qbar", type=float, default=1800.0, help="dynamic pressure [psf]")
     args = parser.parse_args(argv)
     if args.cmd == "fit":
-        from hypersonic.params import ENGINE_NAMES
         if args.engine not in ENGINE_NAMES:
             parser.error(f"unknown engine {args.engine!r}; known: {', '.join(ENGINE_NAMES)}")
         path = write_json(engine=args.engine)

@@ -33,6 +33,7 @@ import numpy as np
 
 from .atmosphere import altitude, mach, qbar as dynamic_pressure
 from .model import Vehicle
+from .params import ENVELOPE, perturbed
 
 _EQUATIONS = (0, 2, 4, 6, 8, 10)  # V_dot, gamma_dot, Q_dot, eta_i_ddot
 
@@ -216,8 +217,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _outside_table_i(values: dict) -> list[str]:
     """The Table I ranges `values` leaves, angles in degrees."""
-    from .params import ENVELOPE
-
     out = []
     for name, (lo, hi, unit) in ENVELOPE.items():
         v = values[name]
@@ -264,8 +263,6 @@ def _table(r: dict) -> str:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from .params import perturbed
-
     values = perturbed({"surface_drag": 1.0} if args.surface_drag else None)
     vehicle = Vehicle(values, flexible=args.flexible)
     try:

@@ -26,6 +26,7 @@ from hypersonic import controller as law
 from hypersonic.atmosphere import altitude
 from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
 from hypersonic.params import PHI_0, V1_BOUNDARY_FRACTION, V1_SCALE_HALVINGS
+from hypersonic.plant import VehicleSystem
 from hypersonic.reference import SIGNALS
 from hypersonic.sampling import (AGE_TOL, UNKNOWN_TIME, StaleInput, input_age,
                                  predict_measured, predict_reference)
@@ -105,8 +106,6 @@ def _inputs():
 def initial_trim():
     """(VehicleSystem, trim) at the initial trim of the seed's climb, computed once
     (the start values of law_trim and law_phi_ch)."""
-    from hypersonic.plant import VehicleSystem
-
     return VehicleSystem.trimmed(SEED.V0, SEED.qbar, SEED.alpha)
 
 

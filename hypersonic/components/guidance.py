@@ -33,6 +33,7 @@ the inputs of the same instant. Until a valid input has reached a doStep,
 invalid inputs (hosts that start every input at 0) are replaced by the
 inputs' start values with a warning; after that they are an error.
 """
+import dataclasses
 import math
 import operator
 from itertools import chain
@@ -459,8 +460,6 @@ def with_horizon(horizon: float) -> type:
     """The Guidance spec with its deflection guidance's T_p (DeflectionParams.horizon,
     not a parameter of the FMU) at `horizon`: a variant for the monolithic runs
     (closed_loop.SampledLoop(values, specs={"guidance": with_horizon(T)}))."""
-    import dataclasses
-
     class Variant(Guidance):
         def setup(self):
             super().setup()
