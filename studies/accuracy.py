@@ -40,8 +40,18 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
+from hypersonic.closed_loop import ContinuousLoop, SampledLoop
 from hypersonic.scenario import SEED
 
+from orchestrator.cli import positive
+from orchestrator.errors import OrchestratorError
+from orchestrator.outdir import atomic, claim
+from orchestrator.simulation import simulate
+from orchestrator.system_file import write_system
+
+from .build import BUILD_DIR, ensure_fmus
 from .parameter_sets import one_system, scenario_parameters
 
 GRID = 0.1            # s: comparison points, chosen: a multiple of every step studied
@@ -70,8 +80,6 @@ def guided_values(multipliers=None) -> dict:
 
 
 def on_grid(frame, grid: float = GRID):
-    import numpy as np
-
     t = frame["time"].to_numpy()
     k = np.round(t / grid)
     keep = np.abs(t - k * grid) < 1e-9
@@ -79,8 +87,6 @@ def on_grid(frame, grid: float = GRID):
 
 
 def errors(frame, reference, columns=None) -> dict[str, float]:
-    import numpy as np
-
     columns = columns or (GUIDED_COLUMNS if "guidance.rho" in reference else COLUMNS)
 
     a, b = on_grid(frame), on_grid(reference)
@@ -91,9 +97,6 @@ def errors(frame, reference, columns=None) -> dict[str, float]:
 
 
 def cosimulate(values: dict, stop: float, step: float, fmus: dict, workdir: Path):
-    from orchestrator.simulation import simulate
-    from orchestrator.system_file import write_system
-
     ssp = write_system(workdir, one_system(fmus), values, (0.0, stop, step))
     return simulate(ssp, stop=stop, step=step, quiet=True)
 
@@ -106,12 +109,6 @@ def study(stop: float = 100.0, steps=STEPS, substeps=SUBSTEPS, kappa: float = SL
     engine "cosim" runs the FMUs under the orchestrator; "monolithic" runs the
     sampled loop (a) instead (equal to rounding, tests/test_monolithic.py).
     guided: the guided climb (adaptive guidance; kappa does not apply)."""
-    import numpy as np
-
-    from hypersonic.closed_loop import ContinuousLoop, SampledLoop
-
-    from .build import BUILD_DIR, ensure_fmus
-
     log = log or (lambda text: None)
     for dt in steps:
         if abs(GRID / dt - round(GRID / dt)) > 1e-9:
@@ -221,11 +218,12 @@ def markdown(rows, sub_rows, info) -> str:
 
 
 def figure(rows, path: Path, info) -> Path:
+    # matplotlib here, not at the top: `python -m orchestrator` loads this module
+    # for its subcommand, and only the figure needs matplotlib
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     steps = np.array([r["step"] for r in rows])
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.6))
@@ -251,6 +249,8 @@ def figure(rows, path: Path, info) -> Path:
 
 
 def write_csv(rows, sub_rows, path: Path) -> Path:
+    # pandas here, not at the top: `python -m orchestrator` loads this module for
+    # its subcommand, and pandas is slow to import
     import pandas as pd
 
     frame = pd.concat([pd.DataFrame(rows).assign(table="step"),
@@ -261,8 +261,6 @@ def write_csv(rows, sub_rows, path: Path) -> Path:
 
 # --- command line -----------------------------------------------------------------
 def register(subparsers) -> None:
-    from orchestrator.cli import positive
-
     p = subparsers.add_parser(
         "accuracy", help="co-simulation error against the continuous loop",
         description="The co-simulation's error against the continuous closed loop as the "
@@ -283,9 +281,6 @@ def register(subparsers) -> None:
 
 
 def command_accuracy(args) -> int:
-    from orchestrator.errors import OrchestratorError
-    from orchestrator.outdir import atomic, claim
-
     try:
         for dt in args.steps:
             if dt > args.stop:

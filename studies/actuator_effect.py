@@ -41,6 +41,7 @@ from hypersonic.scenario import SURFACES as SURFACES_SCENARIO
 from orchestrator.errors import OrchestratorError
 
 from .build import BUILD_DIR
+from .climb import DEFLECTION_RUNS, run_guided, run_unguided, surfaces_summary
 
 SURFACES = ("delta_c", "delta_e")
 
@@ -98,8 +99,6 @@ def integration_error() -> dict:
 
 # --- 1. the guided climb, actuators off and on --------------------------------------
 def climbs(stop: float, build: Path, work: Path) -> dict:
-    from .climb import run_guided
-
     frames = {}
     for name, actuators, limiter in (("off", False, False), ("on", True, False),
                                      ("limiter", False, True)):
@@ -182,8 +181,6 @@ def differences(off, on, step: float) -> dict:
 
 # --- 3. the fuel limiter --------------------------------------------------------------
 def limiter(build: Path, work: Path) -> dict:
-    from .climb import run_unguided
-
     scenario = dataclasses.replace(SEED, fuel_limiter=True)
     frame, summary = run_unguided(work / "limiter", scenario=scenario, keep_going=True,
                                   build_dir=build)
@@ -208,8 +205,6 @@ def surfaces(stop: float, build: Path, work: Path) -> dict:
     on, without and with the deflection guidance, as `climb --scenario surfaces
     --actuators` runs it: the surface figures on the commands (studies.climb.
     surfaces_summary) and what the actuators then deliver."""
-    from .climb import DEFLECTION_RUNS, run_guided, surfaces_summary
-
     scenario = dataclasses.replace(SURFACES_SCENARIO, actuators=True)
     out = {}
     for name, on in DEFLECTION_RUNS:

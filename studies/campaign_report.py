@@ -25,6 +25,11 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from .campaign_table import CampaignTable
+from .sweep import Campaign, envelope_figure
+
 ROW_COLUMNS = ("sample", "status", "draws", "inside_theta", "min_phi_margin",
                "min_phi_cmd_above_phi0", "min_phi_cmd_margin", "steps_phi_cmd_below_phi0",
                "steps_phi_cmd_above_phi_ch", "choked", "final_V", "settling_time", "error")
@@ -52,8 +57,6 @@ def subset_summary(rows, v_final: float) -> dict:
 
 def drivers(rows, names, top: int = 8):
     """[(k_<name>, correlation with min_phi_cmd_above_phi0)], largest |r| first."""
-    import numpy as np
-
     ok = rows[rows["status"] == "ok"]
     y = ok["min_phi_cmd_above_phi0"].to_numpy()
     out = []
@@ -114,9 +117,6 @@ def replace_between(text: str, name: str, body: str) -> str:
 
 
 def write(campaign_dir: Path, docs: Path, assets: Path, first: int | None, name: str) -> dict:
-    from .campaign_table import CampaignTable
-    from .sweep import Campaign, envelope_figure
-
     campaign = json.loads((campaign_dir / "campaign.json").read_text())
     c = Campaign(**{**campaign, "groups": tuple(campaign["groups"]),
                     "coefficients": tuple(campaign["coefficients"])})

@@ -31,7 +31,7 @@ TEXT_COLUMNS = ("status", "error", "worker", "algorithm")
 
 
 def parquet_available() -> bool:
-    try:
+    try:  # the import is the probe (and keeps pyarrow out of the module's import)
         import pyarrow  # noqa: F401
     except ImportError:
         return False
@@ -75,6 +75,8 @@ class PartTable:
         return self._write(frame, self._name())
 
     def _read_part(self, path: Path):
+        # pandas here and below, not at the top: `python -m orchestrator` loads
+        # this module (through sweep's subcommand), and pandas is slow to import
         import pandas as pd
 
         if self.fmt == "parquet":
@@ -82,7 +84,7 @@ class PartTable:
         return pd.read_csv(path, keep_default_na=False, na_values=[""])
 
     def read_parts(self, parts=None):
-        import pandas as pd
+        import pandas as pd  # not at the top: see _read_part
 
         frames = [self._read_part(p) for p in (self.parts() if parts is None else parts)]
         frames = [f for f in frames if len(f)]
@@ -120,7 +122,7 @@ class CampaignTable:
         """Record one finished sample: its trace first, then its row (the row is
         what marks the sample finished, so a crash between the two only leaves
         an orphan trace, which read_traces ignores)."""
-        import pandas as pd
+        import pandas as pd  # not at the top: see PartTable._read_part
 
         if trace is not None and len(trace):
             trace = trace.copy()

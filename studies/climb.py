@@ -45,19 +45,40 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import random
 import sys
+import tempfile
 from pathlib import Path
 
-from hypersonic.controller import DEFAULT_WIDTH
-from hypersonic.params import DEG
+import numpy as np
+
+from hypersonic import controller as law
+from hypersonic.atmosphere import altitude
+from hypersonic.components.plant import INITIAL_OFFSETS, initial_values, offset_state
+from hypersonic.controller import DEFAULT_EPS, DEFAULT_WIDTH, NOMINAL, box_around, box_bounds
+from hypersonic.design_model import THETA1, THETA2, THETA3
+from hypersonic.envelope import violations
+from hypersonic.guidance import (Deceleration, GuidanceParams, InfeasibleSetpoint,
+                                 check_setpoints as feasible)
+from hypersonic.model import Vehicle
+from hypersonic.params import (DEG, DELTA_MAX, DELTA_RATE_MAX, ENGINE_NAMES, ENVELOPE, GROUPS,
+                               PHI_0, perturbed)
+from hypersonic.plant import VehicleSystem
 from hypersonic.scenario import SCENARIOS, SEED, Scenario
+from hypersonic.spline import functions
+from hypersonic.trim import trim
 
 from orchestrator import interrupt
+from orchestrator.cli import at_least_one, finite, positive
 from orchestrator.errors import OrchestratorError
 from orchestrator.outdir import atomic, claim, write_text
 from orchestrator.results import write_csv
+from orchestrator.simulation import MAX_STEPS
+from orchestrator.system_file import write_system
 
 from .build import BUILD_DIR, ensure_fmus
+from .figures import climb_figures, surfaces_figures
+from .hedging_run import hedged_climb, hedged_table
 from .records import RECORDS, simulate_record
 from .parameter_sets import (COMPONENTS, GUIDED_STOP, STEP,  # noqa: F401 (the API's names)
                              ClimbError, guided_parameters, parameters)
@@ -74,8 +95,6 @@ SETPOINT_RANGES = {"v_initial": ("V", "initial velocity", "ft/s", 1.0),
 
 def check_ranges(**values: float) -> None:
     """Refuse a set-point that is not a finite number inside its Table I range."""
-    from hypersonic.params import ENVELOPE
-
     for name, value in values.items():
         key, label, unit, scale = SETPOINT_RANGES[name]
         lo, hi, _ = ENVELOPE[key]
@@ -104,8 +123,6 @@ def check_run(stop: float, step: float, kappa: float | None = None,
     """Refuse a stop time, step, prefilter gain, record_every or record out of range,
     and a run of more communication steps, or of a larger kappa * step, than it can
     do in bounded time (MAX_STEPS, KAPPA_STEP_MAX)."""
-    from orchestrator.simulation import MAX_STEPS
-
     for label, value in (("stop time", stop), ("communication step", step)) + (
             (("prefilter gain kappa", kappa),) if kappa is not None else ()):
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -132,12 +149,6 @@ def check_setpoints(v_initial: float, v_final: float, qbar: float, alpha: float,
                     scenario: Scenario = SEED) -> None:
     """Refuse set-points whose trim (of the scenario's vehicle variant: the nominal
     vehicle for the seed) is outside Table I or not feasible."""
-    from hypersonic.envelope import violations
-    from hypersonic.model import Vehicle
-    from hypersonic.params import PHI_0, perturbed
-    from hypersonic.spline import functions
-    from hypersonic.trim import trim
-
     check_ranges(v_initial=v_initial, v_final=v_final, qbar=qbar, alpha=alpha)
     vehicle = Vehicle(perturbed(scenario.plant_multipliers()) if scenario.multipliers else None)
     phi_ch = functions(scenario.engine)[0]
@@ -192,8 +203,6 @@ def parse_offsets(items) -> dict[str, float]:
 
 def offset_parameters(offsets: dict[str, float]) -> dict[str, float]:
     """The plant's parameters of an off-trim start ({state: offset}, plant units)."""
-    from hypersonic.components.plant import INITIAL_OFFSETS
-
     return {f"plant.{INITIAL_OFFSETS[name][0]}": float(v) for name, v in offsets.items()}
 
 
@@ -202,10 +211,6 @@ def check_offsets(offsets: dict[str, float], v_initial: float, qbar: float, alph
     """Refuse offsets that put the initial state (the trim of the true vehicle at
     the set-point, offset) outside Table I, naming the quantity in the command
     line's units."""
-    from hypersonic.components.plant import initial_values, offset_state
-    from hypersonic.params import ENVELOPE
-    from hypersonic.plant import VehicleSystem
-
     if not any(offsets.values()):
         return
     system, t = VehicleSystem.trimmed(v_initial, qbar, alpha, multipliers)
@@ -273,8 +278,6 @@ def _given(*pairs):
 def _run_unguided(out, kappa, v_final, stop, step, v_initial, qbar, alpha, saturate,
                   multipliers, keep_going, assess_from, fmus, build_dir, extra, record_every,
                   quiet, scenario_name, record):
-    from orchestrator.system_file import write_system
-
     fmus = fmus or ensure_fmus(build_dir or BUILD_DIR)
     values = parameters(kappa, v_initial, v_final, qbar, alpha, saturate, multipliers, extra)
     ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values, (0.0, stop, step),
@@ -315,14 +318,6 @@ def check_guided_setpoints(values: dict[str, object]) -> None:
 
     Over Theta_1 (the seed's definition: for every theta1_hat in it) and for the
     true vehicle (its trim at both ends, when the plant is perturbed)."""
-    from hypersonic import controller as law
-    from hypersonic.guidance import (Deceleration, GuidanceParams, InfeasibleSetpoint,
-                                     check_setpoints as feasible)
-    from hypersonic.model import Vehicle
-    from hypersonic.params import ENGINE_NAMES, PHI_0, perturbed
-    from hypersonic.spline import functions
-    from hypersonic.trim import trim
-
     d = GuidanceParams()   # the FMU's defaults: those of the seed's climb
     get = lambda k, default: float(values.get(k, default))  # noqa: E731
     p = GuidanceParams(V0_star=get("guidance.V0_star", d.V0_star),
@@ -369,8 +364,6 @@ def run_guided(out, stop: float | None = None, step: float | None = None, *,
     the scenario's. Returns (frame, summary) with summary = guided_summary(frame);
     a run that fails part-way returns its results so far with summary["error"]
     set. The run stops at the first choke unless keep_going (as the unguided one)."""
-    from orchestrator.system_file import write_system
-
     s = scenario
     stop, step, v_initial, v_final, qbar, alpha, kappa_star, saturate = _given(
         (stop, s.stop_guided), (step, s.step), (v_initial, s.V0), (v_final, s.V_inf),
@@ -412,11 +405,6 @@ def run_summary(frame, v_final: float, qbar: float | None = None) -> dict:
     state, kappa and rho (peak, decay after the climb), wall time. trim_h_final
     is the trim altitude at (qbar, v_final); qbar not given: the run's first
     (an off-trim start's is not the set-point's)."""
-    import numpy as np
-
-    from hypersonic.atmosphere import altitude
-    from hypersonic.params import PHI_0
-
     run = frame.attrs.get("run", {})
     t = frame["time"].to_numpy()
     phi = frame["plant.Phi"].to_numpy()               # applied (saturated if saturate)
@@ -504,8 +492,6 @@ def tracking(row) -> dict:
 
 
 def input_ranges(frame) -> dict:
-    from hypersonic.params import ENVELOPE
-
     ranges = {}
     for name in TABLE_I_INPUTS:
         lo, hi, _ = ENVELOPE[name]
@@ -517,9 +503,6 @@ def input_ranges(frame) -> dict:
 
 def estimates_inside(frame, widths) -> bool:
     """Every estimate inside its box Theta_i = nominal (1 +- width_i)."""
-    from hypersonic.controller import DEFAULT_EPS, NOMINAL, box_around, box_bounds
-    from hypersonic.design_model import THETA1, THETA2, THETA3
-
     for i, (names, width) in enumerate(zip((THETA1, THETA2, THETA3), widths)):
         box = box_around(NOMINAL[i], width, DEFAULT_EPS)
         for name, lo, hi, r in zip(names, *box_bounds(box), box.half_width):
@@ -532,8 +515,6 @@ def estimates_inside(frame, widths) -> bool:
 
 # --- command line -------------------------------------------------------------------
 def register(subparsers) -> None:
-    from orchestrator.cli import at_least_one, finite, positive
-
     s = SEED   # the help texts give the seed's values; options not given are the scenario's
     p = subparsers.add_parser(
         "climb", help="the paper's climb at constant qbar (Sec. V)",
@@ -604,10 +585,6 @@ def uncertainty_draw(level: float, seed: int) -> dict[str, float]:
     """Multipliers of the true vehicle: each coefficient group times U(1 - level,
     1 + level), drawn in params.GROUPS order by random.Random(seed). surface_drag
     keeps its default (0: the seed's drag model has no deflection drag)."""
-    import random
-
-    from hypersonic.params import GROUPS
-
     if not 0.0 <= level < 1.0:
         raise ClimbError(f"--uncertainty {level} must be in [0, 1)")
     if level == 0.0:
@@ -659,7 +636,6 @@ def command_climb(args) -> int:
             for figure in args.out.glob("fig*.png"):
                 figure.unlink(missing_ok=True)
             if args.hedging:   # the baseline of docs/hedging.md: one run
-                from .hedging_run import hedged_climb, hedged_table
                 frame, summary = hedged_climb(args, scenario, multipliers, extra, kappa_given)
                 summary.update(run_summary(frame, args.v_final, args.qbar))
                 write_text(args.out / "summary.json",
@@ -731,7 +707,6 @@ def climb_command(args, multipliers, extra, stop, scenario: Scenario = SEED) -> 
         print(f"wrote {args.out}/: guided and unguided .csv and .parquet, summary.json, "
               f"summary.txt (this table), guided.ssp, unguided.ssp")
     if not args.no_figures:
-        from .figures import climb_figures
         shown = frames["unguided"]
         if runs["unguided"]["choked"] and not args.keep_going:
             # for the figures only: the fixed-kappa run continued past its choke
@@ -783,7 +758,6 @@ def surfaces_command(args, multipliers, extra, stop, scenario: Scenario) -> int:
     print(f"wrote {args.out}/: {', '.join(runs)} .csv, .parquet and .ssp, summary.json, "
           f"summary.txt (this table)")
     if not args.no_figures:
-        from .figures import surfaces_figures
         paths = surfaces_figures(args.out, frames["without_deflection_guidance"],
                                  frames["with_deflection_guidance"])
         print("figures: " + ", ".join(str(p) for p in paths))
@@ -803,10 +777,6 @@ def surfaces_summary(frame) -> dict:
     DELTA_RATE_MAX. With the deflection guidance on, also its rate approximation's
     error: the guidance's recomputed law (3) and its backward difference against
     the commands' (max over the run) and the steps its barrier was outside."""
-    import numpy as np
-
-    from hypersonic.params import DELTA_MAX, DELTA_RATE_MAX
-
     t = frame["time"].to_numpy()
     dt = np.diff(t)
     dc = frame["controller.delta_c_cmd"].to_numpy()
@@ -863,8 +833,6 @@ def continued_unguided(args, common, extra, stop):
     or until the vehicle leaves Table I (for the figures; None if it cannot
     run). Run in a temporary folder; out/unguided_continued.csv keeps what the
     figures draw."""
-    import tempfile
-
     options = {**common, "keep_going": True, "quiet": True, "record": "figures"}
     with tempfile.TemporaryDirectory(prefix=".continued-", dir=args.out) as tmp:
         try:

@@ -25,8 +25,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from hypersonic.params import DEG, PHI_0
+import numpy as np
+
+from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX, PHI_0
 from hypersonic.scenario import SEED
+from hypersonic.spline_fit import plot_fig1
 GUIDED_STYLE = dict(color="tab:blue", ls="--")
 UNGUIDED_STYLE = dict(color="tab:red", ls="-.")
 # the two runs' Phi_ch: different colours and dashes (they overlap at t = 0)
@@ -53,6 +56,8 @@ def _save(fig, axes, path: Path) -> Path:
 
 
 def _plt():
+    # matplotlib here, not at the top: `python -m orchestrator` loads this module
+    # (through climb's subcommand), and only a figure needs matplotlib
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -178,8 +183,6 @@ def climb_figures(out, guided=None, unguided=None, qbar: float = SEED.qbar,
     unguided: the fixed-kappa run to draw (the climb passes one continued past its
     choke, so that the seed's Fig. 2 has something to show after it; the choke
     time is marked)."""
-    from hypersonic.spline_fit import plot_fig1
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / "fig1_phi_ch.png"]
@@ -199,8 +202,6 @@ SURFACES_ZOOM = 20.0   # s: the right-hand panels' window (the saturation is in 
 
 def _zoom(ax, end: float = SURFACES_ZOOM):
     """x from 0 to end, y fitted to the curves drawn there (limit lines included)."""
-    import numpy as np
-
     ax.set_xlim(0.0, end)
     lo, hi = math.inf, -math.inf
     for line in ax.get_lines():
@@ -225,10 +226,6 @@ def surfaces_fig2_inputs(path: Path, without, with_) -> Path:
     """Seed Fig. 2 for both runs: Phi with Phi_ch, the surface commands with the
     +-DELTA_MAX bounds, their rates (backward difference over the step) with
     +-DELTA_RATE_MAX; left the whole climb, right its first SURFACES_ZOOM s."""
-    import numpy as np
-
-    from hypersonic.params import DELTA_MAX, DELTA_RATE_MAX
-
     plt = _plt()
     fig, axes = plt.subplots(4, 2, figsize=(11.0, 12.0))
     for frame, label, style in _surface_runs(without, with_):

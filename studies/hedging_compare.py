@@ -39,6 +39,9 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from hypersonic.components.plant import FUEL_LIMITER_MARGIN
 from hypersonic.scenario import SCENARIOS, SEED, Scenario
 
 from orchestrator.errors import OrchestratorError
@@ -46,7 +49,9 @@ from orchestrator.outdir import write_text
 
 from .hedging_run import (BUILD_DIR, FUEL_LIMITER, HEDGING_KAPPA, ROWS, RUNS, _cell,
                           ensure_fmus, metrics, run_hedged)
+from .climb import run_guided
 from .parameter_sets import COMPONENTS, ClimbError
+from .sweep import Campaign, run_campaign
 
 
 def adaptive_extra(scenario: Scenario) -> dict[str, object]:
@@ -62,8 +67,6 @@ def adaptive_extra(scenario: Scenario) -> dict[str, object]:
 def run_adaptive(out, scenario: Scenario = SEED, *, build_dir: Path = BUILD_DIR,
                  quiet: bool = True):
     """The scenario's guided climb (the adaptive guidance) with the fuel limiter on."""
-    from .climb import run_guided
-
     frame, summary = run_guided(out, scenario=scenario, extra=adaptive_extra(scenario),
                                 build_dir=build_dir, quiet=quiet, name="adaptive")
     return frame, summary.get("error")
@@ -72,8 +75,6 @@ def run_adaptive(out, scenario: Scenario = SEED, *, build_dir: Path = BUILD_DIR,
 def run_campaigns(out: Path, scenario: Scenario, samples: int, workers: int, kappa: float,
                   build_dir: Path = BUILD_DIR, quiet: bool = True) -> dict:
     """The two campaigns (studies.sweep, the same vehicles): {run: summary}."""
-    from .sweep import Campaign, run_campaign
-
     common = dict(v_initial=scenario.V0, v_final=scenario.V_inf, qbar=scenario.qbar,
                   alpha_deg=scenario.alpha_deg, stop=scenario.stop_guided)
     variant = scenario.vehicle_parameters()
@@ -99,8 +100,6 @@ def run_campaigns(out: Path, scenario: Scenario, samples: int, workers: int, kap
 
 def campaign_summary(table, scenario: Scenario) -> dict:
     """Counts and extremes of a campaign's rows (studies.sweep's columns)."""
-    import numpy as np
-
     ok = table[table["status"] == "ok"] if len(table) else table
     dt = scenario.step
     cmd_steps = (ok["steps_phi_cmd_above_phi_ch"] + ok["steps_phi_cmd_below_phi0"]) \
@@ -174,8 +173,6 @@ def write_table(doc: Path, text: str, scenario: str = SEED.name) -> None:
 
 
 def main(argv=None) -> int:
-    from hypersonic.components.plant import FUEL_LIMITER_MARGIN
-
     p = argparse.ArgumentParser(prog="python -m studies.hedging_compare",
                                 description="The adaptive guidance against pseudo-control "
                                             "hedging (PCH), a baseline from the literature "

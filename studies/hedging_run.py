@@ -13,14 +13,19 @@ its users: the layers have no cycle).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
+
+import numpy as np
 
 from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX, PHI_0
 from hypersonic.scenario import SEED, Scenario
 
 from orchestrator.outdir import claim
+from orchestrator.system_file import write_system
 
+from .build import ensure_fmus as ensure
 from .parameter_sets import COMPONENTS, HEDGING_KAPPA, ClimbError, hedging_parameters
 from .records import simulate_record
 
@@ -34,16 +39,11 @@ CSV_COLUMNS = ("time", "plant.V", "plant.h", "plant.alpha", "plant.Phi_applied",
                "controller.V_tilde", "controller.h_tilde", "guidance.V_ref", "guidance.h_ref",
                "guidance.alpha_ref", "guidance.nu_V", "guidance.nu_gamma", "guidance.nu_Q")
 
-# (studies.build and the FMU build step are imported where they are used: a
-# campaign's worker processes import this module again as their main module)
 BUILD_DIR = Path("build")
 
 
 def ensure_fmus(build_dir: Path, names=COMPONENTS) -> dict[str, Path]:
-    from .build import ensure_fmus as ensure
-
     return ensure(build_dir, names)
-
 
 
 def hedging_fmus(build_dir: Path = BUILD_DIR) -> dict[str, Path]:
@@ -60,8 +60,6 @@ def run_hedged(out, scenario: Scenario = SEED, *, kappa: float | None = None,
     """The scenario's climb with the hedging FMU in the guidance's place: write
     out/<name>.csv, .parquet, .ssp; return (frame, error text or None). A run
     that fails part-way returns (and writes) its results so far."""
-    from orchestrator.system_file import write_system
-
     s = scenario
     stop = s.stop_guided if stop is None else stop
     values = hedging_parameters(s, multipliers, extra,
@@ -76,8 +74,6 @@ def run_hedged(out, scenario: Scenario = SEED, *, kappa: float | None = None,
 def settling_time(t, V, v_final: float, band: float) -> float:
     """First time after which |V - v_final| <= band for good; NaN when the last
     point is outside."""
-    import numpy as np
-
     outside = np.flatnonzero(np.abs(np.asarray(V) - v_final) > band)
     if len(outside) == 0:
         return float(t[0])
@@ -90,8 +86,6 @@ def metrics(frame, scenario: Scenario = SEED, rate_max: float = DELTA_RATE_MAX,
             delta_max: float = DELTA_MAX) -> dict:
     """The comparison's numbers of one run (defined in studies.hedging_compare's
     docstring), from its results."""
-    import numpy as np
-
     t = frame["time"].to_numpy()
     dt = float(np.median(np.diff(t))) if len(t) > 1 else scenario.step
     cmd = frame["controller.Phi_cmd"].to_numpy()
@@ -160,8 +154,6 @@ def hedged_climb(args, scenario: Scenario, multipliers, extra,
     """`climb --hedging` (its parsed options): the scenario's climb, with the
     options' set-points, run with the hedging FMU (kappa: --kappa, else
     HEDGING_KAPPA). Returns (frame, summary: metrics, error, scenario)."""
-    import dataclasses
-
     if args.no_guidance:
         raise ClimbError("--hedging and --no-guidance exclude each other (--hedging runs "
                          "one climb, with the hedging FMU)")

@@ -48,7 +48,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hypersonic.closed_loop import SampledLoop
+from hypersonic.components.base import ComponentError
+from hypersonic.params import PHI_0
 from hypersonic.scenario import SEED
+
+from .climb import guided_parameters, offset_parameters, parse_offsets, run_summary
 
 # The sweeps (chosen): the issue's ranges (V +-100 ft/s, h +-1000 ft, theta +-1 deg)
 # and wider, gamma and Q over what keeps alpha and Q well inside Table I.
@@ -78,8 +83,6 @@ SETTLED = 1.0   # ft/s: the acceptance's "final V within 1 ft/s of V_inf"
 
 def case_parameters(offsets: dict[str, float]) -> dict[str, object]:
     """The guided climb's parameters with these offsets (command-line units)."""
-    from .climb import guided_parameters, offset_parameters, parse_offsets
-
     s = SEED
     values = guided_parameters(s.V0, s.V_inf, s.qbar, s.alpha, s.saturate, None)
     values.update(offset_parameters(parse_offsets(f"{k}={v!r}" for k, v in offsets.items())))
@@ -90,12 +93,6 @@ def run_case(offsets: dict[str, float], stop: float = SEED.stop_guided,
              step: float = SEED.step) -> dict:
     """One guided climb from the trim plus offsets (command-line units): its
     margins, final V and class."""
-    from hypersonic.closed_loop import SampledLoop
-    from hypersonic.components.base import ComponentError
-    from hypersonic.params import PHI_0
-
-    from .climb import run_summary
-
     out = {"offsets": dict(offsets), "error": None}
     try:
         loop = SampledLoop(case_parameters(offsets))
@@ -206,8 +203,6 @@ def held_range(rows: list[dict], name: str, classes=("held",)) -> tuple[float, f
 def observations(result: dict) -> list[str]:
     """Generated lines: the ranges that hold, and what the starts that fail have
     in common at t = 0."""
-    from hypersonic.params import PHI_0
-
     lines = ["| state | both bounds held, V(T) settled | no choke, inside Table I | sweep |",
              "|---|---|---|---|"]
     for name, rows in result["axes"].items():
@@ -323,6 +318,8 @@ def markdown(result: dict, command: str) -> str:
 def figure(result: dict, path: Path) -> Path:
     """offsets.png: each state's sweep (both margins against the offset, coloured
     by class) and the V-h grid of classes."""
+    # matplotlib here, not at the top: only the figure needs it (the worker
+    # processes of the sweep and the tests of run_case load none)
     import matplotlib
 
     matplotlib.use("Agg")

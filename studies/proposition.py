@@ -34,6 +34,19 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
+from hypersonic import controller as law
+from hypersonic.design_model import THETA1, THETA2, THETA3, theta_true
+from hypersonic.guidance import GuidanceParams
+from hypersonic.params import ENVELOPE, PHI_0, perturbed, value
+from hypersonic.scenario import SEED
+
+from orchestrator.errors import OrchestratorError
+
+from .climb import run_guided
+from .sweep import SAMPLED_GROUPS, draw_multipliers
+
 DEG = math.pi / 180.0
 STOP = 400.0          # s, chosen: see the module docstring
 TAIL = 100.0          # s: "the last 100 s" (the issue's measure)
@@ -86,10 +99,6 @@ class Row:
 def _settings(parameters: dict):
     """(Gamma scales, gains, sigma1, sigma2, Theta widths, eps, kappa_star, kappa_max,
     V0, V_inf) of a run, from its SSP parameters with the FMUs' defaults."""
-    from hypersonic import controller as law
-    from hypersonic.guidance import GuidanceParams
-    from hypersonic.scenario import SEED
-
     get = lambda key, default: float(parameters.get(key, default))  # noqa: E731
     scales = tuple(get(f"controller.Gamma{i + 1}", law.DEFAULT_GAMMA_SCALES[i]) for i in range(3))
     gains = law.Gains(*(get(f"controller.{k}", getattr(law.DEFAULT_GAINS, k))
@@ -118,8 +127,6 @@ def weights(parameters: dict | None = None) -> dict[str, float]:
     (theta~, Q~) of the error dynamics (5) have a negative definite derivative:
     s_h V_inf^2 < 4 k_h k_gamma sigma2 and s_theta < 4 k_theta k_Q sigma3.
     flex: 1 / m, the modal energy per unit mass, in the units of V~^2 / 2."""
-    from hypersonic.params import value
-
     s = _settings(parameters or {})
     g1, _, g3 = s["scales"]
     k = s["gains"]
@@ -136,8 +143,6 @@ def rigid_form_margin(parameters: dict | None = None, V: float | None = None,
     d/dt (x~^T S x~ / 2) = -x~^T M x~ along (5) with theta~ = 0, eta = 0, at
     reference speed V (default V_inf) and flight-path angle gamma: > 0 means the
     rigid part of W decreases there (the weights' choice, tested)."""
-    import numpy as np
-
     w, s = weights(parameters), _settings(parameters or {})
     k = s["gains"]
     V = s["Vinf"] if V is None else V
@@ -161,10 +166,6 @@ def lyapunov(frame, parameters: dict | None = None, multipliers: dict | None = N
     th~ = theta_true - theta_hat, theta_true of the plant's vehicle (multipliers),
     w_i^2 = omega_i^2 - qbar S N_i^eta (the modal stiffness), eta_i,qs the
     quasi-static deflection at the applied inputs: chi~ = (eta - eta_qs, eta')."""
-    from hypersonic import controller as law
-    from hypersonic.design_model import THETA1, THETA2, THETA3, theta_true
-    from hypersonic.params import perturbed
-
     w, s = weights(parameters), _settings(parameters or {})
     col = lambda name: frame[name].to_numpy(dtype=float)  # noqa: E731
     true = theta_true(perturbed(multipliers))
@@ -188,10 +189,6 @@ def lyapunov(frame, parameters: dict | None = None, multipliers: dict | None = N
 def flex_energy(frame, multipliers: dict | None = None):
     """sum_i (eta_i'^2 + w_i^2 (eta_i - eta_i,qs)^2) / 2 along the run (the
     modal energy about the quasi-static deflection; per unit span)."""
-    import numpy as np
-
-    from hypersonic.params import perturbed
-
     v = perturbed(multipliers)
     col = lambda name: frame[name].to_numpy(dtype=float)  # noqa: E731
     a, qs = col("plant.alpha"), col("plant.qbar") * v["S"]
@@ -208,8 +205,6 @@ def flex_energy(frame, multipliers: dict | None = None):
 
 def largest_rise(t, W):
     """(largest W(t2) - W(t1) over t1 <= t2, t1, t2): how much W ever increased."""
-    import numpy as np
-
     low = np.minimum.accumulate(W)
     rise = W - low
     k = int(np.argmax(rise))
@@ -224,10 +219,6 @@ def dissipation_excess(frame, ly: dict, parameters: dict | None = None):
     increase. Returns (largest rise of W + D with the trapezoid rule, half the gap
     between the left and right Riemann sums of D over that interval: the
     quadrature's own uncertainty there, t1, t2)."""
-    import numpy as np
-
-    from hypersonic.guidance import GuidanceParams
-
     parameters = parameters or {}
     p = GuidanceParams()
     eps1 = float(parameters.get("guidance.eps1", p.eps1))
@@ -246,8 +237,6 @@ def dissipation_excess(frame, ly: dict, parameters: dict | None = None):
 # --- fits -----------------------------------------------------------------------------
 def inverse_fit(t, rho):
     """Fit 1/rho = a (t - t0) (rho ~ 1/t): (a, t0, largest relative residual)."""
-    import numpy as np
-
     a, c = np.polyfit(t, 1.0 / rho, 1)
     fit = a * t + c
     return float(a), float(-c / a), float(np.max(np.abs(fit * rho - 1.0)))
@@ -256,8 +245,6 @@ def inverse_fit(t, rho):
 def decay_slope(t, e, t0: float, bins: int = BINS):
     """Log-log slope of |e| against t - t0 over (t[0], t[-1]), on the largest |e|
     of each of `bins` equal bins (robust to zero crossings): e ~ (t - t0)^slope."""
-    import numpy as np
-
     edges = np.linspace(t[0], t[-1], bins + 1)
     xs, ys = [], []
     for lo, hi in zip(edges[:-1], edges[1:]):
@@ -282,12 +269,6 @@ def _fmt(x: float, digits: int = 3) -> str:
 def measure(frame, parameters: dict | None = None, multipliers: dict | None = None,
             tail: float = TAIL) -> list[Row]:
     """Every claim of Proposition 4.1 measured on one run's frame."""
-    import numpy as np
-
-    from hypersonic import controller as law
-    from hypersonic.design_model import THETA1, THETA2, THETA3
-    from hypersonic.params import ENVELOPE, PHI_0
-
     parameters = parameters or {}
     s = _settings(parameters)
     col = lambda name: frame[name].to_numpy(dtype=float)  # noqa: E731
@@ -450,8 +431,6 @@ DECAY_LAWS = {"V": (_between(-1.2, -0.8), "slope in [-1.2, -0.8]: like 1/t, as r
 # --- runs and the table ----------------------------------------------------------------
 def vehicles(count: int, seed: int = 0, level: float = 0.1) -> list[tuple[str, dict]]:
     """[(label, multipliers)]: the nominal vehicle, then the sweep's samples 0..count-1."""
-    from .sweep import SAMPLED_GROUPS, draw_multipliers
-
     out = [("nominal", {})]   # the sweep's group draws, as docs/guidance.md 6c names them
     out += [(f"sample {k}", draw_multipliers(k, seed, level, SAMPLED_GROUPS, ()))
             for k in range(count)]
@@ -461,8 +440,6 @@ def vehicles(count: int, seed: int = 0, level: float = 0.1) -> list[tuple[str, d
 def run(out, stop: float = STOP, count: int = 4, seed: int = 0, level: float = 0.1,
         fmus=None, build_dir=None, quiet: bool = True) -> dict:
     """Run the guided climbs and measure them: {label: {"multipliers", "rows", "summary"}}."""
-    from .climb import run_guided
-
     out = Path(out)
     results = {}
     for label, multipliers in vehicles(count, seed, level):
@@ -543,7 +520,6 @@ def main(argv=None) -> int:
                         help="markdown file whose proposition-table block is replaced")
     parser.add_argument("--build", type=Path, default=None, help="folder of the FMUs (./build)")
     args = parser.parse_args(argv)
-    from orchestrator.errors import OrchestratorError
 
     try:
         if not (math.isfinite(args.stop) and args.stop > TAIL):

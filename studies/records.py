@@ -9,8 +9,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from orchestrator.errors import OrchestratorError
+from orchestrator.interrupt import Interrupted
 from orchestrator.outdir import atomic
 from orchestrator.results import write_csv, write_parquet
+from orchestrator.simulation import simulate
 
 from .parameter_sets import ClimbError
 
@@ -35,9 +37,6 @@ def simulate_record(ssp: Path, csv: Path, csv_columns, stop, step, keep_going: b
     its record to csv (write_record): (frame, error text or None). A run that
     fails part-way, or is interrupted, writes its results so far (an interrupted
     one then raises on)."""
-    from orchestrator.interrupt import Interrupted
-    from orchestrator.simulation import simulate
-
     error = None
     try:
         frame = simulate(ssp, stop=stop, step=step, stop_when="plant.choked",

@@ -46,7 +46,9 @@ from hypersonic.scenario import SURFACES
 
 from orchestrator import hosts
 from orchestrator.simulation import simulate
+from orchestrator.system_file import write_system
 
+from .build import ensure_fmus
 from .climb import surfaces_summary
 from .host_table import ORDERS, reorder
 from .parameter_sets import COMPONENTS, scenario_parameters
@@ -72,8 +74,6 @@ def parameter_set(on: bool) -> dict[str, object]:
 def systems(fmus: dict[str, Path], workdir: Path, step: float = STEP) -> dict[str, Path]:
     """{case: SSP} with one parameter set, named as the case (libcosim applies the
     first set listed, so each system holds only its own)."""
-    from orchestrator.system_file import write_system
-
     return {case: write_system(workdir, {n: fmus[n] for n in COMPONENTS}, parameter_set(on),
                                (0.0, STOP, step), parameter_set=case, name=case)
             for case, on in CASES}
@@ -211,8 +211,6 @@ def table(rows) -> str:
 
 
 def main(argv=None) -> int:
-    from .build import ensure_fmus
-
     parser = argparse.ArgumentParser(prog="python -m studies.surfaces_hosts",
                                      description="The surfaces climb in every schedule and "
                                                  "in ecos and libcosim (a Markdown table).")

@@ -18,7 +18,15 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from hypersonic.closed_loop import SampledLoop
+from hypersonic.guidance import SIGMA2
+from hypersonic.params import ENVELOPE, PHI_0
 from hypersonic.scenario import SEED
+
+from studies.climb import run_summary
+from studies.parameter_sets import guided_parameters
 
 # the sweep: eq. (11) as printed (1) to 1e12 by decades, then v2 off
 DECADES = tuple(10.0 ** k for k in range(13))
@@ -37,9 +45,6 @@ SAT_TOL = 1e-9                   # a deflection within this of its Table I limit
 def run_row(sigma2: float, stop: float = SEED.stop_guided, step: float = SEED.step,
             extra: dict | None = None) -> dict:
     """One guided climb with weight sigma2 (OFF: v2 off); its row of the table."""
-    from hypersonic.closed_loop import SampledLoop
-    from studies.parameter_sets import guided_parameters
-
     values = guided_parameters(SEED.V0, SEED.V_inf, SEED.qbar, SEED.alpha, SEED.saturate, None,
                                extra={"guidance.sigma2": sigma2, **(extra or {})})
     loop = SampledLoop(values)
@@ -49,11 +54,6 @@ def run_row(sigma2: float, stop: float = SEED.stop_guided, step: float = SEED.st
 
 def row_of(frame, sigma2: float, parts, stop: float, v_final: float) -> dict:
     """The table's columns from one run's frame (see COLUMNS)."""
-    import numpy as np
-
-    from hypersonic.params import ENVELOPE, PHI_0
-    from studies.climb import run_summary
-
     s = run_summary(frame, v_final)
     t = frame["time"].to_numpy()
     h_t = frame["controller.h_tilde"].to_numpy()
@@ -94,7 +94,6 @@ def relative_distance(a, b) -> float:
 
 def principled() -> dict[float, str]:
     """{sigma2: name} of the principled weights."""
-    from hypersonic.guidance import SIGMA2
     return {(SIGMA2 if v is None else v): k for k, v in PRINCIPLED.items()}
 
 
