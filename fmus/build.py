@@ -99,6 +99,8 @@ def build_one(name: str, script: Path, out: Path,
     folder inside out/, then renamed into place, so that a run reading
     out/NAME.fmu never sees half an FMU. Returns (the FMU or None, the
     problems found building or validating it)."""
+    # the builders here, not at the top: `python -m orchestrator` loads this
+    # module (the studies' build step), and the builders load pythonfmu or pythonfmu3
     from fmus.framework.build import validate
 
     if fmi_version == "2.0":

@@ -28,6 +28,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from fmpy.validation import validate_fmu
 from pythonfmu.builder import FmuBuilder, get_model_class
 
 from hypersonic._bundles import MARKER
@@ -181,6 +182,4 @@ def rewrite_model_description(fmu: Path, ports, description: str | None,
 
 def validate(fmu: Path) -> list[str]:
     """Problems fmpy finds in the FMU's modelDescription.xml ([] when valid)."""
-    from fmpy.validation import validate_fmu
-
     return validate_fmu(str(fmu))
