@@ -19,7 +19,10 @@ from importlib.metadata import entry_points
 from pathlib import Path
 
 from . import algorithms, interrupt
+from .doctor import doctor
 from .errors import OptionError, OrchestratorError, format_time
+from .outdir import OutputError
+from .simulation import simulate
 
 COMMANDS_GROUP = "orchestrator.commands"
 
@@ -119,8 +122,6 @@ def simulate_options(args) -> dict:
 
 
 def command_run(args) -> int:
-    from .simulation import simulate
-
     options = simulate_options(args)
     try:
         frame = simulate(args.ssp, **options, checkpoint_at=args.checkpoint_at or None,
@@ -139,8 +140,6 @@ def command_run(args) -> int:
 
 
 def report_error(error: OrchestratorError, out: Path | None) -> int:
-    from .outdir import OutputError
-
     saved = ""  # an output that failed: results.csv holds what could be written
     if out is not None and error.results is not None and not isinstance(error, OutputError):
         saved = f" (results up to the failure, {row_count(error.results)} rows, in {out}/)"
@@ -165,8 +164,6 @@ def report_run(frame, out: Path | None) -> None:
 
 
 def command_doctor(args) -> int:
-    from .doctor import doctor
-
     return doctor(fmu=args.fmu_path, run_ecos=args.ecos)
 
 

@@ -22,6 +22,11 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from fmpy.validation import validate_fmu
+
+from .external import (HOST_PACKAGES, ecos_executable, external_host_env, libpython,
+                       read_ecos_csv, run_ecos)
+
 PROBE = '''"""Doctor's probe FMU: y = 2*u."""
 from fmus.framework.ports import Port
 from fmus.framework.slave import PortSlave
@@ -51,14 +56,10 @@ class Check:
 
 
 def host_env() -> dict[str, str]:
-    from orchestrator.external import external_host_env
-
     return external_host_env()
 
 
 def check_libpython() -> Check:
-    from orchestrator.external import libpython
-
     try:
         path = libpython()
     except FileNotFoundError as e:
@@ -80,8 +81,6 @@ def check_pythonhome(home: str) -> Check:
 
 
 def check_pythonpath(env: dict[str, str]) -> Check:
-    from orchestrator.external import HOST_PACKAGES
-
     code = ("import importlib, sys\n"
             f"for n in {HOST_PACKAGES!r}:\n"
             "    m = importlib.import_module(n)\n"
@@ -98,6 +97,8 @@ def check_pythonpath(env: dict[str, str]) -> Check:
 
 
 def check_pythonfmu_binary() -> Check:
+    # pythonfmu here, not at the top: `python -m orchestrator` imports this module
+    # for its subcommand, and only this check needs pythonfmu
     import pythonfmu
 
     binary = Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" / \
@@ -114,8 +115,6 @@ def check_pythonfmu_binary() -> Check:
 
 
 def check_ecos(required: bool) -> Check:
-    from orchestrator.external import ecos_executable
-
     ecos = ecos_executable()
     if ecos is None:
         return Check("ecos", False, "not available (pip install ecospy; apt-get install "
@@ -125,8 +124,6 @@ def check_ecos(required: bool) -> Check:
 
 def run_in_ecos(fmu: Path | None) -> Check:
     """Run an FMU (by default a freshly built probe) in ecos with the host env."""
-    from orchestrator.external import read_ecos_csv, run_ecos
-
     with tempfile.TemporaryDirectory(prefix="doctor-") as tmp:
         tmp = Path(tmp)
         if fmu is None:
@@ -141,6 +138,8 @@ def run_in_ecos(fmu: Path | None) -> Check:
 
 
 def build_probe(folder: Path) -> Path:
+    # here, not at the top: the master imports no FMU framework (the layers'
+    # one exception, pyproject.toml), and the builder loads pythonfmu
     from fmus.framework.build import build_fmu
 
     script = folder / "doctor_probe.py"
@@ -149,8 +148,6 @@ def build_probe(folder: Path) -> Path:
 
 
 def check_fmu(fmu: Path) -> Check:
-    from fmpy.validation import validate_fmu
-
     if not fmu.exists():
         return Check("FMU", False, f"not found: {fmu}")
     problems = validate_fmu(str(fmu))

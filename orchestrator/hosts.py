@@ -34,17 +34,24 @@ no interpreter state with the caller's.
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 import os
 import subprocess
 import sys
 import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
 from pathlib import Path
 
+import fmpy
 import numpy as np
 import pandas as pd
+from fmpy.ssp.simulation import simulate_ssp
+from fmpy.ssp.ssd import Parameter, ParameterSet
 
+from .external import ecos_executable, external_host_env, read_ecos_csv
 from .ssp import read_ssp
 
 HOSTS = ("ecos", "libcosim", "fmpy-ssp", "container")
@@ -64,7 +71,6 @@ def steps(stop: float, step: float) -> int:
 # ----- ecos ------------------------------------------------------------------------
 def run_ecos(ssp: Path, stop: float, step: float, parameter_set: str | None,
              record=None) -> pd.DataFrame:
-    from orchestrator.external import ecos_executable, external_host_env, read_ecos_csv
     exe = ecos_executable()
     if exe is None:
         raise HostError("ecos is not available (pip install ecospy; apt-get install libtbb12)")
@@ -88,6 +94,8 @@ def run_ecos(ssp: Path, stop: float, step: float, parameter_set: str | None,
 # ----- libcosim --------------------------------------------------------------------
 def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str | None,
                  record=None) -> pd.DataFrame:
+    # libcosimpy here, not at the top: an optional package (the test extra), so
+    # that this module and its other hosts work without it
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -129,10 +137,6 @@ def run_libcosim(ssp: Path, stop: float, step: float, parameter_set: str | None,
 
 def fmi_version(fmu: bytes) -> str | None:
     """The fmiVersion of an FMU archive's modelDescription.xml (None if unreadable)."""
-    import io
-    import zipfile
-    import xml.etree.ElementTree as ET
-
     try:
         with zipfile.ZipFile(io.BytesIO(fmu)) as archive:
             return ET.fromstring(archive.read("modelDescription.xml")).get("fmiVersion")
@@ -141,6 +145,7 @@ def fmi_version(fmu: bytes) -> str | None:
 
 
 def _libcosim_variables(execution, slaves: dict[str, int], record) -> dict[str, tuple]:
+    # optional, see run_libcosim
     from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
     found = {}
     for name, index in slaves.items():
@@ -161,7 +166,6 @@ def _libcosim_variables(execution, slaves: dict[str, int], record) -> dict[str, 
 def fmpy_parameter_set(ssp: Path, name: str | None):
     """The SSD's parameter set `name` as the ParameterSet fmpy.ssp.simulate_ssp takes
     (names "instance.variable"; Booleans as 1.0 / 0.0, see the module docstring)."""
-    from fmpy.ssp.ssd import Parameter, ParameterSet
     if not name:
         return None
     system = read_ssp(ssp)
@@ -177,7 +181,6 @@ def fmpy_parameter_set(ssp: Path, name: str | None):
 
 def run_fmpy_ssp(ssp: Path, stop: float, step: float, parameter_set: str | None,
                  record=None) -> pd.DataFrame:
-    from fmpy.ssp.simulation import simulate_ssp
     result = simulate_ssp(str(ssp), stop_time=stop, step_size=step,
                           parameter_set=fmpy_parameter_set(ssp, parameter_set))
     frame = pd.DataFrame({name: result[name] for name in result.dtype.names})
@@ -216,7 +219,7 @@ def _text(value) -> str:
 
 def run_container(ssp: Path, stop: float, step: float, parameter_set: str | None,
                   record=None) -> pd.DataFrame:
-    import fmpy
+    # an optional package (the test extra), as libcosimpy in run_libcosim
     from fmu_manipulation_toolbox.assembly import Assembly
     system = read_ssp(ssp)
     record = list(record or _all_outputs(ssp))

@@ -90,6 +90,7 @@ def prepare(folder: Path) -> Path:
 @contextlib.contextmanager
 def claim(folder, command: str | None = None):
     """Hold folder (created, checked writable, locked) for the block; see module doc."""
+    # fcntl here, not at the top: POSIX only, and the master imports this module
     import fcntl
 
     folder = prepare(Path(folder))
@@ -145,7 +146,7 @@ def build_lock(folder):
     """Wait for, then hold, the lock of an FMU build folder (build_fmus.py and the
     climb's rebuild of missing or stale FMUs): two builds into one folder run one
     after the other, and the second finds the FMUs the first built."""
-    import fcntl
+    import fcntl  # POSIX only, as in claim
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -15,6 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import OptionError
+from .outdir import OutputError, prepare, temporary_name
+
 CHUNK = 4096
 RESULT_FILES = {"csv": "results.csv", "parquet": "results.parquet"}
 NP_TYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
@@ -87,6 +90,8 @@ class ResultBuffer:
               first: int = 0):
         """DataFrame of the rows (from the buffer's row `first`); inputs: {input:
         (source, factor, offset)}."""
+        # pandas here, not at the top: it is slow to import, and the master's
+        # import (`from orchestrator import simulate`) loads none until a frame is made
         import pandas as pd
 
         n = self.rows
@@ -121,8 +126,6 @@ class ResultStream:
     holds the same table, one row group per chunk."""
 
     def __init__(self, out: Path, columns: list[str], inputs: dict):
-        from .outdir import temporary_name
-
         self.out = Path(out)
         self.columns = columns
         self.inputs = inputs
@@ -139,8 +142,6 @@ class ResultStream:
         OutputError naming the file, and every later write and finish() raise it
         again; one of the Parquet file drops that file alone (results.csv goes on)
         and finish() raises it."""
-        from .outdir import OutputError
-
         if self.broken is not None:
             raise self.broken
         try:
@@ -150,7 +151,7 @@ class ResultStream:
             raise self.broken from None
 
     def _write(self, frame) -> None:
-        try:
+        try:  # pyarrow's import is the probe (CSV without it), and out of the master's import
             import pyarrow as pa
         except ImportError:
             pa = None
@@ -185,8 +186,6 @@ class ResultStream:
                                                 use_byte_stream_split=floats or False)
             self.parquet.write_table(table)
         except OSError as e:
-            from .outdir import OutputError
-
             self.parquet_error = OutputError(f"cannot write {self.writing}: {reason(e)}")
             self.close_parquet()
         self.writing = self.csv_path
@@ -203,8 +202,6 @@ class ResultStream:
     def finish(self) -> dict[str, Path]:
         """Close the files; {kind: final path} of those written, the Parquet file renamed
         into place."""
-        from .outdir import OutputError
-
         if self.broken is not None:
             raise self.broken
         written = {}
@@ -263,8 +260,6 @@ FORMATS = ("csv", "parquet")
 
 def check_formats(formats) -> tuple[str, ...]:
     """formats as a tuple of known result formats (OptionError naming an unknown one)."""
-    from .errors import OptionError
-
     chosen = (formats,) if isinstance(formats, str) else tuple(formats)
     unknown = [f for f in chosen if f not in RESULT_FILES]
     if unknown or not chosen:
@@ -279,8 +274,6 @@ def mark_running(out: Path, run_info: dict) -> Path:
     temporary file in it is stale), and run.json says "running" until this run's
     own replaces it. Whatever ends this process, no earlier run's files are left
     looking current."""
-    from .outdir import OutputError, prepare, temporary_name
-
     out = prepare(Path(out))
     mine = temporary_name(out / "x").name.rsplit("-", 1)[1]
     try:
@@ -298,8 +291,6 @@ def mark_running(out: Path, run_info: dict) -> Path:
 
 def write_json(path: Path, value) -> Path:
     """value as JSON at path, written to a temporary name and renamed (atomic)."""
-    from .outdir import temporary_name
-
     tmp = temporary_name(path)
     try:
         with open(tmp, "w", encoding="utf-8", errors="backslashreplace") as f:
@@ -328,8 +319,6 @@ def write_results(out: Path, frame, run_info: dict, buffer: ResultBuffer | None 
     folder never holds another run's results beside this run's run.json. An
     OSError (disk full, a name the file system refuses) becomes an OutputError
     naming the path; the files written until then stay."""
-    from .outdir import OutputError, prepare, temporary_name
-
     out = prepare(Path(out))
     staged: dict[str, Path] = {}
     written: dict[str, Path] = {}
@@ -391,7 +380,7 @@ def write_csv(path: Path, frame) -> Path:
 
     pyarrow's C++ writer when pyarrow is installed (a 400 s climb's 20,000 rows
     of ~150 columns: ~0.3 s instead of pandas' ~3 s), else pandas."""
-    try:
+    try:  # the import is the probe, as in ResultStream._write
         import pyarrow as pa
         import pyarrow.csv as pacsv
     except ImportError:
@@ -410,7 +399,7 @@ def write_parquet(path: Path, frame) -> Path | None:
     300 s climb's 200 columns: 13 MB instead of 25 MB); values are exact. Level
     ZSTD_LEVEL (chosen): 5% smaller than zstd's default for 0.3 s more on that
     record; higher levels gain 1% more for several seconds."""
-    try:
+    try:  # the import is the probe, as in ResultStream._write
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError:
