@@ -3,9 +3,14 @@ default): the values the three FMUs get, by "instance.variable", for the
 unguided and the guided run.
 
 Shared by the climb, the campaigns, the accuracy study and the build step's
-system file, so that each reads one definition.
+system file, so that each reads one definition: case_parameters (a Scenario and
+the run's case: unguided, guided or hedged); parameters, guided_parameters,
+scenario_parameters and hedging_parameters are its views for the callers that
+hold loose set-points or a guided flag.
 """
 from __future__ import annotations
+
+import dataclasses
 
 from hypersonic.components.base import ComponentError
 from hypersonic.components.controller import shared_values
@@ -37,21 +42,72 @@ class ClimbError(OrchestratorError):
         return self.message
 
 
+CASES = ("unguided", "guided", "hedged")
+
+
+def case_parameters(scenario: Scenario, case: str,
+                    multipliers: dict[str, float] | None = None,
+                    extra: dict[str, object] | None = None, *, kappa: float | None = None,
+                    guidance: dict[str, float] | None = None) -> dict[str, object]:
+    """The SSP parameter set of one run of the scenario: the one definition the
+    other parameter sets of this module are views of.
+
+    case: "unguided" (kappa fixed, no adaptive guidance), "guided" (the adaptive
+    guidance, with the scenario's constants of the laws (10) under guidance:
+    eps1, eps2, kappa0, rho0, b0, sigma1, ... by name) or "hedged" (the hedging
+    FMU as "guidance": the unguided set with the plant's fuel limiter on and the
+    controller's adaptive element and delta law at the plant's applied inputs,
+    controller.applied_inputs: Johnson and Calise's construction,
+    docs/hedging.md). kappa: the prefilter gain of the fixed-kappa runs
+    (default: the scenario's kappa_star, HEDGING_KAPPA for "hedged"); the guided
+    run's kappa_star is the scenario's. The scenario's vehicle variant and plant
+    options (Scenario.plant_multipliers, vehicle_parameters) go under the
+    multipliers and extra given; extra: any "instance.variable" value (a
+    controller parameter the guidance shares, controller.SHARED, set as
+    "controller.NAME", reaches the guidance too)."""
+    if case not in CASES:
+        raise ClimbError(f"run case {case!r} must be one of {', '.join(CASES)}")
+    s = scenario
+    if case == "hedged":
+        extra = {**s.vehicle_parameters(), "plant.fuel_limiter": True,
+                 "controller.applied_inputs": True, **(extra or {})}
+        kappa = HEDGING_KAPPA if kappa is None else kappa
+    if s.multipliers:
+        multipliers = {**s.plant_multipliers(), **(multipliers or {})}
+    variant = s.vehicle_parameters()
+    if variant:
+        extra = {**variant, **(extra or {})}
+    guided = case == "guided"
+    gain = s.kappa_star if guided or kappa is None else kappa
+    values = {"plant.V_init": s.V0, "plant.qbar_init": s.qbar, "plant.alpha_init": s.alpha,
+              "guidance.V0_star": s.V0, "guidance.Vinf_star": s.V_inf,
+              "guidance.qbar_star": s.qbar, "guidance.alpha0_star": s.alpha,
+              "guidance.alpha_star": s.alpha, "guidance.kappa_star": gain,
+              "guidance.fixed_kappa": not guided, "controller.saturate": s.saturate}
+    for group, factor in (multipliers or {}).items():
+        values[f"plant.k_{group}"] = factor
+    if guided:
+        for name, value in {**s.guidance_constants(), **(guidance or {})}.items():
+            values[f"guidance.{name}"] = value
+    values.update(extra or {})
+    return share(values)
+
+
+def _bare(scenario: Scenario, **fields) -> Scenario:
+    """The scenario with the fields given and without its vehicle variant and
+    plant options: the loose-value parameter sets below add none of them."""
+    return dataclasses.replace(scenario, multipliers=(), engine="seed",
+                               design_deflection_drag=False, actuators=False,
+                               fuel_limiter=False, qbar0=None, **fields)
+
+
 def parameters(kappa: float, v_initial: float, v_final: float, qbar: float, alpha: float,
                saturate: bool, multipliers: dict[str, float] | None,
                extra: dict[str, object] | None = None) -> dict[str, object]:
-    """The SSP parameter set of the unguided climb (kappa fixed); extra: any
-    "instance.variable" value (the controller's shared ones reach the guidance
-    too, hypersonic.components.controller.shared_values)."""
-    values = {"plant.V_init": v_initial, "plant.qbar_init": qbar, "plant.alpha_init": alpha,
-              "guidance.V0_star": v_initial, "guidance.Vinf_star": v_final,
-              "guidance.qbar_star": qbar, "guidance.alpha0_star": alpha,
-              "guidance.alpha_star": alpha, "guidance.kappa_star": kappa,
-              "guidance.fixed_kappa": True, "controller.saturate": saturate}
-    for group, factor in (multipliers or {}).items():
-        values[f"plant.k_{group}"] = factor
-    values.update(extra or {})
-    return share(values)
+    """The SSP parameter set of the unguided climb (kappa fixed) at these
+    set-points: case_parameters of the seed's climb with them."""
+    s = _bare(SEED, V0=v_initial, V_inf=v_final, qbar=qbar, alpha=alpha, saturate=saturate)
+    return case_parameters(s, "unguided", multipliers, extra, kappa=kappa)
 
 
 def guided_parameters(v_initial: float, v_final: float, qbar: float, alpha: float,
@@ -60,18 +116,12 @@ def guided_parameters(v_initial: float, v_final: float, qbar: float, alpha: floa
                       guidance: dict[str, float] | None = None,
                       extra: dict[str, object] | None = None,
                       scenario: Scenario = SEED) -> dict[str, object]:
-    """The SSP parameter set of the guided climb (adaptive guidance on).
-
-    guidance: guidance FMU parameters (eps1, eps2, kappa0, rho0, b0, sigma1, ...)
-    over the scenario's constants of the laws (10); extra: any "instance.variable"
-    value. A controller parameter the guidance shares (controller.SHARED) is set
-    as "controller.NAME" and reaches the guidance too."""
-    values = parameters(kappa_star, v_initial, v_final, qbar, alpha, saturate, multipliers)
-    values["guidance.fixed_kappa"] = False
-    for name, value in {**scenario.guidance_constants(), **(guidance or {})}.items():
-        values[f"guidance.{name}"] = value
-    values.update(extra or {})
-    return share(values)
+    """The SSP parameter set of the guided climb at these set-points with the
+    scenario's constants of the laws (10) (not its vehicle variant): the
+    case_parameters of "guided"."""
+    s = _bare(scenario, V0=v_initial, V_inf=v_final, qbar=qbar, alpha=alpha,
+              saturate=saturate, kappa_star=kappa_star)
+    return case_parameters(s, "guided", multipliers, extra, guidance=guidance)
 
 
 def share(values: dict[str, object]) -> dict[str, object]:
@@ -87,20 +137,10 @@ def scenario_parameters(scenario: Scenario, guided: bool,
                         extra: dict[str, object] | None = None,
                         kappa: float | None = None) -> dict[str, object]:
     """The parameter set of the scenario's guided or unguided run (kappa: the
-    unguided run's fixed gain, default the scenario's kappa_star), with its
-    vehicle variant and plant options (Scenario.plant_multipliers,
-    vehicle_parameters) under the multipliers and extra given (the seed: none)."""
-    s = scenario
-    if s.multipliers:
-        multipliers = {**s.plant_multipliers(), **(multipliers or {})}
-    variant = s.vehicle_parameters()
-    if variant:
-        extra = {**variant, **(extra or {})}
-    if guided:
-        return guided_parameters(s.V0, s.V_inf, s.qbar, s.alpha, s.saturate, multipliers,
-                                 s.kappa_star, extra=extra, scenario=s)
-    return parameters(s.kappa_star if kappa is None else kappa, s.V0, s.V_inf, s.qbar, s.alpha,
-                      s.saturate, multipliers, extra)
+    unguided run's fixed gain, default the scenario's kappa_star):
+    case_parameters of that case."""
+    return case_parameters(scenario, "guided" if guided else "unguided", multipliers, extra,
+                           kappa=kappa)
 
 
 # The hedging baseline's prefilter gain (chosen, docs/hedging.md, section 4): the
@@ -117,13 +157,6 @@ def hedging_parameters(scenario: Scenario, multipliers: dict[str, float] | None 
                        extra: dict[str, object] | None = None,
                        kappa: float = HEDGING_KAPPA) -> dict[str, object]:
     """The parameter set of the scenario's climb with the hedging FMU as "guidance"
-    (hypersonic.components.hedging: the fixed-kappa reference, hedged): the
-    unguided run's set at the prefilter gain kappa (HEDGING_KAPPA) with the plant's fuel limiter on, the
-    controller's adaptive element and delta law at the plant's applied inputs
-    (controller.applied_inputs: Johnson and Calise's construction, docs/hedging.md),
-    the controller's saturation as the scenario's, and the scenario's vehicle
-    variant and actuators (Scenario.vehicle_parameters)."""
-    values = {**scenario.vehicle_parameters(), "plant.fuel_limiter": True,
-              "controller.applied_inputs": True, **(extra or {})}
-    return scenario_parameters(scenario, guided=False, multipliers=multipliers, extra=values,
-                               kappa=kappa)
+    (hypersonic.components.hedging: the fixed-kappa reference, hedged) at the
+    prefilter gain kappa: case_parameters of "hedged"."""
+    return case_parameters(scenario, "hedged", multipliers, extra, kappa=kappa)
