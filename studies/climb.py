@@ -35,8 +35,10 @@ set-point whose steady-state Phi leaves (Phi_0, Phi_ch) for some theta1_hat in
 Theta1 (the seed's definition) or for the perturbed true vehicle
 (check_guided_setpoints), with the numbers.
 
-Python API: run_guided(out, stop=..., ...) and run_unguided(out, kappa=...,
-v_final=..., ...) -> (frame, summary).
+Python API: run(scenario, case, out, options) -> (frame, summary), case
+"guided" or "unguided", options a studies.records.RunOptions; run_guided(out,
+stop=..., ...) and run_unguided(out, kappa=..., v_final=..., ...) take the
+scenario's fields as keywords instead.
 FMUs: taken from --build (default ./build), rebuilt there when missing or older
 than their sources.
 """
@@ -79,9 +81,9 @@ from orchestrator.system_file import write_system
 from .build import BUILD_DIR, ensure_fmus
 from .figures import climb_figures, surfaces_figures
 from .hedging_run import hedged_climb, hedged_table
-from .records import RECORDS, simulate_record
+from .records import RECORDS, RunOptions, simulate_record
 from .parameter_sets import (COMPONENTS, GUIDED_STOP, STEP,  # noqa: F401 (the API's names)
-                             ClimbError, guided_parameters, parameters)
+                             ClimbError, case_parameters, guided_parameters, parameters)
 TABLE_I_INPUTS = ("Phi", "delta_c", "delta_e")
 
 
@@ -229,6 +231,32 @@ def check_offsets(offsets: dict[str, float], v_initial: float, qbar: float, alph
 
 
 # --- the run ----------------------------------------------------------------------
+CASES = ("guided", "unguided")   # the runs of run(); "hedged": studies.hedging_run
+
+
+def run(scenario: Scenario, case: str, out, options: RunOptions = RunOptions()):
+    """Run the scenario's climb of that case: "guided" (the adaptive guidance,
+    to stop_guided) or "unguided" (kappa fixed at the scenario's kappa_star, to
+    stop_unguided). Writes out/<name>.csv (record "figures": CSV_COLUMNS; "all":
+    every variable), out/<name>.parquet (every variable) and out/<name>.ssp;
+    the unguided run also out/summary.json. Returns (frame, summary): the
+    guided run's is run_summary, the unguided run's summarize (tracking from
+    the scenario's assess_from). A run that fails part-way (e.g. the vehicle
+    departs after a choke with keep_going) returns its results so far, with
+    summary["error"] set. The run stops at the first choke unless keep_going."""
+    if case == "guided":
+        return _run_guided(scenario, Path(out), options)
+    if case == "unguided":
+        return _run_unguided(scenario, Path(out), options)
+    raise ClimbError(f"run case {case!r} must be one of {', '.join(CASES)}")
+
+
+def _replaced(scenario: Scenario, **fields) -> Scenario:
+    """The scenario with the fields given that are not None."""
+    given = {k: v for k, v in fields.items() if v is not None}
+    return dataclasses.replace(scenario, **given) if given else scenario
+
+
 def run_unguided(out, kappa: float | None = None, v_final: float | None = None,
                  stop: float | None = None, step: float | None = None, *,
                  v_initial: float | None = None, qbar: float | None = None,
@@ -238,26 +266,15 @@ def run_unguided(out, kappa: float | None = None, v_final: float | None = None,
                  build_dir: Path | None = None, extra: dict[str, object] | None = None,
                  record_every: int = 1, quiet: bool = True, scenario: Scenario = SEED,
                  record: str = "figures"):
-    """Run the fixed-kappa climb; write out/unguided.csv (record "figures": the
-    CSV_COLUMNS; "all": every variable), out/unguided.parquet (every variable)
-    and out/summary.json.
-
-    Set-points, step, stop time, saturate and assess_from not given are the
-    scenario's (kappa: its kappa_star). A run that fails part-way (e.g. the
-    vehicle departs after a choke with keep_going) returns its results so far,
-    with summary["error"] set."""
-    s = scenario
-    kappa, v_final, v_initial, qbar, alpha, step, saturate, assess_from = _given(
-        (kappa, s.kappa_star), (v_final, s.V_inf), (v_initial, s.V0), (qbar, s.qbar),
-        (alpha, s.alpha), (step, s.step), (saturate, s.saturate), (assess_from, s.assess_from))
-    stop = s.stop_unguided if stop is None else stop
-    check_run(stop, step, kappa, record_every, record)
-    check_setpoints(v_initial, v_final, qbar, alpha, s)
-    multipliers, extra = vehicle_variant(s, multipliers, extra)
-    with claim(out):
-        return _run_unguided(Path(out), kappa, v_final, stop, step, v_initial, qbar, alpha,
-                             saturate, multipliers, keep_going, assess_from, fmus, build_dir,
-                             extra, record_every, quiet, s.name, record)
+    """run(scenario, "unguided", out, ...) with the scenario's fields given here
+    (kappa: its kappa_star, stop: its stop_unguided); those not given are the
+    scenario's."""
+    s = _replaced(scenario, kappa_star=kappa, V_inf=v_final, stop_unguided=stop, step=step,
+                  V0=v_initial, qbar=qbar, alpha=alpha, saturate=saturate,
+                  assess_from=assess_from)
+    return run(s, "unguided", out, RunOptions(
+        multipliers=multipliers, extra=extra, keep_going=keep_going, fmus=fmus,
+        build_dir=build_dir, record_every=record_every, quiet=quiet, record=record))
 
 
 def vehicle_variant(s: Scenario, multipliers, extra):
@@ -270,28 +287,28 @@ def vehicle_variant(s: Scenario, multipliers, extra):
     return multipliers, extra
 
 
-def _given(*pairs):
-    """Each (value, default): the value unless it is None."""
-    return tuple(default if value is None else value for value, default in pairs)
-
-
-def _run_unguided(out, kappa, v_final, stop, step, v_initial, qbar, alpha, saturate,
-                  multipliers, keep_going, assess_from, fmus, build_dir, extra, record_every,
-                  quiet, scenario_name, record):
-    fmus = fmus or ensure_fmus(build_dir or BUILD_DIR)
-    values = parameters(kappa, v_initial, v_final, qbar, alpha, saturate, multipliers, extra)
-    ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values, (0.0, stop, step),
-                       name="unguided")
-    frame, error = simulate_climb(ssp, out / "unguided.csv", stop, step, keep_going, quiet,
-                                  record_every, record)
-    widths = [float(values.get(f"controller.Theta{i}_width", DEFAULT_WIDTH)) for i in (1, 2, 3)]
-    summary = summarize(frame, assess_from, widths)
-    summary["error"] = error
-    summary["scenario"] = dict(name=scenario_name, case="unguided", kappa=kappa, V0=v_initial, V_final=v_final,
-                               qbar=qbar, alpha_deg=alpha / DEG, saturate=saturate,
-                               multipliers=multipliers or {}, stop=stop, step=step,
-                               keep_going=keep_going, parameters=values)
-    write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+def _run_unguided(s: Scenario, out: Path, o: RunOptions):
+    name = o.name or "unguided"
+    check_run(s.stop_unguided, s.step, s.kappa_star, o.record_every, o.record)
+    check_setpoints(s.V0, s.V_inf, s.qbar, s.alpha, s)
+    multipliers = vehicle_variant(s, o.multipliers, None)[0]
+    values = case_parameters(s, "unguided", o.multipliers, o.extra)
+    with claim(out):
+        fmus = o.fmus or ensure_fmus(o.build_dir or BUILD_DIR)
+        ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values,
+                           (0.0, s.stop_unguided, s.step), name=name)
+        frame, error = simulate_climb(ssp, out / f"{name}.csv", s.stop_unguided, s.step,
+                                      o.keep_going, o.quiet, o.record_every, o.record)
+        widths = [float(values.get(f"controller.Theta{i}_width", DEFAULT_WIDTH))
+                  for i in (1, 2, 3)]
+        summary = summarize(frame, s.assess_from, widths)
+        summary["error"] = error
+        summary["scenario"] = dict(name=s.name, case="unguided", kappa=s.kappa_star, V0=s.V0,
+                                   V_final=s.V_inf, qbar=s.qbar, alpha_deg=s.alpha / DEG,
+                                   saturate=s.saturate, multipliers=multipliers or {},
+                                   stop=s.stop_unguided, step=s.step,
+                                   keep_going=o.keep_going, parameters=values)
+        write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return frame, summary
 
 
@@ -357,35 +374,36 @@ def run_guided(out, stop: float | None = None, step: float | None = None, *,
                build_dir: Path | None = None, extra: dict[str, object] | None = None,
                record_every: int = 1, quiet: bool = True, name: str = "guided",
                scenario: Scenario = SEED, record: str = "figures"):
-    """Run the climb with the adaptive guidance; write out/<name>.csv (as
-    run_unguided's), out/<name>.parquet, out/<name>.ssp.
+    """run(scenario, "guided", out, ...) with the scenario's fields given here
+    (stop: its stop_guided); those not given are the scenario's. Returns (frame,
+    summary) with summary = run_summary(frame) and the run's scenario."""
+    s = _replaced(scenario, stop_guided=stop, step=step, V0=v_initial, V_inf=v_final,
+                  qbar=qbar, alpha=alpha, kappa_star=kappa_star, saturate=saturate)
+    return run(s, "guided", out, RunOptions(
+        multipliers=multipliers, extra=extra, guidance=guidance, keep_going=keep_going,
+        fmus=fmus, build_dir=build_dir, record_every=record_every, quiet=quiet,
+        record=record, name=name))
 
-    Set-points, guidance constants, step, stop time and saturate not given are
-    the scenario's. Returns (frame, summary) with summary = guided_summary(frame);
-    a run that fails part-way returns its results so far with summary["error"]
-    set. The run stops at the first choke unless keep_going (as the unguided one)."""
-    s = scenario
-    stop, step, v_initial, v_final, qbar, alpha, kappa_star, saturate = _given(
-        (stop, s.stop_guided), (step, s.step), (v_initial, s.V0), (v_final, s.V_inf),
-        (qbar, s.qbar), (alpha, s.alpha), (kappa_star, s.kappa_star), (saturate, s.saturate))
-    check_run(stop, step, kappa_star, record_every, record)
-    check_setpoints(v_initial, v_final, qbar, alpha, s)
-    multipliers, extra = vehicle_variant(s, multipliers, extra)
-    values = guided_parameters(v_initial, v_final, qbar, alpha, saturate, multipliers,
-                               kappa_star, guidance, extra, scenario=s)
+
+def _run_guided(s: Scenario, out: Path, o: RunOptions):
+    name = o.name or "guided"
+    check_run(s.stop_guided, s.step, s.kappa_star, o.record_every, o.record)
+    check_setpoints(s.V0, s.V_inf, s.qbar, s.alpha, s)
+    multipliers = vehicle_variant(s, o.multipliers, None)[0]
+    values = case_parameters(s, "guided", o.multipliers, o.extra, guidance=o.guidance)
     check_guided_setpoints(values)
     with claim(out) as out:
-        fmus = fmus or ensure_fmus(build_dir or BUILD_DIR)
-        ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values, (0.0, stop, step),
-                           name=name)
-        frame, error = simulate_climb(ssp, out / f"{name}.csv", stop, step, keep_going, quiet,
-                                      record_every, record)
-    summary = run_summary(frame, v_final, qbar)
+        fmus = o.fmus or ensure_fmus(o.build_dir or BUILD_DIR)
+        ssp = write_system(out, {n: fmus[n] for n in COMPONENTS}, values,
+                           (0.0, s.stop_guided, s.step), name=name)
+        frame, error = simulate_climb(ssp, out / f"{name}.csv", s.stop_guided, s.step,
+                                      o.keep_going, o.quiet, o.record_every, o.record)
+    summary = run_summary(frame, s.V_inf, s.qbar)
     summary["error"] = error
-    summary["scenario"] = dict(name=s.name, case=name, kappa_star=kappa_star, V0=v_initial, V_final=v_final,
-                               qbar=qbar, alpha_deg=alpha / DEG, saturate=saturate,
-                               multipliers=multipliers or {}, stop=stop, step=step,
-                               parameters=values)
+    summary["scenario"] = dict(name=s.name, case=name, kappa_star=s.kappa_star, V0=s.V0,
+                               V_final=s.V_inf, qbar=s.qbar, alpha_deg=s.alpha / DEG,
+                               saturate=s.saturate, multipliers=multipliers or {},
+                               stop=s.stop_guided, step=s.step, parameters=values)
     return frame, summary
 
 
@@ -603,41 +621,55 @@ def _pairs(items, convert):
     return pairs
 
 
-def apply_scenario(args) -> Scenario:
-    """Fill the options not given (None) from args.scenario; args.alpha [rad] from
-    --alpha-deg or the scenario. Returns the scenario."""
+def scenario_from_args(args) -> Scenario:
+    """The climb's scenario: the named one (--scenario) with the options given
+    over its fields, dataclasses.replace(SCENARIOS[name], **given); the options
+    not given (None) keep the scenario's. The climb's runs share one stop time:
+    --stop, else the scenario's for the runs asked for (stop_unguided with
+    --no-guidance, stop_guided otherwise)."""
     s = SCENARIOS[args.scenario]
-    if getattr(args, "actuators", False):   # --actuators (other commands have none)
-        s = dataclasses.replace(s, actuators=True)
-    args.kappa, args.v_initial, args.v_final, args.qbar, args.step, args.assess_from = _given(
-        (args.kappa, s.kappa_star), (args.v_initial, s.V0), (args.v_final, s.V_inf),
-        (args.qbar, s.qbar), (args.step, s.step), (args.assess_from, s.assess_from))
-    args.alpha = s.alpha if args.alpha_deg is None else args.alpha_deg * DEG
-    if args.stop is None:
-        args.stop = s.stop_unguided if args.no_guidance else s.stop_guided
-    return s
+    alpha = None if args.alpha_deg is None else args.alpha_deg * DEG
+    given = {field: value for field, value in (
+        ("kappa_star", args.kappa), ("V0", args.v_initial), ("V_inf", args.v_final),
+        ("qbar", args.qbar), ("alpha", alpha), ("step", args.step),
+        ("assess_from", args.assess_from)) if value is not None}
+    if args.actuators:
+        given["actuators"] = True
+    if args.no_saturation:
+        given["saturate"] = False
+    stop = args.stop
+    if stop is None:
+        stop = s.stop_unguided if args.no_guidance else s.stop_guided
+    return dataclasses.replace(s, **given, stop_guided=stop, stop_unguided=stop)
 
 
 def command_climb(args) -> int:
     try:
-        kappa_given = args.kappa   # None unless --kappa (--hedging: its own default)
-        scenario = apply_scenario(args)
+        scenario = scenario_from_args(args)
         multipliers = {**uncertainty_draw(args.uncertainty, args.seed),
                        **_pairs(args.perturb, _multiplier)}
         offsets = parse_offsets(args.initial_offset)
-        extra = {**offset_parameters(offsets), **_pairs(args.set, str)}
-        stop = args.stop
-        check_run(stop, args.step, args.kappa, args.record_every)
-        check_setpoints(args.v_initial, args.v_final, args.qbar, args.alpha, scenario)
-        check_offsets(offsets, args.v_initial, args.qbar, args.alpha, multipliers)
+        options = RunOptions(multipliers=multipliers,
+                             extra={**offset_parameters(offsets), **_pairs(args.set, str)},
+                             keep_going=args.keep_going, build_dir=args.build,
+                             record_every=args.record_every, quiet=args.quiet,
+                             record=args.record)
+        s = scenario
+        check_run(s.stop_guided, s.step, s.kappa_star, args.record_every)
+        check_setpoints(s.V0, s.V_inf, s.qbar, s.alpha, s)
+        check_offsets(offsets, s.V0, s.qbar, s.alpha, multipliers)
         with claim(args.out):  # checked writable and locked before anything runs
             for name in STALE:  # an earlier climb's results: never beside this one's
                 (args.out / name).unlink(missing_ok=True)
             for figure in args.out.glob("fig*.png"):
                 figure.unlink(missing_ok=True)
             if args.hedging:   # the baseline of docs/hedging.md: one run
-                frame, summary = hedged_climb(args, scenario, multipliers, extra, kappa_given)
-                summary.update(run_summary(frame, args.v_final, args.qbar))
+                if args.no_guidance:
+                    raise ClimbError("--hedging and --no-guidance exclude each other "
+                                     "(--hedging runs one climb, with the hedging FMU)")
+                # kappa: --kappa, else the hedging baseline's own gain (HEDGING_KAPPA)
+                frame, summary = hedged_climb(s, args.out, options, args.kappa)
+                summary.update(run_summary(frame, s.V_inf, s.qbar))
                 write_text(args.out / "summary.json",
                            json.dumps({"hedged": summary}, indent=2, default=float) + "\n")
                 print(hedged_table(summary) + f"\nwrote {args.out}/: hedged.csv, .parquet, "
@@ -645,7 +677,7 @@ def command_climb(args) -> int:
                 if summary["error"]:
                     print(f"error: {summary['error']}", file=sys.stderr)
                 return 1 if summary["error"] else 0
-            return climb_command(args, multipliers, extra, stop, scenario)
+            return climb_command(args, scenario, options)
     except OrchestratorError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
@@ -671,28 +703,21 @@ def _multiplier(text: str) -> float:
     return value
 
 
-def climb_command(args, multipliers, extra, stop, scenario: Scenario = SEED) -> int:
+def climb_command(args, scenario: Scenario, options: RunOptions) -> int:
+    """The climb's runs of the scenario (its stop times the one of the command),
+    their summary.json, summary.txt, table and figures."""
     if scenario.compare_deflection_guidance and not args.no_guidance:
-        return surfaces_command(args, multipliers, extra, stop, scenario)
-    common = dict(v_initial=args.v_initial, qbar=args.qbar, alpha=args.alpha,
-                  saturate=scenario.saturate and not args.no_saturation,
-                  multipliers=multipliers, keep_going=args.keep_going, build_dir=args.build,
-                  record_every=args.record_every, quiet=args.quiet, scenario=scenario,
-                  record=args.record)
+        return surfaces_command(args, scenario, options)
+    unguided = unguided_options(options)
     runs, frames = {}, {}
     try:
         if not args.no_guidance:
-            frames["guided"], runs["guided"] = run_guided(
-                args.out, stop, args.step, v_final=args.v_final, kappa_star=args.kappa,
-                extra=extra, **common)
-        frame, summary = run_unguided(args.out, args.kappa, args.v_final, stop, args.step,
-                                      assess_from=args.assess_from,
-                                      extra={k: v for k, v in extra.items()
-                                             if not k.startswith("guidance.")}, **common)
+            frames["guided"], runs["guided"] = run(scenario, "guided", args.out, options)
+        frame, summary = run(scenario, "unguided", args.out, unguided)
     except KeyboardInterrupt as e:
         keep_finished(args.out, runs, "unguided" if runs or args.no_guidance else "guided", e)
         raise
-    summary.update(run_summary(frame, args.v_final, args.qbar))
+    summary.update(run_summary(frame, scenario.V_inf, scenario.qbar))
     frames["unguided"], runs["unguided"] = frame, summary
     # summary.json: the unguided run's dict alone with --no-guidance (as before),
     # otherwise {"guided": ..., "unguided": ...}
@@ -710,15 +735,22 @@ def climb_command(args, multipliers, extra, stop, scenario: Scenario = SEED) -> 
         shown = frames["unguided"]
         if runs["unguided"]["choked"] and not args.keep_going:
             # for the figures only: the fixed-kappa run continued past its choke
-            continued = continued_unguided(args, common, extra, stop)
+            continued = continued_unguided(args.out, scenario, unguided)
             shown = shown if continued is None else continued
-        paths = climb_figures(args.out, frames.get("guided"), shown, args.qbar,
+        paths = climb_figures(args.out, frames.get("guided"), shown, scenario.qbar,
                               scenario.engine)
         print("figures: " + ", ".join(str(p) for p in paths))
     errors = [f"{name}: {r['error']}" for name, r in runs.items() if r.get("error")]
     for e in errors:
         print(f"error: {e}", file=sys.stderr)
     return 1 if errors else 0
+
+
+def unguided_options(options: RunOptions) -> RunOptions:
+    """The options of the command's unguided run: its --set values but those of
+    the guidance FMU, which the guided run alone takes."""
+    extra = {k: v for k, v in (options.extra or {}).items() if not k.startswith("guidance.")}
+    return dataclasses.replace(options, extra=extra)
 
 
 def keep_finished(out: Path, runs: dict, running: str, error: BaseException) -> None:
@@ -734,21 +766,15 @@ def keep_finished(out: Path, runs: dict, running: str, error: BaseException) -> 
 DEFLECTION_RUNS = (("without_deflection_guidance", False), ("with_deflection_guidance", True))
 
 
-def surfaces_command(args, multipliers, extra, stop, scenario: Scenario) -> int:
+def surfaces_command(args, scenario: Scenario, options: RunOptions) -> int:
     """A scenario with compare_deflection_guidance (hypersonic.scenario.SURFACES):
     the guided climb twice, without and with guidance.deflection_guidance; writes
     out/<run>.csv, .parquet, .ssp for each, summary.json {run: run_summary plus
     surfaces_summary}, summary.txt and the figures (studies.figures.surfaces_figures)."""
-    common = dict(v_initial=args.v_initial, qbar=args.qbar, alpha=args.alpha,
-                  saturate=scenario.saturate and not args.no_saturation,
-                  multipliers=multipliers, keep_going=args.keep_going, build_dir=args.build,
-                  record_every=args.record_every, quiet=args.quiet, scenario=scenario,
-                  record=args.record)
     runs, frames = {}, {}
     for name, on in DEFLECTION_RUNS:
-        frame, summary = run_guided(
-            args.out, stop, args.step, v_final=args.v_final, kappa_star=args.kappa,
-            extra={"guidance.deflection_guidance": on, **extra}, name=name, **common)
+        frame, summary = run(scenario, "guided", args.out, dataclasses.replace(
+            options, extra={"guidance.deflection_guidance": on, **options.extra}, name=name))
         summary.update(surfaces_summary(frame))
         frames[name], runs[name] = frame, summary
     write_text(args.out / "summary.json", json.dumps(runs, indent=2, default=float) + "\n")
@@ -828,26 +854,24 @@ SURFACE_ROWS = (("max |delta_c_cmd| [deg]", "max_abs_delta_c_deg", "{:.3f}"),
 FIGURE_CONTINUED = 10.0   # s: how long the figures show the unguided run past its choke (chosen)
 
 
-def continued_unguided(args, common, extra, stop):
+def continued_unguided(out: Path, scenario: Scenario, options: RunOptions):
     """The unguided run continued past its first choke, up to FIGURE_CONTINUED s
     or until the vehicle leaves Table I (for the figures; None if it cannot
     run). Run in a temporary folder; out/unguided_continued.csv keeps what the
     figures draw."""
-    options = {**common, "keep_going": True, "quiet": True, "record": "figures"}
-    with tempfile.TemporaryDirectory(prefix=".continued-", dir=args.out) as tmp:
+    stop = min(scenario.stop_unguided, FIGURE_CONTINUED)
+    scenario = dataclasses.replace(scenario, stop_unguided=stop, assess_from=stop)
+    options = dataclasses.replace(options, keep_going=True, quiet=True, record="figures")
+    with tempfile.TemporaryDirectory(prefix=".continued-", dir=out) as tmp:
         try:
-            frame, _ = run_unguided(Path(tmp), args.kappa, args.v_final,
-                                    min(stop, FIGURE_CONTINUED), args.step,
-                                    assess_from=min(stop, FIGURE_CONTINUED),
-                                    extra={k: v for k, v in extra.items()
-                                           if not k.startswith("guidance.")}, **options)
+            frame, _ = run(scenario, "unguided", Path(tmp), options)
         except OrchestratorError:
             return None
     if "plant.in_envelope" in frame:  # draw it while the vehicle is inside Table I
-        out = frame.index[~frame["plant.in_envelope"].astype(bool)]
-        if len(out):
-            frame = frame.loc[:out[0]]
-    with atomic(args.out / "unguided_continued.csv") as tmp:
+        outside = frame.index[~frame["plant.in_envelope"].astype(bool)]
+        if len(outside):
+            frame = frame.loc[:outside[0]]
+    with atomic(out / "unguided_continued.csv") as tmp:
         write_csv(tmp, frame[[c for c in CSV_COLUMNS if c in frame]])
     return frame
 

@@ -13,7 +13,6 @@ its users: the layers have no cycle).
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
@@ -27,7 +26,7 @@ from orchestrator.system_file import write_system
 
 from .build import ensure_fmus as ensure
 from .parameter_sets import COMPONENTS, HEDGING_KAPPA, ClimbError, hedging_parameters
-from .records import simulate_record
+from .records import RunOptions, simulate_record
 
 V_BAND = 1.0              # ft/s: "reached V_inf" (the issue's 1 ft/s)
 FUEL_LIMITER = {"plant.fuel_limiter": True}
@@ -149,25 +148,22 @@ def _cell(fmt: str, value) -> str:
     return fmt.format(value)
 
 
-def hedged_climb(args, scenario: Scenario, multipliers, extra,
+def hedged_climb(scenario: Scenario, out, options: RunOptions = RunOptions(),
                  kappa: float | None = None):
-    """`climb --hedging` (its parsed options): the scenario's climb, with the
-    options' set-points, run with the hedging FMU (kappa: --kappa, else
-    HEDGING_KAPPA). Returns (frame, summary: metrics, error, scenario)."""
-    if args.no_guidance:
-        raise ClimbError("--hedging and --no-guidance exclude each other (--hedging runs "
-                         "one climb, with the hedging FMU)")
+    """`climb --hedging`: the scenario's climb (the command's, its options over
+    the named one's fields) to its stop_guided, run with the hedging FMU at the
+    prefilter gain kappa (--kappa, else HEDGING_KAPPA) and the options'
+    multipliers, extra, build folder and recording. Returns (frame, summary:
+    metrics, error, scenario)."""
     kappa = HEDGING_KAPPA if kappa is None else kappa
-    scenario = dataclasses.replace(
-        scenario, V0=args.v_initial, V_inf=args.v_final, qbar=args.qbar, alpha=args.alpha,
-        step=args.step, assess_from=args.assess_from,
-        saturate=scenario.saturate and not args.no_saturation)
-    frame, error = run_hedged(args.out, scenario, kappa=kappa, stop=args.stop,
-                              multipliers=multipliers, extra=extra, build_dir=args.build,
-                              keep_going=args.keep_going, quiet=args.quiet, record=args.record)
+    frame, error = run_hedged(out, scenario, kappa=kappa, stop=scenario.stop_guided,
+                              multipliers=options.multipliers, extra=options.extra,
+                              build_dir=options.build_dir or BUILD_DIR,
+                              keep_going=options.keep_going, quiet=options.quiet,
+                              record=options.record)
     summary = {**metrics(frame, scenario), "error": error,
                "scenario": {"name": scenario.name, "case": "hedged", "kappa": kappa,
-                            "stop": args.stop, "step": scenario.step,
+                            "stop": scenario.stop_guided, "step": scenario.step,
                             "saturate": scenario.saturate}}
     return frame, summary
 

@@ -6,6 +6,7 @@ which studies.climb imports, need not import studies.climb back.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from orchestrator.errors import OrchestratorError
@@ -17,6 +18,29 @@ from orchestrator.simulation import simulate
 from .parameter_sets import ClimbError
 
 RECORDS = ("figures", "all")   # the CSV: the figures' columns, or every column
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How one climb run is run and recorded, beyond its Scenario and case: what
+    studies.climb.run and studies.hedging_run take besides them.
+
+    multipliers: plant coefficient groups {group: factor} over the scenario's;
+    extra: any "instance.variable" value over the scenario's; guidance: guidance
+    FMU parameters over the scenario's constants of the laws (10) (guided runs);
+    fmus: {instance: FMU} (default: those of build_dir, built when missing);
+    name: the run's files out/<name>.csv, .parquet, .ssp (default: the case)."""
+
+    multipliers: dict[str, float] | None = None
+    extra: dict[str, object] | None = None
+    guidance: dict[str, float] | None = None
+    keep_going: bool = False      # note the first choke and continue instead of stopping
+    fmus: dict[str, Path] | None = None
+    build_dir: Path | None = None
+    record_every: int = 1
+    quiet: bool = True
+    record: str = "figures"       # the CSV's columns (RECORDS)
+    name: str | None = None
 
 
 def write_record(path: Path, frame, csv_columns, record: str = "figures") -> Path:

@@ -154,21 +154,26 @@ def parse_climb(argv):
     parser = argparse.ArgumentParser(prog="orchestrator")
     climb.register(parser.add_subparsers())
     args = parser.parse_args(["climb", *argv])
-    return args, climb.apply_scenario(args)
+    return args, climb.scenario_from_args(args)
 
 
 def test_climb_scenario_seed_is_the_default_and_options_override_it():
     default, s1 = parse_climb([])
     named, s2 = parse_climb(["--scenario", "seed"])
-    assert s1 is s2 is SEED and vars(default) == vars(named)
-    assert (default.v_initial, default.v_final, default.qbar, default.alpha, default.kappa,
-            default.step, default.stop, default.assess_from) == (
-        SEED.V0, SEED.V_inf, SEED.qbar, SEED.alpha, SEED.kappa_star, SEED.step,
-        SEED.stop_guided, SEED.assess_from)
-    assert parse_climb(["--no-guidance"])[0].stop == SEED.stop_unguided
-    over, _ = parse_climb(["--v-final", "10000", "--alpha-deg", "1.5", "--stop", "5"])
-    assert (over.v_final, over.alpha, over.stop, over.qbar) == (10000.0, 1.5 * DEG, 5.0,
-                                                               SEED.qbar)
+    # both runs to one stop time: the guided one's unless --no-guidance
+    assert s1 == s2 == dataclasses.replace(SEED, stop_unguided=SEED.stop_guided)
+    assert vars(default) == vars(named)
+    # the options not given stay None: the scenario holds the values, the
+    # Namespace only what was given
+    assert (default.v_initial, default.kappa, default.stop, default.alpha_deg) == (None,) * 4
+    assert parse_climb(["--no-guidance"])[1].stop_guided == SEED.stop_unguided
+    _, over = parse_climb(["--v-final", "10000", "--alpha-deg", "1.5", "--stop", "5"])
+    assert over == dataclasses.replace(SEED, V_inf=10000.0, alpha=1.5 * DEG, stop_guided=5.0,
+                                       stop_unguided=5.0)
+    _, other = parse_climb(["--scenario", "parker", "--actuators", "--no-saturation",
+                            "--kappa", "20"])
+    assert other == dataclasses.replace(SCENARIOS["parker"], actuators=True, saturate=False,
+                                        kappa_star=20.0, stop_unguided=SEED.stop_guided)
 
 
 def test_an_unknown_scenario_is_a_one_line_error():

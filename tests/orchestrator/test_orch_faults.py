@@ -295,11 +295,12 @@ from orchestrator.interrupt import SIGNALS, raise_interrupted
 import studies.climb as climb
 for signum in SIGNALS[1:]:
     signal.signal(signum, raise_interrupted)
-original = climb.run_unguided
-def unguided(*args, **kwargs):  # the guided run has finished: SIGHUP now
-    os.kill(os.getpid(), signal.SIGHUP)
-    return original(*args, **kwargs)
-climb.run_unguided = unguided
+original = climb.run
+def run(scenario, case, *args, **kwargs):
+    if case == "unguided":  # the guided run has finished: SIGHUP now
+        os.kill(os.getpid(), signal.SIGHUP)
+    return original(scenario, case, *args, **kwargs)
+climb.run = run
 from orchestrator.cli import main
 sys.exit(main(sys.argv[1:]))
 """
