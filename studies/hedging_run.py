@@ -25,7 +25,7 @@ from orchestrator.outdir import claim
 from orchestrator.system_file import write_system
 
 from .build import ensure_fmus as ensure
-from .parameter_sets import COMPONENTS, HEDGING_KAPPA, ClimbError, hedging_parameters
+from .parameter_sets import COMPONENTS, HEDGING_KAPPA, hedging_parameters
 from .records import RunOptions, simulate_record
 
 V_BAND = 1.0              # ft/s: "reached V_inf" (the 1 ft/s)

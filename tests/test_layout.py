@@ -56,7 +56,7 @@ forbidden_modules = ["orchestrator"]
     run = lint_imports(ROOT, config)
     assert run.returncode == 1, run.stdout[-3000:] + run.stderr[-2000:]
     assert "studies may not use the master BROKEN" in run.stdout
-    assert "studies.climb -> orchestrator" in run.stdout
+    assert "studies.climb.command -> orchestrator" in run.stdout
 
     package = tmp_path / "loop_pkg"
     package.mkdir()

@@ -292,15 +292,15 @@ def test_a_killed_run_leaves_no_earlier_results_looking_current(foreign_ssp, tmp
 CLIMB_DRIVER = """
 import os, signal, sys
 from orchestrator.interrupt import SIGNALS, raise_interrupted
-import studies.climb as climb
+import studies.climb.command as command
 for signum in SIGNALS[1:]:
     signal.signal(signum, raise_interrupted)
-original = climb.run
+original = command.run
 def run(scenario, case, *args, **kwargs):
     if case == "unguided":  # the guided run has finished: SIGHUP now
         os.kill(os.getpid(), signal.SIGHUP)
     return original(scenario, case, *args, **kwargs)
-climb.run = run
+command.run = run
 from orchestrator.cli import main
 sys.exit(main(sys.argv[1:]))
 """
