@@ -168,7 +168,7 @@ def check_offsets(offsets: dict[str, float], v_initial: float, qbar: float, alph
                          f"({'; '.join(bad)})")
 
 
-# --- the guided run (the seed's second simulation) ----------------------------------
+# --- the guided run's set-points (the seed's second simulation) ---------------------
 def check_guided_setpoints(values: dict[str, object]) -> None:
     """Refuse the guided climb when a set-point is not feasible (reading-the-paper.md 6).
 

@@ -33,7 +33,6 @@ from .surfaces import surfaces_command
 from .tables import report, summary_table
 
 
-# --- command line -------------------------------------------------------------------
 def register(subparsers) -> None:
     s = SEED   # the help texts give the seed's values; options not given are the scenario's
     p = subparsers.add_parser(

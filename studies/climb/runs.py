@@ -22,7 +22,6 @@ from .checks import check_guided_setpoints, check_run, check_setpoints
 from .summaries import run_summary, summarize
 
 
-# --- the run ----------------------------------------------------------------------
 CASES = ("guided", "unguided")   # the runs of run(); "hedged": studies.hedging_run
 
 

@@ -79,7 +79,7 @@ def run_summary(frame, v_final: float, qbar: float | None = None) -> dict:
     return out
 
 
-# --- summary ----------------------------------------------------------------------
+# --- the unguided run's summary ---------------------------------------------------
 def summarize(frame, assess_from: float, widths=(DEFAULT_WIDTH,) * 3) -> dict:
     """Choke, final tracking, input and estimate bounds of one run's frame."""
     run = frame.attrs.get("run", {})

@@ -20,7 +20,6 @@ from .runs import run
 from .tables import TABLE_ROWS, summary_table
 
 
-# --- the surfaces scenario: the guided climb without and with the deflection guidance ---
 DEFLECTION_RUNS = (("without_deflection_guidance", False), ("with_deflection_guidance", True))
 
 
