@@ -160,7 +160,7 @@ def hedged_climb(scenario: Scenario, out, options: RunOptions = RunOptions(),
                               multipliers=options.multipliers, extra=options.extra,
                               build_dir=options.build_dir or BUILD_DIR,
                               keep_going=options.keep_going, quiet=options.quiet,
-                              record=options.record)
+                              record=options.record, name=options.name or "hedged")
     summary = {**metrics(frame, scenario), "error": error,
                "scenario": {"name": scenario.name, "case": "hedged", "kappa": kappa,
                             "stop": scenario.stop_guided, "step": scenario.step,

@@ -1,8 +1,9 @@
 """A climb run's record: simulate() it and write its CSV and Parquet files.
 
 Shared by the climb (studies.climb) and the hedged climb (studies.hedging_run),
-which differ only in the CSV's columns. Its own module so that hedging_run,
-which studies.climb imports, need not import studies.climb back.
+which differ only in the CSV's columns, with the options of a run (RunOptions).
+Its own module so that hedging_run, which studies.climb imports, need not
+import studies.climb back.
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ RECORDS = ("figures", "all")   # the CSV: the figures' columns, or every column
 @dataclass(frozen=True)
 class RunOptions:
     """How one climb run is run and recorded, beyond its Scenario and case: what
-    studies.climb.run and studies.hedging_run take besides them.
+    studies.climb.run and studies.hedging_run.hedged_climb take besides them.
 
     multipliers: plant coefficient groups {group: factor} over the scenario's;
     extra: any "instance.variable" value over the scenario's; guidance: guidance
