@@ -251,3 +251,19 @@ def test_the_readme_quotes_this_climb(command):
     assert current["trim"] == rf.trim_block()
     assert current["climb"] == rf.climb_block(*rf.read_climb(out))
     assert current["performance"] == rf.performance_block()
+
+
+def test_a_choke_between_records_reads_the_last_record():
+    """With --record-every the unguided run can stop at its choke (0.02 s) before
+    the next record: the summary reads the last record instead of failing with an
+    IndexError (`climb --stop 5 --record-every 2` did)."""
+    import pandas as pd
+
+    from studies.climb.summaries import choke
+
+    frame = pd.DataFrame({"time": [0.0], "plant.Phi": [0.1], "plant.Phi_ch": [0.6]})
+    frame.attrs["events"] = [{"variable": "plant.choked", "time": 0.02, "stopped": True}]
+    assert choke(frame) == {"time": 0.02, "stopped": True, "Phi": 0.1, "Phi_ch": 0.6}
+    frame = pd.DataFrame({"time": [0.0, 0.02], "plant.Phi": [0.1, 1.5], "plant.Phi_ch": [0.6, 0.6]})
+    frame.attrs["events"] = [{"variable": "plant.choked", "time": 0.02, "stopped": True}]
+    assert choke(frame)["Phi"] == 1.5

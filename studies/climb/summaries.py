@@ -102,7 +102,10 @@ def summarize(frame, assess_from: float, widths=(DEFAULT_WIDTH,) * 3) -> dict:
 def choke(frame) -> dict | None:
     for event in frame.attrs.get("events", []):
         if event["variable"] == "plant.choked":
-            row = frame[frame["time"] >= event["time"] - 1e-12].iloc[0]
+            # the first record at or after the event; with --record-every the run can
+            # stop (at the event) between records: then the last record
+            after = frame[frame["time"] >= event["time"] - 1e-12]
+            row = after.iloc[0] if len(after) else frame.iloc[-1]
             return {"time": event["time"], "stopped": event["stopped"],
                     "Phi": float(row["plant.Phi"]), "Phi_ch": float(row["plant.Phi_ch"])}
     return None
