@@ -25,7 +25,7 @@ if sys.argv[:1] == ["-m"]:  # `python -m orchestrator` is starting: Ctrl-C while
 
 from .errors import OrchestratorError  # noqa: E402
 from .master import Event, Master, StopRun  # noqa: E402
-from .simulation import simulate  # noqa: E402
+from .simulation import Options, simulate  # noqa: E402
 from .ssp import Connection, read_ssp, write_ssp  # noqa: E402
 from .wiring import connect_by_name  # noqa: E402
 

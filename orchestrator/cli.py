@@ -22,7 +22,7 @@ from . import algorithms, interrupt
 from .doctor import doctor
 from .errors import OptionError, OrchestratorError, format_time
 from .outdir import OutputError
-from .simulation import simulate
+from .simulation import Options, simulate
 
 COMMANDS_GROUP = "orchestrator.commands"
 
@@ -106,25 +106,25 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def simulate_options(args) -> dict:
-    """simulate() keyword arguments from the options of add_run_options."""
+def simulate_options(args) -> Options:
+    """simulate()'s Options from the options of add_run_options."""
     try:
         rates = {k: int(v) for k, v in args.rate}
     except ValueError:
         raise OptionError("--rate takes INSTANCE=M with an integer M") from None
     if any(m < 1 for m in rates.values()):
         raise OptionError("--rate takes INSTANCE=M with an integer M >= 1")
-    return dict(stop=args.stop, step=args.step, start=args.start, algorithm=args.algorithm,
-                set=dict(args.set), fmus=dict(args.fmu), parameter_set=args.parameter_set,
-                step_multiples=rates, out=args.out, quiet=args.quiet,
-                record_every=args.record_every, record=args.record,
-                formats=("parquet", "csv") if args.csv else ("parquet",))
+    return Options(stop=args.stop, step=args.step, start=args.start, algorithm=args.algorithm,
+                   set=dict(args.set), fmus=dict(args.fmu), parameter_set=args.parameter_set,
+                   step_multiples=rates, out=args.out, quiet=args.quiet,
+                   record_every=args.record_every, record=args.record,
+                   formats=("parquet", "csv") if args.csv else ("parquet",))
 
 
 def command_run(args) -> int:
     options = simulate_options(args)
     try:
-        frame = simulate(args.ssp, **options, checkpoint_at=args.checkpoint_at or None,
+        frame = simulate(args.ssp, options=options, checkpoint_at=args.checkpoint_at or None,
                          resume_from=args.resume, stop_when=args.stop_when or None,
                          keep_going=args.keep_going, keep_results=False)
     except OrchestratorError as e:

@@ -5,6 +5,7 @@ import math
 import signal
 import tempfile
 import time as clock
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Iterable
 
@@ -19,19 +20,39 @@ from .ssp import read_ssp
 from .system import resolve
 
 
+@dataclass(frozen=True)
+class Options:
+    """Everything a run takes besides its SSP file, as one frozen value (the
+    fields are simulate()'s keywords, described there). simulate() checks it and
+    hands the checked copy down whole."""
+    stop: float | None = None
+    step: float | None = None
+    start: float | None = None
+    algorithm: object = "gauss-seidel"
+    set: dict[str, object] | None = None
+    fmus: dict[str, str | Path] | None = None
+    parameter_set: str | None = None
+    step_multiples: dict[str, int] | None = None
+    out: str | Path | None = None
+    quiet: bool = True
+    record_every: int = 1
+    record: Iterable[str] | None = None
+    checkpoint_at: float | Iterable[float] | None = None
+    checkpoint_dir: str | Path | None = None
+    resume_from: str | Path | None = None
+    stop_when: str | Iterable[str] | None = None
+    keep_going: bool = False
+    on_event: Callable[[Event, Master], object] | None = None
+    keep_results: bool = True
+    formats: Iterable[str] = FORMATS
+
+
 def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
-             start: float | None = None, algorithm="gauss-seidel",
-             set: dict[str, object] | None = None, fmus: dict[str, str | Path] | None = None,
-             parameter_set: str | None = None, step_multiples: dict[str, int] | None = None,
-             out: str | Path | None = None, quiet: bool = True, record_every: int = 1,
-             record: Iterable[str] | None = None,
-             checkpoint_at: float | Iterable[float] | None = None,
-             checkpoint_dir: str | Path | None = None,
-             resume_from: str | Path | None = None,
-             stop_when: str | Iterable[str] | None = None, keep_going: bool = False,
-             on_event: Callable[[Event, Master], object] | None = None,
-             keep_results: bool = True, formats: Iterable[str] = FORMATS):
+             options: Options | None = None, **given):
     """Run the system described by an SSP file; return the results as a DataFrame.
+
+    options: an Options value; stop, step and the keywords below replace its
+    fields (an unknown keyword is a TypeError, as for any function).
 
     stop, step: stop time and communication step (default: the SSP's default
         experiment). start: start time (default: the SSP's, else 0).
@@ -67,38 +88,43 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
     `.results` set to the DataFrame up to the failure.
     """
     wall = clock.perf_counter()
+    if stop is not None:
+        given["stop"] = stop
+    if step is not None:
+        given["step"] = step
+    o = replace(options or Options(), **given)
     # inputs first: a run refused here writes nothing (not even `out`)
     try:
         system = read_ssp(ssp_path)
-        start, stop, step = run_times(system.default_experiment, start, stop, step)
-        record_every = check_record_every(record_every)
-        algorithm = algorithms.get(algorithm)
-        formats = check_formats(formats)
-        times = check_checkpoint_times(checkpoint_at, start, stop)
-        if resume_from is not None and not Path(resume_from).is_file():
-            raise CheckpointError(f"checkpoint {resume_from} is not a regular file"
-                                  if Path(resume_from).exists() else
-                                  f"checkpoint file not found: {resume_from}")
-        if resume_from is not None and out is not None:
-            check_resume_out(Path(out))
+        times = run_times(system.default_experiment, o.start, o.stop, o.step)
+        o = checked(replace(o, **dict(zip(("start", "stop", "step"), times))))
     except OrchestratorError as error:
-        describe_error(error, None, start if isinstance(start, float) else None)
+        describe_error(error, None, o.start if isinstance(o.start, float) else None)
         raise
-    run = dict(system=system, ssp_path=ssp_path, start=start, stop=stop, step=step,
-               algorithm=algorithm, set=set, fmus=fmus, parameter_set=parameter_set,
-               step_multiples=step_multiples, out=out, quiet=quiet, record_every=record_every,
-               record=record, checkpoint_at=times, checkpoint_dir=checkpoint_dir,
-               resume_from=resume_from, stop_when=stop_when, keep_going=keep_going,
-               on_event=on_event, wall=wall, keep_results=keep_results, formats=formats)
-    if out is None:
-        return _simulate(**run)
-    with claim(out):  # checked writable and locked before anything runs
-        return _simulate(**run)
+    if o.out is None:
+        return _simulate(system, ssp_path, o, wall)
+    with claim(o.out):  # checked writable and locked before anything runs
+        return _simulate(system, ssp_path, o, wall)
 
 
-def _simulate(system, ssp_path, start, stop, step, algorithm, set, fmus, parameter_set,
-              step_multiples, out, quiet, record_every, record, checkpoint_at, checkpoint_dir,
-              resume_from, stop_when, keep_going, on_event, wall, keep_results, formats):
+def checked(o: Options) -> Options:
+    """o (its times already checked, run_times) with its algorithm, record_every,
+    formats and checkpoint times checked and normalised (OrchestratorError naming
+    what is wrong)."""
+    o = replace(o, record_every=check_record_every(o.record_every),
+                algorithm=algorithms.get(o.algorithm), formats=check_formats(o.formats),
+                checkpoint_at=check_checkpoint_times(o.checkpoint_at, o.start, o.stop))
+    if o.resume_from is not None and not Path(o.resume_from).is_file():
+        raise CheckpointError(f"checkpoint {o.resume_from} is not a regular file"
+                              if Path(o.resume_from).exists() else
+                              f"checkpoint file not found: {o.resume_from}")
+    if o.resume_from is not None and o.out is not None:
+        check_resume_out(Path(o.out))
+    return o
+
+
+def _simulate(system, ssp_path, o: Options, wall: float):
+    start, stop, step, out = o.start, o.stop, o.step, o.out
     info: dict = {"ssp": str(ssp_path), "ssp_sha256": provenance.sha256(Path(ssp_path)),
                   "versions": provenance.versions(), "error": None}
     if out is not None:
@@ -109,28 +135,29 @@ def _simulate(system, ssp_path, start, stop, step, algorithm, set, fmus, paramet
     with tempfile.TemporaryDirectory(prefix="orchestrator-") as workdir, \
             interrupt.guard() as interrupted:
         try:
-            plan = resolve(system, Path(workdir), fmus, parameter_set, set, step_multiples)
-            info.update(describe_plan(plan, start, stop, step, algorithm, set))
-            if record is not None:
-                info["record"] = as_list(record)
-            wanted = None if record is None else list(dict.fromkeys(
-                [*as_list(record), *as_list(stop_when)]))
-            master = Master(plan, step, Path(workdir), start, stop, algorithm, record_every,
+            plan = resolve(system, Path(workdir), o.fmus, o.parameter_set, o.set,
+                           o.step_multiples)
+            info.update(describe_plan(plan, start, stop, step, o.algorithm, o.set))
+            if o.record is not None:
+                info["record"] = as_list(o.record)
+            wanted = None if o.record is None else list(dict.fromkeys(
+                [*as_list(o.record), *as_list(o.stop_when)]))
+            master = Master(plan, step, Path(workdir), start, stop, o.algorithm, o.record_every,
                             wanted)
             master.interrupted = interrupted
             master.load()
             if out is not None:
                 master.sink = ResultStream(Path(out), master.columns(), master.input_columns)
-                master.keep_results = keep_results
-            for variable in as_list(stop_when):
-                master.watch(variable, stop=not keep_going)
-            master.on_event = on_event
-            plan_checkpoints(master, checkpoint_at, checkpoint_dir or out)
+                master.keep_results = o.keep_results
+            for variable in as_list(o.stop_when):
+                master.watch(variable, stop=not o.keep_going)
+            master.on_event = o.on_event
+            plan_checkpoints(master, o.checkpoint_at, o.checkpoint_dir or out)
             interrupted.check(start)
             master.initialize()
-            if resume_from is not None:
+            if o.resume_from is not None:
                 try:
-                    restore_checkpoint(master, Path(resume_from))
+                    restore_checkpoint(master, Path(o.resume_from))
                 except CheckpointError as e:
                     e.phase = "resuming"
                     raise
@@ -139,9 +166,9 @@ def _simulate(system, ssp_path, start, stop, step, algorithm, set, fmus, paramet
                     raise CheckpointError(
                         f"checkpoint time {master.start + early[0] * master.h!r} is not "
                         f"after the resumed checkpoint's time {master.time!r}")
-                info["resumed_from"] = str(resume_from)
+                info["resumed_from"] = str(o.resume_from)
                 info["resumed_at"] = master.time
-            if Progress.wanted(quiet):
+            if Progress.wanted(o.quiet):
                 progress = Progress(stop)
             steps_before = master.k
             interrupted.check(master.time)
@@ -176,7 +203,7 @@ def _simulate(system, ssp_path, start, stop, step, algorithm, set, fmus, paramet
                     interrupted.held = True  # a second signal does not cut the writing
                     write_results(Path(out), frame, info,
                                   master.buffer if master is not None and master.initialized
-                                  else None, formats)
+                                  else None, o.formats)
             finally:
                 interrupted.held = False
                 if master is not None:

@@ -98,9 +98,8 @@ def test_jacobi_is_an_alias_of_algorithm_jacobi(capsys):
     def chosen(*options):
         return cli_module.simulate_options(parser.parse_args(["run", "x.ssp", *options]))
 
-    assert chosen()["algorithm"] == "gauss-seidel"
-    assert chosen("--jacobi")["algorithm"] == chosen("--algorithm", "jacobi")["algorithm"] \
-        == "jacobi"
+    assert chosen().algorithm == "gauss-seidel"
+    assert chosen("--jacobi").algorithm == chosen("--algorithm", "jacobi").algorithm == "jacobi"
     with pytest.raises(SystemExit):
         chosen("--jacobi", "--algorithm", "gauss-seidel")
     assert "not allowed with argument" in capsys.readouterr().err

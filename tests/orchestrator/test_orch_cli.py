@@ -126,7 +126,7 @@ def test_extension_subcommands_register_themselves(monkeypatch):
     monkeypatch.setattr(cli_module, "entry_points",
                         lambda group: [e for e in entries if e.group == group])
     assert cli_module.main(["climb", "--jacobi", "--set", "plant.h0=1"]) == 7
-    assert calls[0]["algorithm"] == "jacobi" and calls[0]["set"] == {"plant.h0": "1"}
+    assert calls[0].algorithm == "jacobi" and calls[0].set == {"plant.h0": "1"}
 
 
 def test_the_studies_register_their_subcommands_as_entry_points():

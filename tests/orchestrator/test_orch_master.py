@@ -250,3 +250,18 @@ def test_inputs_take_their_connections_value_and_transform(fmus, tmp_path):
     assert np.array_equal(frame["damper.boost"], frame["ramp.flag"])
     # Gauss-Seidel: the integrator steps after the ramp and sees its output at t = 0.01
     assert frame["integ.x"].iloc[1] == ((4.0 + 1.0 * 0.01) * 0.5 + 1.0) * 0.01
+
+
+def test_one_frozen_options_value_runs_as_the_keywords_do(loop_ssp):
+    """simulate(ssp, options=Options(...)) is the keyword call; keywords given
+    beside it replace its fields, and the value cannot be changed in place."""
+    import dataclasses
+    options = orchestrator.Options(stop=1.0, step=0.1, record_every=2)
+    by_keywords = orchestrator.simulate(loop_ssp, stop=1.0, step=0.1, record_every=2)
+    assert orchestrator.simulate(loop_ssp, options=options).equals(by_keywords)
+    assert len(orchestrator.simulate(loop_ssp, options=options, record_every=1)) \
+        > len(by_keywords)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        options.stop = 2.0
+    with pytest.raises(TypeError):
+        orchestrator.simulate(loop_ssp, options=options, stpo=1.0)
