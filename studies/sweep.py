@@ -83,6 +83,7 @@ from .parameter_sets import one_system
 from orchestrator import algorithms
 from orchestrator.errors import OrchestratorError
 from orchestrator.outdir import claim
+from orchestrator.progress import Bar
 
 SAMPLED_GROUPS = ("mass", "inertia", "thrust", "lift", "drag", "moment")
 # Every coefficient of the design model's theta_i but g, and the vehicle parameters.
@@ -652,16 +653,14 @@ def describe_failure(future) -> str:
 
 
 class CampaignProgress:
-    """One-line progress bar on stderr (a TTY only): done/N, failures, rate, ETA."""
+    """The campaign's bar (orchestrator.progress.Bar, a terminal only): done/N,
+    failures, rate, ETA."""
 
     def __init__(self, total: int, done: int, quiet: bool, stream=None, width: int = 30):
-        self.stream = stream or sys.stderr
+        self.bar = Bar(quiet, stream, width)
         self.total, self.done, self.failed = total, done, 0
         self.started = time.perf_counter()
         self.new = 0
-        self.width = width
-        self.show = not quiet and hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.drawn = False
         self.draw()
 
     def update(self, row: dict) -> None:
@@ -671,25 +670,17 @@ class CampaignProgress:
         self.draw()
 
     def line(self) -> str:
-        fraction = self.done / self.total if self.total else 1.0
-        filled = int(self.width * fraction)
         elapsed = time.perf_counter() - self.started
         rate = self.new / elapsed if elapsed > 0 else 0.0
         left = (self.total - self.done) / rate if rate > 0 else float("nan")
-        return (f"[{'#' * filled}{'-' * (self.width - filled)}] {self.done}/{self.total} "
-                f"samples, {self.failed} failed, {rate * 60:.1f}/min, "
-                f"{elapsed:.0f} s, ~{left:.0f} s left")
+        return (f"{self.done}/{self.total} samples, {self.failed} failed, "
+                f"{rate * 60:.1f}/min, {elapsed:.0f} s, ~{left:.0f} s left")
 
     def draw(self) -> None:
-        if self.show:
-            self.stream.write("\r" + self.line() + "  ")
-            self.stream.flush()
-            self.drawn = True
+        self.bar.draw(self.done / self.total if self.total else 1.0, self.line())
 
     def close(self) -> None:
-        if self.drawn:
-            self.stream.write("\n")
-            self.stream.flush()
+        self.bar.close()
 
 
 # --- figure ----------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """Robustness campaigns: sampling, the results table, resume, failures, dead workers."""
 from __future__ import annotations
 
+import io
 import os
 import signal
 import time
@@ -437,3 +438,22 @@ def test_a_server_closing_at_once_is_no_scheduler():
         listener.close()
     with pytest.raises(sweep.SchedulerError, match="is not an address"):
         sweep.check_scheduler("tcp://no port here")
+
+
+def test_the_campaign_bar_is_the_orchestrator_bar():
+    """One progress bar in the project: the campaign's line drawn by
+    orchestrator.progress.Bar, on a terminal only."""
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Terminal()
+    bar = sweep.CampaignProgress(4, 1, quiet=False, stream=stream)
+    bar.update({"status": "ok"})
+    bar.update({"status": "failed"})
+    bar.close()
+    last = stream.getvalue().rstrip("\n").split("\r")[-1]
+    assert last.startswith("[" + "#" * 22 + "-" * 8 + "] 3/4 samples, 1 failed, ")
+    quiet = Terminal()
+    sweep.CampaignProgress(4, 0, quiet=True, stream=quiet).close()
+    assert quiet.getvalue() == ""
