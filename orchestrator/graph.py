@@ -13,6 +13,8 @@ order on their producers.
 """
 from __future__ import annotations
 
+import graphlib
+
 from .errors import AlgebraicLoopError
 from .ssp import Connection
 from .variables import Interface
@@ -125,23 +127,23 @@ def gauss_seidel_order(interfaces: dict[str, Interface],
     declared = list(interfaces)
     groups = strongly_connected(graph)
     group_of = {m: i for i, g in enumerate(groups) for m in g}
-    successors = {i: set() for i in range(len(groups))}
-    indegree = {i: 0 for i in range(len(groups))}
+    successors: dict[int, set[int]] = {i: set() for i in range(len(groups))}
     for a, targets in graph.items():
         for b in targets:
-            ga, gb = group_of[a], group_of[b]
-            if ga != gb and gb not in successors[ga]:
-                successors[ga].add(gb)
-                indegree[gb] += 1
+            if group_of[a] != group_of[b]:
+                successors[group_of[a]].add(group_of[b])
     first = {i: min(declared.index(m) for m in g) for i, g in enumerate(groups)}
-    ready = sorted((i for i in indegree if indegree[i] == 0), key=first.get)
+    # Kahn's order of the groups (graphlib), the first declared of those ready first
+    sorter = graphlib.TopologicalSorter({i: set() for i in successors})
+    for a, targets in successors.items():
+        for b in targets:
+            sorter.add(b, a)
+    sorter.prepare()
+    ready: list[int] = []
     order: list[str] = []
-    while ready:
+    while sorter.is_active():
+        ready = sorted([*ready, *sorter.get_ready()], key=first.get)
         i = ready.pop(0)
         order += sorted(groups[i], key=declared.index)
-        for j in successors[i]:
-            indegree[j] -= 1
-            if indegree[j] == 0:
-                ready.append(j)
-        ready.sort(key=first.get)
+        sorter.done(i)
     return order
