@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from orchestrator.external import ecos_executable, external_host_env  # noqa: E402
+from orchestrator.hosts.ecos import ecos_executable, external_host_env  # noqa: E402
 from studies import climb  # noqa: E402
 from orchestrator.system_file import write_system  # noqa: E402
 import bench_args  # noqa: E402 (benchmarks/ is the script's folder)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from fmpy.validation import validate_fmu
 
-from .external import (HOST_PACKAGES, ecos_executable, external_host_env, libpython,
+from .hosts.ecos import (HOST_PACKAGES, ecos_executable, external_host_env, libpython,
                        read_ecos_csv, run_ecos)
 
 PROBE = '''"""Doctor's probe FMU: y = 2*u."""

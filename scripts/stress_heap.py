@@ -63,7 +63,7 @@ def orchestrator_command(value: str, out: Path) -> list[str]:
 
 def prepare_ecos(work: Path, stop: float):
     """(command, env) of bench_vs_ecos.py's ecos run, or None without ecos."""
-    from orchestrator.external import ecos_executable, external_host_env
+    from orchestrator.hosts.ecos import ecos_executable, external_host_env
     from studies import climb
     from orchestrator.system_file import write_system
     sys.path.insert(0, str(ROOT / "benchmarks"))

@@ -23,7 +23,7 @@ from hypersonic.components.plant import FUEL_LIMITER_MARGIN, Plant
 from hypersonic.params import ACTUATOR_BANDWIDTH, DEG, DELTA_MAX, DELTA_RATE_MAX, PHI_0
 from hypersonic.plant import held_input_step
 from hypersonic.scenario import SEED
-from orchestrator.external import ecos_executable
+from orchestrator.hosts.ecos import ecos_executable
 from studies.parameter_sets import one_system, scenario_parameters
 
 ROOT = Path(__file__).resolve().parents[1]

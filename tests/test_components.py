@@ -107,8 +107,8 @@ def test_an_fmu_bundles_only_the_modules_its_script_imports(name, project_fmus, 
     script = ROOT / "fmus" / name / f"{name}.py"
     inside = bundled(project_fmus[name])
     assert inside == bundled_modules(script)
-    for absent in ("hypersonic.closed_loop", "orchestrator.external", "fmus.build", "fmus.framework.build",
-                   "fmus.framework.model_description"):
+    for absent in ("hypersonic.closed_loop", "orchestrator.hosts.ecos", "fmus.build",
+                   "fmus.framework.build", "fmus.framework.model_description"):
         assert absent not in inside
     # the script, imported from the FMU's resources alone, loads its modules from there
     with zipfile.ZipFile(project_fmus[name]) as z:

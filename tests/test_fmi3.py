@@ -410,7 +410,7 @@ def test_an_fmi3_refusal_is_one_error_naming_the_fmi3_function_and_input(fmi3_fm
 def test_ecos_runs_the_fmi3_system_as_the_fmi2_one(fmi3_system, built_system, tmp_path):
     """ecos (ecospy) loads FMI 3.0 FMUs ("Loading FMI version 3..."): the guided
     system's CSV equals the FMI 2.0 system's (to ecos's 6 printed decimals)."""
-    from orchestrator.external import ecos_executable, read_ecos_csv, run_ecos
+    from orchestrator.hosts.ecos import ecos_executable, read_ecos_csv, run_ecos
 
     if ecos_executable() is None:
         pytest.skip("ecos not available: needs ecospy (pip) and libtbb12 (apt)")

@@ -15,7 +15,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy import calloc, free
 
 from fmus.framework.build import validate
-from orchestrator.external import ecos_executable, read_ecos_csv, run_ecos
+from orchestrator.hosts.ecos import ecos_executable, read_ecos_csv, run_ecos
 from fmus.framework.ports import Port, check_ports
 
 FMI2_ERROR = 3

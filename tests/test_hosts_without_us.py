@@ -234,7 +234,7 @@ def test_ecos_command_line_of_the_docs_ends_at_300_s(system):
     """docs/hosts.md: `ECOS simulate --path build/system.ssp --stepSize 0.02
     --stopTime 300.01`, no parameter set: the guided climb to t = 300 s."""
     import os
-    from orchestrator.external import ecos_executable, external_host_env
+    from orchestrator.hosts.ecos import ecos_executable, external_host_env
     exe = ecos_executable()
     if exe is None:
         pytest.skip("ecos is not available (pip install ecospy; apt-get install libtbb12)")

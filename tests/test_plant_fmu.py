@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from fmi_run import SingleFmu  # noqa: I001 (tests/ is on sys.path)
 from fmus.framework.build import validate
-from orchestrator.external import ecos_executable, read_ecos_csv, run_ecos
+from orchestrator.hosts.ecos import ecos_executable, read_ecos_csv, run_ecos
 from hypersonic.model import Vehicle
 from hypersonic.params import DEG
 from hypersonic.trim import trim

@@ -9,7 +9,7 @@ from fmpy.ssp.ssd import read_ssd
 from studies import build as build_fmus
 from orchestrator.ssp import read_ssp
 import orchestrator
-from orchestrator.external import ecos_executable, external_host_env, read_ecos_csv
+from orchestrator.hosts.ecos import ecos_executable, external_host_env, read_ecos_csv
 
 STEP, STOP = 0.02, 2.0
 

@@ -156,7 +156,7 @@ def test_write_system_wires_by_name(fmus, tmp_path):
 
 
 def test_doctor_prints_and_checks_the_host(tmp_path):
-    from orchestrator.external import external_host_env
+    from orchestrator.hosts.ecos import external_host_env
 
     result = cli("doctor")
     assert result.returncode == 0, result.stdout + result.stderr
@@ -168,7 +168,7 @@ def test_doctor_prints_and_checks_the_host(tmp_path):
 
 def test_doctor_fails_on_a_broken_environment(monkeypatch):
     from orchestrator import doctor as doctor_module
-    from orchestrator.external import external_host_env
+    from orchestrator.hosts.ecos import external_host_env
 
     broken = dict(external_host_env(), PYTHONPATH="/nonexistent", PYTHONHOME="/nonexistent")
     monkeypatch.setattr(doctor_module, "host_env", lambda: broken)
@@ -178,7 +178,7 @@ def test_doctor_fails_on_a_broken_environment(monkeypatch):
     assert "FAIL PYTHONHOME" in text and "FAIL PYTHONPATH" in text
 
 
-@pytest.mark.skipif(__import__("orchestrator.external", fromlist=["x"]).ecos_executable() is None,
+@pytest.mark.skipif(__import__("orchestrator.hosts.ecos", fromlist=["x"]).ecos_executable() is None,
                     reason="ecos not available (ecospy + libtbb12)")
 def test_doctor_runs_an_fmu_in_ecos(fmus):
     result = cli("doctor", "--ecos", "--fmu", fmus["ramp"])

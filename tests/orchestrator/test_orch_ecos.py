@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import orchestrator
-from orchestrator.external import ecos_executable, external_host_env, read_ecos_csv
+from orchestrator.hosts.ecos import ecos_executable, external_host_env, read_ecos_csv
 
 ECOS = ecos_executable()
 pytestmark = pytest.mark.skipif(ECOS is None, reason="ecos not available: needs the ecospy "

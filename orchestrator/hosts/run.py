@@ -51,8 +51,8 @@ import pandas as pd
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import Parameter, ParameterSet
 
-from .external import ecos_executable, external_host_env, read_ecos_csv
-from .ssp import read_ssp
+from .ecos import ecos_executable, external_host_env, read_ecos_csv
+from ..ssp import read_ssp
 
 HOSTS = ("ecos", "libcosim", "fmpy-ssp", "container")
 
@@ -302,7 +302,3 @@ def main(argv=None) -> int:
     frame.to_csv(partial, index=False, float_format="%.17g")
     partial.replace(args.out)
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
