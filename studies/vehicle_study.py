@@ -2,7 +2,7 @@
 set-points with and without Parker's deflection drag, the seed's and the re-derived
 engine, the design model as printed and with the deflection-drag term.
 
-    PYTHONPATH=$PWD python scripts/vehicle_study.py [--out DIR] [--doc docs/vehicle.md]
+    python -m studies.vehicle_study [--out DIR] [--doc docs/vehicle.md]
 
 Runs `python -m orchestrator climb` once per case (guided and unguided, no
 figures) into DIR/<case>/, and writes the table of the guided runs' summaries
@@ -55,7 +55,7 @@ def table(rows) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python scripts/vehicle_study.py")
+    ap = argparse.ArgumentParser(prog="python -m studies.vehicle_study")
     ap.add_argument("--out", type=Path, default=Path("results") / "vehicle_study")
     ap.add_argument("--doc", type=Path, default=Path("docs") / "vehicle.md")
     args = ap.parse_args(argv)

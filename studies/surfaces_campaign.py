@@ -1,6 +1,6 @@
 """The adaptive guidance's `surfaces` campaign on the monolithic sampled loop.
 
-    python scripts/surfaces_campaign.py [--samples 40] [--horizon T] [--no-fuel-limiter]
+    python -m studies.surfaces_campaign [--samples 40] [--horizon T] [--no-fuel-limiter]
                                         [--stop 300] [--step 0.02] [--json OUT]
 
 Vehicle k is studies.sweep's draw k (seed 0, level 0.1, the 25 coefficients,
@@ -24,15 +24,11 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from hypersonic.closed_loop import SampledLoop  # noqa: E402
-from hypersonic.components.guidance import with_horizon  # noqa: E402
-from hypersonic.deflection_guidance import HORIZON  # noqa: E402
-from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX  # noqa: E402
-from hypersonic.scenario import SURFACES  # noqa: E402
+from hypersonic.closed_loop import SampledLoop
+from hypersonic.components.guidance import with_horizon
+from hypersonic.deflection_guidance import HORIZON
+from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX
+from hypersonic.scenario import SURFACES
 
 
 def parameters(sample: int, fuel_limiter: bool = True) -> dict[str, object]:
@@ -100,7 +96,8 @@ def summary(rows: list[dict]) -> dict:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m studies.surfaces_campaign",
+                                description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=40)
     p.add_argument("--first", type=int, default=0, help="first vehicle (0)")
     p.add_argument("--horizon", type=float, default=HORIZON,
