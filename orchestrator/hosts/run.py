@@ -54,8 +54,6 @@ from fmpy.ssp.ssd import Parameter, ParameterSet
 from .ecos import ecos_executable, external_host_env, read_ecos_csv
 from ..ssp import read_ssp
 
-HOSTS = ("ecos", "libcosim", "fmpy-ssp", "container")
-
 
 class HostError(RuntimeError):
     """A third-party host failed; the message is its own last words."""
@@ -246,8 +244,10 @@ def _all_outputs(ssp: Path) -> list[str]:
             for k in comp.connectors if k.kind == "output" and k.type == "Real"]
 
 
+# A host is one entry here: run(), the command line and HOSTS follow.
 RUNNERS = {"ecos": run_ecos, "libcosim": run_libcosim, "fmpy-ssp": run_fmpy_ssp,
            "container": run_container}
+HOSTS = tuple(RUNNERS)
 
 
 def run(host: str, ssp, stop: float, step: float, parameter_set: str | None = None,
