@@ -51,6 +51,7 @@ from .hedging_run import (BUILD_DIR, FUEL_LIMITER, HEDGING_KAPPA, ROWS, RUNS, _c
                           ensure_fmus, metrics, run_hedged)
 from .climb import run_guided
 from .parameter_sets import COMPONENTS, ClimbError
+from .records import RunOptions
 from .sweep import Campaign, run_campaign
 
 
@@ -219,8 +220,8 @@ def main(argv=None) -> int:
         runs = {}
         frame, error = run_adaptive(args.out / "adaptive", scenario, build_dir=args.build)
         runs["adaptive"] = {**metrics(frame, scenario), "error": error}
-        frame, error = run_hedged(args.out / "hedging", scenario, kappa=args.kappa,
-                                  build_dir=args.build)
+        frame, error = run_hedged(args.out / "hedging", scenario,
+                                  RunOptions(build_dir=args.build), args.kappa)
         runs["hedging"] = {**metrics(frame, scenario), "error": error}
         document = {"scenario": {"name": scenario.name, "kappa_star": scenario.kappa_star,
                                  "hedging_kappa": args.kappa,

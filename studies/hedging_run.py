@@ -52,22 +52,25 @@ def hedging_fmus(build_dir: Path = BUILD_DIR) -> dict[str, Path]:
             "guidance": fmus["hedging"]}
 
 
-def run_hedged(out, scenario: Scenario = SEED, *, kappa: float | None = None,
-               stop: float | None = None, multipliers=None, extra=None,
-               build_dir: Path = BUILD_DIR, keep_going: bool = False, quiet: bool = True,
-               record: str = "figures", name: str = "hedged"):
-    """The scenario's climb with the hedging FMU in the guidance's place: write
-    out/<name>.csv, .parquet, .ssp; return (frame, error text or None). A run
-    that fails part-way returns (and writes) its results so far."""
+def run_hedged(out, scenario: Scenario = SEED, options: RunOptions = RunOptions(),
+               kappa: float | None = None):
+    """The scenario's climb to its stop_guided with the hedging FMU in the
+    guidance's place, at the prefilter gain kappa (else HEDGING_KAPPA): write
+    out/<name>.csv, .parquet, .ssp (name: options.name, else "hedged"); return
+    (frame, error text or None). A run that fails part-way returns (and writes)
+    its results so far. Of the options, `guidance` has no use here (there is no
+    guidance FMU); fmus replace the hedged climb's components by instance."""
     s = scenario
-    stop = s.stop_guided if stop is None else stop
-    values = hedging_parameters(s, multipliers, extra,
+    name = options.name or "hedged"
+    values = hedging_parameters(s, options.multipliers, options.extra,
                                 kappa=HEDGING_KAPPA if kappa is None else kappa)
+    fmus = {**hedging_fmus(options.build_dir or BUILD_DIR), **(options.fmus or {})}
     out = Path(out)
     with claim(out):
-        ssp = write_system(out, hedging_fmus(build_dir), values, (0.0, stop, s.step), name=name)
-        return simulate_record(ssp, out / f"{name}.csv", CSV_COLUMNS, stop, s.step,
-                               keep_going, quiet, record=record)
+        ssp = write_system(out, fmus, values, (0.0, s.stop_guided, s.step), name=name)
+        return simulate_record(ssp, out / f"{name}.csv", CSV_COLUMNS, s.stop_guided, s.step,
+                               options.keep_going, options.quiet, options.record_every,
+                               options.record)
 
 
 def settling_time(t, V, v_final: float, band: float) -> float:
@@ -156,11 +159,7 @@ def hedged_climb(scenario: Scenario, out, options: RunOptions = RunOptions(),
     multipliers, extra, build folder and recording. Returns (frame, summary:
     metrics, error, scenario)."""
     kappa = HEDGING_KAPPA if kappa is None else kappa
-    frame, error = run_hedged(out, scenario, kappa=kappa, stop=scenario.stop_guided,
-                              multipliers=options.multipliers, extra=options.extra,
-                              build_dir=options.build_dir or BUILD_DIR,
-                              keep_going=options.keep_going, quiet=options.quiet,
-                              record=options.record, name=options.name or "hedged")
+    frame, error = run_hedged(out, scenario, options, kappa)
     summary = {**metrics(frame, scenario), "error": error,
                "scenario": {"name": scenario.name, "case": "hedged", "kappa": kappa,
                             "stop": scenario.stop_guided, "step": scenario.step,
