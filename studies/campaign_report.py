@@ -8,8 +8,9 @@ it may still be running, or have stopped part-way: the table holds every
 finished sample) and writes, for the samples 0..first-1 and for all finished
 samples:
 
-- ASSETS/<name>-<n>.csv: every sample's row (status, draws, both bounds on the
-  commanded Phi and the applied Phi's margin, choke, final V, settling time);
+- ASSETS/<name>-<n>.csv: every sample's row (status, schedule and step, draws,
+  both bounds on the commanded Phi and the applied Phi's margin, the steps where
+  v1's rule acted, choke, final V, settling time);
   the multipliers are not copied (campaign.json's seed and names redraw them:
   studies.sweep.draw_vehicle);
 - ASSETS/<name>-<n>-envelope.png: the envelope figure (sweep.envelope_figure);
@@ -32,9 +33,11 @@ from hypersonic.scenario import SEED
 from .campaign_table import CampaignTable
 from .sweep import Campaign, envelope_figure
 
-ROW_COLUMNS = ("sample", "status", "draws", "inside_theta", "min_phi_margin",
-               "min_phi_cmd_above_phi0", "min_phi_cmd_margin", "steps_phi_cmd_below_phi0",
-               "steps_phi_cmd_above_phi_ch", "choked", "final_V", "settling_time", "error")
+ROW_COLUMNS = ("sample", "status", "algorithm", "step", "draws", "inside_theta",
+               "min_phi_margin", "min_phi_cmd_above_phi0", "min_phi_cmd_margin",
+               "steps_phi_cmd_below_phi0", "steps_phi_cmd_above_phi_ch",
+               "steps_v1_scaled_guidance", "steps_v1_scaled_controller", "choked", "final_V",
+               "settling_time", "error")   # those a campaign has (older ones lack some)
 
 
 def subset_summary(rows, v_final: float) -> dict:
