@@ -48,6 +48,7 @@ to Phi_0 and to Phi_ch), the steps at or past each bound, max_phi_ratio (largest
 Phi / Phi_ch), choked, choke_time, settling_time (first time after which
 |V - V_final| stays within SETTLING_BAND of the commanded change), final V, h,
 V_tilde, h_tilde, V - V_final, end_time, steps, sim_wall_time_s (simulate()),
+with --proposition p41_<claim> and p41_<claim>_holds (studies.claims),
 wall_time_s and cpu_time_s (the whole sample on its worker: wall
 clock and the worker process's CPU time), worker, finished_at.
 A rerun with the same --out skips the samples already in the table (with
@@ -78,6 +79,7 @@ from pathlib import Path
 from hypersonic.params import COEFFICIENTS, DEG, GROUPS
 from hypersonic.scenario import SEED
 
+from . import claims
 from .campaign_table import CampaignTable
 from .parameter_sets import one_system
 from orchestrator import algorithms
@@ -192,6 +194,9 @@ class Campaign:
     # the climb's plant-first order, or "jacobi", how ecos and libcosim step): a campaign
     # is one schedule, recorded in every row
     algorithm: str = "gauss-seidel"
+    # also measure Proposition 4.1's claims (studies.claims.measure) on each sample
+    # that ran to its stop: columns p41_<claim> (the value) and p41_<claim>_holds
+    proposition: bool = False
 
     def key(self) -> dict:
         d = asdict(self)
@@ -232,24 +237,42 @@ def run_sample(task: SampleTask) -> tuple[dict, object]:
     row["algorithm"] = c.algorithm
     row["step"] = c.step or SEED.step
     frame, error = None, None
+    values = None
     try:
         with without_bundles_on_path():   # a worker started by someone else (--scheduler)
             from . import climb  # noqa: F401 (imports fmus.build from the project, not an FMU)
         with tempfile.TemporaryDirectory(prefix=f"sweep-{task.sample}-") as out:
-            frame, error = run_climb(task, Path(out))
+            frame, error, values = run_climb(task, Path(out))
     except Exception as e:  # the campaign records the failure and goes on
         error = f"{type(e).__name__}: {e}"
     if error:
         row["status"], row["error"] = "failed", error
     row.update(summarize(frame, c))
+    if c.proposition and not error and row["end_time"] >= c.stop - 1e-9:
+        try:
+            row.update(proposition_columns(frame, values, task.multipliers))
+        except Exception as e:  # recorded like a climb's failure, never raised
+            row["status"] = "failed"
+            row["error"] = f"Proposition 4.1's measurement: {type(e).__name__}: {e}"
     row["wall_time_s"] = time.perf_counter() - wall
     row["cpu_time_s"] = time.process_time() - cpu
     row["finished_at"] = time.time()
     return row, trace_of(frame)
 
 
+def proposition_columns(frame, values: dict, multipliers: dict) -> dict:
+    """Proposition 4.1's claims on one sample's record: p41_<key> (the claim's
+    value, studies.claims) and p41_<key>_holds."""
+    out = {}
+    for r in claims.measure(frame, values, multipliers):
+        out[f"p41_{r.key}"] = float(r.value)
+        out[f"p41_{r.key}_holds"] = bool(r.passed)
+    return out
+
+
 def run_climb(task: SampleTask, out: Path):
-    """The co-simulation of one sample: (results frame or None, error text or None)."""
+    """The co-simulation of one sample: (results frame or None, error text or None,
+    the run's SSP parameter values)."""
     from . import climb
     from orchestrator.simulation import simulate
     from orchestrator.system_file import write_system
@@ -273,9 +296,9 @@ def run_climb(task: SampleTask, out: Path):
                          algorithm=c.algorithm)
     except OrchestratorError as e:
         if e.results is None or e.results.empty:
-            return None, str(e)
-        return e.results, str(e)
-    return frame, None
+            return None, str(e), values
+        return e.results, str(e), values
+    return frame, None, values
 
 
 def summarize(frame, c: Campaign) -> dict:
@@ -780,6 +803,8 @@ def register(subparsers) -> None:
     add_algorithm_options(p, jacobi_help="step every FMU from the same inputs (Jacobi, as "
                           "ecos and libcosim do) instead of Gauss-Seidel in the climb's order")
     p.add_argument("--keep-going", action="store_true", help="do not stop a climb at its first choke")
+    p.add_argument("--proposition", action="store_true",
+                   help="also measure Proposition 4.1's claims on every sample (p41_* columns)")
     p.add_argument("--retry-failed", action="store_true",
                    help="rerun the samples recorded as failed")
     p.add_argument("--build", type=Path, default=None, help="folder of the FMUs (./build)")
@@ -802,6 +827,9 @@ def check_campaign(campaign: Campaign, samples: int, workers: int) -> None:
         raise ValueError(f"algorithm {campaign.algorithm!r} must be one of "
                          f"{', '.join(algorithms.names())}")
     climb.check_run(campaign.stop, campaign.step or climb.STEP, campaign.kappa)
+    if campaign.proposition and not campaign.stop > claims.TAIL:
+        raise ValueError(f"--proposition measures the claims over the last {claims.TAIL:g} s: "
+                         f"the stop time {campaign.stop:g} s must be longer")
     climb.check_ranges(v_initial=campaign.v_initial, v_final=campaign.v_final,
                        qbar=campaign.qbar, alpha=campaign.alpha_deg * DEG)
     if campaign.guided:   # set-points every sample shares (a deceleration, say): once, here
@@ -833,7 +861,7 @@ def command_sweep(args) -> int:
                         v_initial=args.v_initial, v_final=args.v_final, qbar=args.qbar,
                         alpha_deg=args.alpha_deg, stop=args.stop, step=args.step,
                         keep_going=args.keep_going,
-                        algorithm=args.algorithm)
+                        algorithm=args.algorithm, proposition=args.proposition)
     try:
         frame = run_campaign(args.out, args.samples, args.workers, args.scheduler, campaign,
                              retry_failed=args.retry_failed, build_dir=args.build,

@@ -211,3 +211,49 @@ def test_claim_along_a_perturbed_climb(study, sample, key):
 def test_docs_table_is_the_studys(study):
     block = DOCS.read_text().split(prop.BEGIN, 1)[1].split(prop.END, 1)[0]
     assert block.strip() == prop.table(study, prop.STOP).strip()
+
+
+# --- over a campaign (sweep --proposition) ----------------------------------------------
+def test_a_campaign_sample_carries_every_claim(seed_climb):
+    """The sweep's columns are measure()'s rows: p41_<key> and p41_<key>_holds."""
+    from studies.sweep import proposition_columns
+    frame, parameters, rows, keys = seed_climb
+    columns = proposition_columns(frame, parameters, {})
+    assert list(columns) == [c for k in keys for c in (f"p41_{k}", f"p41_{k}_holds")]
+    for key, row in rows.items():
+        assert columns[f"p41_{key}"] == row.value and columns[f"p41_{key}_holds"] == row.passed
+
+
+def test_the_campaign_table_counts_and_picks_the_worst(tmp_path):
+    """Holds-in counts, and the worst value: a failing sample first, else the
+    smallest for a margin and the largest for the others."""
+    import json
+
+    from studies.campaign_table import CampaignTable
+    (tmp_path / "campaign.json").write_text(json.dumps(
+        {"seed": 1, "level": 0.1, "algorithm": "jacobi", "step": 0.02, "stop": 400.0}))
+    table = CampaignTable(tmp_path)
+    for sample, (margin, ratio, ok) in enumerate([(0.01, 0.03, True), (0.002, 0.05, True),
+                                                  (0.02, 0.2, False)]):
+        row = {"sample": sample, "status": "ok", "finished_at": float(sample)}
+        for key in prop.KEYS:
+            row[f"p41_{key}"], row[f"p41_{key}_holds"] = 0.5, True
+        row["p41_phi_above_phi0"], row["p41_error_V"] = margin, ratio
+        row["p41_error_V_holds"] = ok
+        table.append(row)
+    lines = {line.split(" | ")[0][2:]: line for line in
+             prop.campaign_table(tmp_path).splitlines() if line.startswith("| `")}
+    assert lines["`phi_above_phi0`"] == "| `phi_above_phi0` | 3 of 3 | 0.002 (1) | 0.01 |"
+    assert lines["`error_V`"] == "| `error_V` | 2 of 3 | 0.2 (2) | 0.05 |"
+    assert len(lines) == len(prop.KEYS)
+
+
+def test_a_campaign_without_the_claims_is_refused_in_one_line(tmp_path, capsys):
+    import json
+
+    from studies.campaign_table import CampaignTable
+    (tmp_path / "campaign.json").write_text(json.dumps(
+        {"seed": 1, "level": 0.1, "algorithm": "jacobi", "stop": 400.0}))
+    CampaignTable(tmp_path).append({"sample": 0, "status": "ok", "finished_at": 0.0})
+    assert prop.main(["--campaign", str(tmp_path)]) == 1
+    assert capsys.readouterr().err.strip().endswith("(run the campaign with `sweep --proposition`)")

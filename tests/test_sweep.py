@@ -457,3 +457,10 @@ def test_the_campaign_bar_is_the_orchestrator_bar():
     quiet = Terminal()
     sweep.CampaignProgress(4, 0, quiet=True, stream=quiet).close()
     assert quiet.getvalue() == ""
+
+
+def test_the_claims_need_a_climb_longer_than_their_tail():
+    """--proposition measures the last 100 s: a shorter campaign is refused up front."""
+    with pytest.raises(ValueError, match="the stop time 50 s must be longer"):
+        sweep.check_campaign(Campaign(stop=50.0, proposition=True), 1, 1)
+    sweep.check_campaign(Campaign(stop=50.0), 1, 1)
