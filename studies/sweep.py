@@ -328,11 +328,13 @@ def summarize(frame, c: Campaign) -> dict:
     out["steps_phi_cmd_below_phi0"] = int(np.count_nonzero(cmd <= PHI_0))
     out["steps_phi_cmd_above_phi_ch"] = int(np.count_nonzero(cmd >= ch))
     out["max_phi_ratio"] = float(np.max(phi / ch))
-    # how often v1's sampled-data step rule acts (docs/guidance.md, section 6b-2)
+    # how often v1's sampled-data step rule acts (docs/guidance.md, section 6b-2): the
+    # rows after the first, which holds the outputs before any step was taken
     for side in ("guidance", "controller"):
         column = f"{side}.v1_scale"
         if column in frame:
-            out[f"steps_v1_scaled_{side}"] = int(np.count_nonzero(frame[column].to_numpy() < 1.0))
+            scale = frame[column].to_numpy()[1:]
+            out[f"steps_v1_scaled_{side}"] = int(np.count_nonzero(scale < 1.0))
     for event in frame.attrs.get("events", []):
         if event["variable"] == "plant.choked":
             out["choked"], out["choke_time"] = True, float(event["time"])

@@ -464,3 +464,15 @@ def test_the_claims_need_a_climb_longer_than_their_tail():
     with pytest.raises(ValueError, match="the stop time 50 s must be longer"):
         sweep.check_campaign(Campaign(stop=50.0, proposition=True), 1, 1)
     sweep.check_campaign(Campaign(stop=50.0), 1, 1)
+
+
+def test_the_rule_count_is_of_steps_not_of_the_start_row():
+    """steps_v1_scaled_*: the communication steps where v1's rule let through less
+    than all of v1; the first row (the outputs before any step) is not one."""
+    frame = pd.DataFrame({"time": [0.0, 0.02, 0.04, 0.06], "plant.Phi": 0.3, "plant.Phi_ch": 0.6,
+                          "plant.V": 9000.0, "plant.h": 85000.0, "controller.Phi_cmd": 0.3,
+                          "controller.V_tilde": 0.0, "controller.h_tilde": 0.0,
+                          "controller.v1_scale": [0.0, 1.0, 0.5, 1.0],
+                          "guidance.v1_scale": [1.0, 0.25, 0.5, 1.0]})
+    row = sweep.summarize(frame, Campaign())
+    assert row["steps_v1_scaled_controller"] == 1 and row["steps_v1_scaled_guidance"] == 2
