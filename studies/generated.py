@@ -2,6 +2,7 @@
 markdown file and its figures to a JSON file beside it."""
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -40,3 +41,16 @@ def run_study(compute, markdown, json_path: Path, docs: Path | None, begin: str,
         return 1
     print(markdown(result))
     return 0
+
+
+def study_parser(name: str, doc: str, json_name: str) -> argparse.ArgumentParser:
+    """The command line every generated study shares: `python -m studies.NAME`,
+    --docs (the file whose block it rewrites), --json (its figures, default
+    docs/JSON_NAME) and --workers; the study adds its own arguments."""
+    p = argparse.ArgumentParser(prog=f"python -m studies.{name}",
+                                description=doc.split("\n")[0])
+    p.add_argument("--docs", type=Path, default=None, help="rewrite this file's block")
+    p.add_argument("--json", type=Path, default=Path("docs") / json_name,
+                   help=f"where the figures go (docs/{json_name})")
+    p.add_argument("--workers", type=int, default=2, help="runs at once (2)")
+    return p
