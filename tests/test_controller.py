@@ -680,3 +680,18 @@ def test_controller_passes_a_v1_that_keeps_the_distance_unchanged():
     c.prepare_step()
     c.step(t, dt)
     assert c.v1_scale == 1.0 and c.Phi_cmd > params.PHI_0 + 0.5 * (phi - params.PHI_0)
+
+
+def test_before_its_first_step_the_controller_has_held_back_nothing_of_v1(project_fmus):
+    """v1_scale is 1 until a step scales v1: a host reading the outputs at the start
+    (and a record's first row) does not see the rule acting before any step."""
+    from fmi_run import SingleFmu
+
+    from hypersonic.components.controller import Controller
+
+    assert Controller.create().v1_scale == 1.0
+    run = SingleFmu(project_fmus["controller"])
+    try:
+        assert run.get("v1_scale") == [1.0]
+    finally:
+        run.close()

@@ -250,6 +250,7 @@ class Controller(Component):
         starts = self.input_starts()
         self._start_x, self._start_ref = self._read_x(starts), self._read_ref(starts)
         self._write_estimates()
+        self.__dict__["v1_scale"] = 1.0   # no step yet: nothing of v1 held back
 
     def _write_estimates(self):
         self.__dict__.update(zip(self._theta_names, chain.from_iterable(self.estimates)))
