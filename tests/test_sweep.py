@@ -194,7 +194,10 @@ def test_a_killed_worker_loses_no_finished_sample(fmus, tmp_path):
     import dask
     from distributed import Client, LocalCluster
 
-    with dask.config.set(sweep.cluster_config()):
+    # started as the sweep starts its own (start_cluster): without the FMU bundles that
+    # an earlier in-process run of this session put on sys.path, which a worker would
+    # inherit and import a partial hypersonic from
+    with dask.config.set(sweep.cluster_config()), sweep.without_bundles_on_path():
         cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                dashboard_address=None)
     client = Client(cluster)
@@ -226,7 +229,7 @@ def test_a_killed_worker_loses_no_finished_sample(fmus, tmp_path):
     assert sorted(frame["sample"]) == [0, 1, 2, 3]
     dead = frame[frame["status"] == "failed"]
     assert len(dead) >= 1
-    assert dead["error"].str.contains("KilledWorker").all()
+    assert dead["error"].str.contains("KilledWorker").all(), dead["error"].tolist()
     victim = int(killed["key"].split("-")[1])
     assert victim in set(dead["sample"])
     ok = frame[frame["status"] == "ok"]
