@@ -79,7 +79,6 @@ from pathlib import Path
 from hypersonic.params import COEFFICIENTS, DEG, GROUPS
 from hypersonic.scenario import SEED
 
-from . import claims
 from .campaign_table import CampaignTable
 from .parameter_sets import one_system
 from orchestrator import algorithms
@@ -241,6 +240,8 @@ def run_sample(task: SampleTask) -> tuple[dict, object]:
     try:
         with without_bundles_on_path():   # a worker started by someone else (--scheduler)
             from . import climb  # noqa: F401 (imports fmus.build from the project, not an FMU)
+            if c.proposition:
+                from . import claims  # noqa: F401 (the core's laws, not an FMU's subset)
         with tempfile.TemporaryDirectory(prefix=f"sweep-{task.sample}-") as out:
             frame, error, values = run_climb(task, Path(out))
     except Exception as e:  # the campaign records the failure and goes on
@@ -263,8 +264,13 @@ def run_sample(task: SampleTask) -> tuple[dict, object]:
 def proposition_columns(frame, values: dict, multipliers: dict) -> dict:
     """Proposition 4.1's claims on one sample's record: p41_<key> (the claim's
     value, studies.claims) and p41_<key>_holds."""
+    # here, not at the top: a worker imports this module before without_bundles_on_path
+    # can act, and an FMU bundle on sys.path holds only part of hypersonic (run_sample
+    # imports claims under that guard first)
+    from .claims import measure
+
     out = {}
-    for r in claims.measure(frame, values, multipliers):
+    for r in measure(frame, values, multipliers):
         out[f"p41_{r.key}"] = float(r.value)
         out[f"p41_{r.key}_holds"] = bool(r.passed)
     return out
@@ -820,6 +826,7 @@ def register(subparsers) -> None:
 def check_campaign(campaign: Campaign, samples: int, workers: int) -> None:
     """Refuse settings out of range before any worker starts (ValueError, one line)."""
     from . import climb
+    from .claims import TAIL
 
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
         raise ValueError(f"samples {samples!r} must be an integer >= 0")
@@ -829,8 +836,8 @@ def check_campaign(campaign: Campaign, samples: int, workers: int) -> None:
         raise ValueError(f"algorithm {campaign.algorithm!r} must be one of "
                          f"{', '.join(algorithms.names())}")
     climb.check_run(campaign.stop, campaign.step or climb.STEP, campaign.kappa)
-    if campaign.proposition and not campaign.stop > claims.TAIL:
-        raise ValueError(f"--proposition measures the claims over the last {claims.TAIL:g} s: "
+    if campaign.proposition and not campaign.stop > TAIL:
+        raise ValueError(f"--proposition measures the claims over the last {TAIL:g} s: "
                          f"the stop time {campaign.stop:g} s must be longer")
     climb.check_ranges(v_initial=campaign.v_initial, v_final=campaign.v_final,
                        qbar=campaign.qbar, alpha=campaign.alpha_deg * DEG)
