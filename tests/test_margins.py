@@ -12,11 +12,12 @@ from pathlib import Path
 
 import pytest
 
-from studies import host_vehicles, margins
+from studies import host_vehicles, margins, rule_vs_step
 from studies.generated import read_block
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
-TABLES = {"margins": (margins, "guidance.md"), "host_vehicles": (host_vehicles, "hosts.md")}
+TABLES = {"margins": (margins, "guidance.md"), "host_vehicles": (host_vehicles, "hosts.md"),
+          "rule_vs_step": (rule_vs_step, "campaigns.md")}
 
 
 def table(name: str = "margins") -> dict:
@@ -87,3 +88,8 @@ def test_the_thinnest_vehicle_flies_the_same_again(host, project_fmus):
     again = host_vehicles.fly(host, thinnest["sample"], result["settings"], project_fmus,
                               result["stop"])
     assert again == thinnest
+
+
+def test_the_step_table_is_the_campaigns_rows():
+    """docs/rule_vs_step.json is what the campaigns' CSV files beside the doc give."""
+    assert rule_vs_step.compare(DOCS / "campaigns") == table("rule_vs_step")
