@@ -52,7 +52,7 @@ def fly(host: str, sample: int, settings: dict, fmus: dict, stop: float) -> dict
     step = settings.get("step") or climb.STEP
     m = draw_multipliers(sample, settings["seed"], settings["level"])
     with tempfile.TemporaryDirectory(prefix=f"host-{host}-{sample}-") as work:
-        ssp = write_system(work, one_system(fmus), vehicle_values(m), (0.0, stop, step))
+        ssp = write_system(work, one_system(fmus), vehicle_values(m, settings), (0.0, stop, step))
         try:
             frame = hosts.run_isolated(host, ssp, stop, step, "climb", RECORD)
         except (hosts.HostError, OSError) as e:

@@ -29,7 +29,7 @@ import json
 import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 
@@ -42,8 +42,7 @@ from hypersonic.scenario import SEED
 from . import climb
 from .campaign_table import CampaignTable
 from .generated import run_study, study_parser
-from .parameter_sets import guided_parameters
-from .sweep import Campaign, SampleTask, draw_multipliers, run_sample
+from .sweep import Campaign, SampleTask, draw_multipliers, run_sample, sample_values
 
 # A stall (chosen): STALL_STEPS accepted steps in a row, each shorter than
 # STALL_STEP, cover less than a millisecond: LSODA has met the barrier's
@@ -64,16 +63,26 @@ class ContinuousMargin:
     steps: int                 # LSODA's accepted steps
 
 
-def vehicle_values(multipliers: dict[str, float] | None) -> dict[str, object]:
-    """The guided climb's parameter set (the seed's, as the sweep runs it) for
-    these coefficient multipliers."""
-    alpha = SEED.alpha_deg * math.pi / 180.0
-    return guided_parameters(SEED.V0, SEED.V_inf, SEED.qbar, alpha, SEED.saturate,
-                             multipliers, kappa_star=SEED.kappa_star)
+def vehicle_values(multipliers: dict[str, float] | None,
+                   settings: dict | None = None) -> dict[str, object]:
+    """The parameter set a campaign's sample flies (studies.sweep.sample_values)
+    for these coefficient multipliers; settings: the campaign.json's (default:
+    the seed's guided climb, as `sweep` runs it)."""
+    return sample_values(campaign_of(settings or {}), multipliers)
+
+
+def campaign_of(settings: dict) -> Campaign:
+    """The Campaign of a campaign.json's settings (fields it lacks: the defaults)."""
+    known = {k: v for k, v in settings.items() if k in Campaign.__dataclass_fields__}
+    for k in ("groups", "coefficients"):
+        if k in known:
+            known[k] = tuple(known[k])
+    return Campaign(**known)
 
 
 def continuous_margin(multipliers: dict[str, float] | None, stop: float, grid: float = 0.02,
-                      rtol: float = RTOL, max_steps: int = MAX_STEPS) -> ContinuousMargin:
+                      rtol: float = RTOL, max_steps: int = MAX_STEPS,
+                      settings: dict | None = None) -> ContinuousMargin:
     """The continuous-time loop's margins for one vehicle: the minima over the grid
     t_k = k grid (the solver's interpolant) and over the solver's own accepted
     points, which it places densely where the loop moves fast (next to a bound).
@@ -81,7 +90,7 @@ def continuous_margin(multipliers: dict[str, float] | None, stop: float, grid: f
     The integration ends at stop, where the solver fails, where it stalls (next
     to the barrier's singularity LSODA's steps shrink without end: STALL_STEPS),
     or after max_steps steps; end_time and failure say which."""
-    loop = ContinuousLoop(vehicle_values(multipliers))
+    loop = ContinuousLoop(vehicle_values(multipliers, settings))
 
     def distances(z):
         ev = loop.evaluate(z)
@@ -126,10 +135,11 @@ class SampledMargin:
 
 def sampled_margin(multipliers: dict[str, float] | None, algorithm: str, stop: float,
                    step: float, seed: int = 0, level: float = 0.1,
-                   fmus: dict | None = None) -> SampledMargin:
+                   fmus: dict | None = None, settings: dict | None = None) -> SampledMargin:
     """The co-simulated climb's margins for one vehicle, as a campaign runs it."""
     fmus = {n: str(p) for n, p in (fmus or climb.ensure_fmus(climb.BUILD_DIR)).items()}
-    campaign = Campaign(seed=seed, level=level, stop=stop, step=step, algorithm=algorithm)
+    campaign = replace(campaign_of(settings or {"seed": seed, "level": level, "stop": stop}),
+                       step=step, algorithm=algorithm)
     row, _ = run_sample(SampleTask(-1, dict(multipliers or {}), campaign, fmus))
     return SampledMargin(row["min_phi_cmd_above_phi0"], row["min_phi_cmd_margin"],
                          int(row["steps_v1_scaled_controller"]), row["status"])
@@ -150,10 +160,10 @@ def measure(sample: int, settings: dict, rtol: float = RTOL, fmus: dict | None =
     seed, level = settings["seed"], settings["level"]
     stop, step = settings["stop"], settings.get("step") or SEED.step
     m = None if sample < 0 else draw_multipliers(sample, seed, level)
-    ct = continuous_margin(m, stop, grid=step, rtol=rtol)
+    ct = continuous_margin(m, stop, grid=step, rtol=rtol, settings=settings)
     row = {"sample": sample, "continuous": ct.__dict__}
     for name in ("jacobi", "gauss-seidel"):
-        row[name] = sampled_margin(m, name, stop, step, seed, level, fmus).__dict__
+        row[name] = sampled_margin(m, name, stop, step, seed, level, fmus, settings).__dict__
         row[f"{name}_ratio"] = ratio(row[name]["above_phi0"], ct.above_phi0)
     return row
 

@@ -167,12 +167,10 @@ def _worst(key: str, rows: list[Row], labels: list[str]) -> str:
 
 def write_docs(path: Path, text: str) -> None:
     """Put text between the BEGIN/END markers of path (which must have both)."""
-    doc = path.read_text()
-    if BEGIN not in doc or END not in doc:
-        raise PropositionError(f"{path} has no proposition-table markers ({BEGIN!r} ... {END!r})")
-    head, rest = doc.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    path.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
+    try:
+        write_block(path, BEGIN, END, text)
+    except ValueError as e:
+        raise PropositionError(f"{e} (the proposition-table markers)") from None
 
 
 def main(argv=None) -> int:

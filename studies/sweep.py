@@ -276,6 +276,23 @@ def proposition_columns(frame, values: dict, multipliers: dict) -> dict:
     return out
 
 
+def sample_values(c: Campaign, multipliers: dict[str, float] | None) -> dict[str, object]:
+    """The SSP parameter set of one sample's climb: the campaign's set-points (the
+    seed's guided climb with kappa_star = c.kappa, or the fixed-gain one) for
+    the vehicle of these multipliers (refused set-points raise ClimbError)."""
+    from . import climb
+
+    alpha = c.alpha_deg * DEG
+    climb.check_setpoints(c.v_initial, c.v_final, c.qbar, alpha)
+    if not c.guided:
+        return climb.parameters(c.kappa, c.v_initial, c.v_final, c.qbar, alpha, SEED.saturate,
+                                multipliers, c.extra)
+    values = climb.guided_parameters(c.v_initial, c.v_final, c.qbar, alpha, SEED.saturate,
+                                     multipliers, kappa_star=c.kappa, extra=c.extra)
+    climb.check_guided_setpoints(values)
+    return values
+
+
 def run_climb(task: SampleTask, out: Path):
     """The co-simulation of one sample: (results frame or None, error text or None,
     the run's SSP parameter values)."""
@@ -284,16 +301,8 @@ def run_climb(task: SampleTask, out: Path):
     from orchestrator.system_file import write_system
 
     c = task.campaign
-    alpha = c.alpha_deg * DEG
     step = c.step or climb.STEP
-    climb.check_setpoints(c.v_initial, c.v_final, c.qbar, alpha)
-    if c.guided:  # the seed's guided climb, kappa_star = c.kappa
-        values = climb.guided_parameters(c.v_initial, c.v_final, c.qbar, alpha, SEED.saturate,
-                                         task.multipliers, kappa_star=c.kappa, extra=c.extra)
-        climb.check_guided_setpoints(values)
-    else:
-        values = climb.parameters(c.kappa, c.v_initial, c.v_final, c.qbar, alpha, SEED.saturate,
-                                  task.multipliers, c.extra)
+    values = sample_values(c, task.multipliers)
     fmus = {n: Path(p) for n, p in one_system(task.fmus).items()}
     ssp = write_system(out, fmus, values, (0.0, c.stop, step))
     try:
