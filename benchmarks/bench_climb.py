@@ -92,7 +92,7 @@ def per_step_core(step: float, repeat: int = 2000) -> dict[str, float]:
 
 
 def guidance_step_cost(P, ev, step, repeat):
-    from hypersonic import guidance as g
+    from hypersonic.laws import guidance as g
 
     p = g.GuidanceParams()
     guid = g.AdaptiveGuidance(p, P.ref, P.loop.gains.k_V, P.loop.gamma[0], P.loop.gamma[1],

@@ -70,9 +70,9 @@ from .components.guidance import Guidance
 from .components.loop import Diagram
 from .components.plant import Plant
 from .components.ports import inputs, names, outputs
-from .design_model import THETA1, THETA2
-from .guidance import kappa_rate
-from .reference import SIGNALS
+from .laws.design_model import THETA1, THETA2
+from .laws.guidance import kappa_rate
+from .laws.reference import SIGNALS
 
 SPECS = {"plant": Plant, "controller": Controller, "guidance": Guidance}
 COMPONENTS = tuple(SPECS)

@@ -156,7 +156,7 @@ PHI_0, PHI_1 = ENVELOPE["Phi"][0], ENVELOPE["Phi"][1]
 # the tuning input v1 may cover at most this fraction of the distance of law (3)'s
 # Phi to Phi_0 and to Phi_ch, the fraction-to-the-boundary rule of interior-point
 # methods (Waechter & Biegler, Math. Program. 106, 2006, eq. 15). Applied by the
-# guidance (hypersonic.guidance) and by the controller (components.controller);
+# guidance (hypersonic.laws.guidance) and by the controller (components.controller);
 # the largest admissible share of v1 is found by V1_SCALE_HALVINGS bisection halvings
 # (chosen: 2^-40 of v1, below any effect on Phi).
 V1_BOUNDARY_FRACTION = 0.5
@@ -236,7 +236,7 @@ def perturbed(multipliers: dict[str, float] | None = None) -> dict[str, float]:
 
 
 # --- engine (thermal choking) ---
-# Scramjet of hypersonic.choking (after Bolender & Doman as the seed describes it):
+# Scramjet of hypersonic.vehicle.choking (after Bolender & Doman as the seed describes it):
 # forebody oblique shock, isentropic diffuser, constant-area Rayleigh combustor.
 # Calibration of the two chosen numbers (A2_A1, eta_c): the trimmed vehicle needs
 # Phi ~ 0.1 on the seed's climb (qbar = 1800 psf, alpha = 2 deg); a Phi margin
@@ -270,7 +270,7 @@ TABLE.update({
 })
 
 
-# --- engine variants (hypersonic.choking, one spline JSON each: hypersonic.spline) ---
+# --- engine variants (hypersonic.vehicle.choking, one spline JSON each: hypersonic.vehicle.spline) ---
 # "seed": the numbers above (A2_A1 = 0.040, eta_c = 1.0), calibrated on the seed's
 # climb with the seed's drag (see the engine block comment); the seed's climb and
 # every default use it.

@@ -6,7 +6,7 @@ The README's numbers sit in blocks between `<!-- generated: NAME -->` and
 `<!-- end generated: NAME -->`; this script rewrites each block, and nothing
 else, from:
 
-- trim: hypersonic.trim at the seed's two set-points;
+- trim: hypersonic.vehicle.trim at the seed's two set-points;
 - climb: the seed's climb, as `python -m orchestrator climb` writes it (DIR, or
   a fresh run in a temporary folder): DIR/summary.json, DIR/guided.parquet and
   the unguided run continued past its choke (DIR/unguided_continued.csv);
@@ -41,10 +41,10 @@ BLOCK = re.compile(r"(<!-- generated: (\w+) -->\n)(.*?)(<!-- end generated: \2 -
 
 # ----- the blocks -------------------------------------------------------------------
 def trim_block() -> str:
-    from hypersonic.model import Vehicle
+    from hypersonic.vehicle.model import Vehicle
     from hypersonic.scenario import SEED
-    from hypersonic.spline import phi_ch
-    from hypersonic.trim import trim
+    from hypersonic.vehicle.spline import phi_ch
+    from hypersonic.vehicle.trim import trim
 
     qbar, alpha = SEED.qbar, SEED.alpha
     rows = ["| V [ft/s] | h [ft] | Phi | delta_c [deg] | delta_e [deg] | Phi_ch |",

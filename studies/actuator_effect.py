@@ -9,7 +9,7 @@ limiter does (issue 15, item 2; writes docs/actuators.md).
    (`climb --actuators`): the acceptance of each run (no choke, min Phi_ch -
    Phi > 0, min Phi_cmd - Phi_0 > 0, V within 1 ft/s of V_inf at the end) and
    their differences.
-2. The integration error of the actuated plant (hypersonic.plant.actuated_step)
+2. The integration error of the actuated plant (hypersonic.vehicle.plant.actuated_step)
    on an open-loop manoeuvre that saturates the rate of both surfaces, at the
    plant's substeps against the same scheme at 0.1 ms; the seed's plant (the
    actuators off) on the same commands for comparison.
@@ -34,7 +34,7 @@ import numpy as np
 
 from hypersonic.components.plant import FUEL_LIMITER_MARGIN, Plant
 from hypersonic.params import ACTUATOR_BANDWIDTH, DEG, DELTA_MAX, DELTA_RATE_MAX
-from hypersonic.plant import H_MAX
+from hypersonic.vehicle.plant import H_MAX
 from hypersonic.scenario import SEED
 from hypersonic.scenario import SURFACES as SURFACES_SCENARIO
 
@@ -240,7 +240,7 @@ def markdown(r: dict, command: str) -> str:
         "## The model",
         "",
         "Each surface follows its command through a first-order lag with position and "
-        "rate saturation (hypersonic/actuator.py):",
+        "rate saturation (hypersonic/vehicle/actuator.py):",
         "",
         "    d(delta)/dt = sat_R(omega_a (sat_P(delta_cmd) - delta)),   |delta| <= P",
         "",
@@ -292,12 +292,12 @@ def markdown(r: dict, command: str) -> str:
         "",
         "For a command held over an interval the lag has a closed-form piecewise "
         "solution: a slew at +-R until |e| = R / omega_a, then e decays as "
-        "exp(-omega_a t), with e = sat_P(delta_cmd) - delta. hypersonic.actuator.advance "
+        "exp(-omega_a t), with e = sat_P(delta_cmd) - delta. hypersonic.vehicle.actuator.advance "
         "integrates it exactly, with the exact mean of delta over the interval. The "
         "plant's step is cut into the same equal sub-intervals as its substeps "
         "(<= `substep`, 10 ms by default); over each the actuators advance exactly and "
-        "the vehicle takes one substep of hypersonic.plant.held_input_step with each "
-        "deflection held at its mean over it (hypersonic.plant.actuated_step). The "
+        "the vehicle takes one substep of hypersonic.vehicle.plant.held_input_step with each "
+        "deflection held at its mean over it (hypersonic.vehicle.plant.actuated_step). The "
         "deflections enter eq. (1) linearly but for the deflection drag, so holding the "
         "mean keeps the integral of each deflection over the sub-interval exact; the scheme is of order 2 in "
         "the substep (the vehicle's own RK4 is of order 4). The position limit holds "

@@ -16,9 +16,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from hypersonic import controller as law
-from hypersonic.design_model import THETA1, THETA2, THETA3, theta_true
-from hypersonic.guidance import GuidanceParams
+from hypersonic.laws import controller as law
+from hypersonic.laws.design_model import THETA1, THETA2, THETA3, theta_true
+from hypersonic.laws.guidance import GuidanceParams
 from hypersonic.params import ENVELOPE, PHI_0, perturbed, value
 from hypersonic.scenario import SEED
 

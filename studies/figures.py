@@ -4,7 +4,7 @@
     paths = climb_figures(out_dir, guided_frame, unguided_frame)
 
 - fig1_phi_ch.png: Phi_ch vs Mach at the climb's qbar for several alpha (the
-  seed's Fig. 1; drawn by hypersonic.spline_fit.plot_fig1 from the shared spline
+  seed's Fig. 1; drawn by hypersonic.vehicle.spline_fit.plot_fig1 from the shared spline
   and the first-principles model);
 - fig2_inputs.png: top, Phi(t) with Phi_ch(t); bottom, delta_c(t), delta_e(t)
   (the seed's Fig. 2); left, the guided climb; right, the unguided run over
@@ -29,7 +29,7 @@ import numpy as np
 
 from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX, PHI_0
 from hypersonic.scenario import SEED
-from hypersonic.spline_fit import plot_fig1
+from hypersonic.vehicle.spline_fit import plot_fig1
 GUIDED_STYLE = dict(color="tab:blue", ls="--")
 UNGUIDED_STYLE = dict(color="tab:red", ls="-.")
 # the two runs' Phi_ch: different colours and dashes (they overlap at t = 0)

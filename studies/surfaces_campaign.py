@@ -9,7 +9,7 @@ redrawn inside Theta), the run is the adaptive side of studies.hedging_compare
 stepped by hypersonic.closed_loop.SampledLoop, which equals the co-simulation's
 Gauss-Seidel run bit for bit (tests/test_monolithic.py) at a fraction of its
 cost. --horizon sets the deflection guidance's predicted-position horizon T_p
-(hypersonic.deflection_guidance.HORIZON by default; 0: the barrier without the
+(hypersonic.laws.deflection_guidance.HORIZON by default; 0: the barrier without the
 predicted terms, the law before them). One line per vehicle, then the counts;
 measured on the controller's commands as the surfaces climb's summary is:
 saturated_time_s is the time with a commanded position past delta_max or a
@@ -26,7 +26,7 @@ from pathlib import Path
 
 from hypersonic.closed_loop import SampledLoop
 from hypersonic.components.guidance import with_horizon
-from hypersonic.deflection_guidance import HORIZON
+from hypersonic.laws.deflection_guidance import HORIZON
 from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX
 from hypersonic.scenario import SURFACES
 

@@ -29,7 +29,7 @@ deflection drag stays at its default, off, unless named.
 Within Theta: the seed assumes theta in Theta. A true theta_j is a product of
 up to four multipliers (theta3 = zT S / Iyy * CT_j), which at level 0.1 can
 reach nominal (1 +- 0.48), outside the controller's boxes Theta_i (nominal
-(1 +- 0.25)). A draw whose true theta (hypersonic.design_model.theta_true) is
+(1 +- 0.25)). A draw whose true theta (hypersonic.laws.design_model.theta_true) is
 not inside the inner boxes (half-width 0.25 / sqrt(1 + eps) = 0.228: where the
 projection is inactive) is redrawn from the same generator, so the vehicles
 are uniform on the cube of multipliers cut down to Theta (about 70% of the
@@ -156,14 +156,14 @@ def draw_multipliers(sample: int, seed: int = 0, level: float = DEFAULT_LEVEL, g
 def theta_inside(multipliers: dict[str, float], widths=None, eps=None) -> bool:
     """The true theta of these multipliers inside the inner boxes of Theta_i
     (where the projection is inactive, the seed's assumption)."""
-    from hypersonic import controller as law
-    from hypersonic.design_model import theta_true
+    from hypersonic.laws import controller as law
+    from hypersonic.laws.design_model import theta_true
     from hypersonic.params import perturbed
 
     widths = widths or (law.DEFAULT_WIDTH,) * 3
     eps = law.DEFAULT_EPS if eps is None else eps
     for true, nominal, width in zip(theta_true(perturbed(multipliers)), law.NOMINAL, widths):
-        # the inner box: half-widths r / sqrt(1 + eps) (hypersonic.controller)
+        # the inner box: half-widths r / sqrt(1 + eps) (hypersonic.laws.controller)
         lo, hi = law.box_bounds(law.box_around(nominal, width / math.sqrt(1.0 + eps), eps))
         if not all(a <= t <= b for t, a, b in zip(true, lo, hi)):
             return False

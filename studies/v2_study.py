@@ -3,7 +3,7 @@
     python -m studies.v2_study [--out docs/v2.md] [--stop 300] [--step 0.02]
                                [--sigma2 1 10 ...] [--quiet]
 
-v2 = Gamma2 l2 rho / sigma2 (hypersonic/guidance.py, SIGMA2); sigma2 = 1 is
+v2 = Gamma2 l2 rho / sigma2 (hypersonic/laws/guidance.py, SIGMA2); sigma2 = 1 is
 eq. (11) as printed, "off" is v2 = 0 (sigma2 = inf). Each row is one run of
 the monolithic sampled loop (hypersonic.closed_loop.SampledLoop: the
 co-simulation's schedule and results, without the FMI layer), nominal vehicle,
@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from hypersonic.closed_loop import SampledLoop
-from hypersonic.guidance import SIGMA2
+from hypersonic.laws.guidance import SIGMA2
 from hypersonic.params import ENVELOPE, PHI_0
 from hypersonic.scenario import SEED
 

@@ -17,11 +17,11 @@ from hypothesis import strategies as st
 from fmpy import read_model_description
 
 from fmi_run import SingleFmu  # noqa: I001 (tests/ is on sys.path)
-from hypersonic import actuator
+from hypersonic.vehicle import actuator
 from hypersonic.closed_loop import SampledLoop
 from hypersonic.components.plant import FUEL_LIMITER_MARGIN, Plant
 from hypersonic.params import ACTUATOR_BANDWIDTH, DEG, DELTA_MAX, DELTA_RATE_MAX, PHI_0
-from hypersonic.plant import held_input_step
+from hypersonic.vehicle.plant import held_input_step
 from hypersonic.scenario import SEED
 from orchestrator.hosts.ecos import ecos_executable
 from studies.parameter_sets import one_system, scenario_parameters

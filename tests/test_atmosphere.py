@@ -1,10 +1,10 @@
-"""Tests of hypersonic.atmosphere: USSA 1976 against `ambiance`, and the
+"""Tests of hypersonic.vehicle.atmosphere: USSA 1976 against `ambiance`, and the
 exponential dynamic-pressure law (inverse, derivatives)."""
 
 import pytest
 from hypothesis import given, strategies as st
 
-from hypersonic import atmosphere as A
+from hypersonic.vehicle import atmosphere as A
 
 FT = 0.3048
 ALTITUDES_M = [0.0, 5000.0, 11000.0, 15000.0, 20000.0, 25908.0, 32000.0,

@@ -1,12 +1,12 @@
-"""Tests of hypersonic.choking: the first-principles thermal-choking limit."""
+"""Tests of hypersonic.vehicle.choking: the first-principles thermal-choking limit."""
 import itertools
 
 import pytest
 
-from hypersonic import atmosphere as atm
-from hypersonic import choking as C
-from hypersonic import gasdynamics as gd
-from hypersonic import spline_fit
+from hypersonic.vehicle import atmosphere as atm
+from hypersonic.vehicle import choking as C
+from hypersonic.vehicle import gasdynamics as gd
+from hypersonic.vehicle import spline_fit
 from hypersonic.params import DEG, ENVELOPE, PHI_0, PHI_1, TABLE
 
 A_LO, A_HI = ENVELOPE["alpha"][:2]

@@ -15,14 +15,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hypersonic import controller as law
-from hypersonic.atmosphere import altitude
-from hypersonic.design_model import THETA1
-from hypersonic.guidance import GuidanceParams, sensitivities, steady_state_phi_range
-from hypersonic.model import Vehicle
+from hypersonic.laws import controller as law
+from hypersonic.vehicle.atmosphere import altitude
+from hypersonic.laws.design_model import THETA1
+from hypersonic.laws.guidance import GuidanceParams, sensitivities, steady_state_phi_range
+from hypersonic.vehicle.model import Vehicle
 from hypersonic.params import DEG, PHI_0, perturbed
-from hypersonic.spline import phi_ch
-from hypersonic.trim import trim
+from hypersonic.vehicle.spline import phi_ch
+from hypersonic.vehicle.trim import trim
 from orchestrator.ssp import read_ssp
 from studies.climb import (CSV_COLUMNS, GUIDED_STOP, ClimbError, guided_parameters, run_guided,
                                 uncertainty_draw)

@@ -10,15 +10,16 @@ import pytest
 from fmpy import read_model_description
 from hypothesis import given, settings, strategies as st
 
-from hypersonic import controller as ctl, params
-from hypersonic.atmosphere import altitude
-from hypersonic.design_model import P1, P2, P3, THETA1, THETA2, THETA3, rigid_rates, theta_true
+from hypersonic.laws import controller as ctl
+from hypersonic import params
+from hypersonic.vehicle.atmosphere import altitude
+from hypersonic.laws.design_model import P1, P2, P3, THETA1, THETA2, THETA3, rigid_rates, theta_true
 from fmus.framework.build import validate
 from hypersonic.integrate import advance
-from hypersonic.model import Vehicle
+from hypersonic.vehicle.model import Vehicle
 from hypersonic.params import DEG
-from hypersonic.reference import SIGNALS, Reference
-from hypersonic.trim import trim
+from hypersonic.laws.reference import SIGNALS, Reference
+from hypersonic.vehicle.trim import trim
 
 GROUPS = [g for g in params.GROUPS if g != "surface_drag"]
 multipliers = st.fixed_dictionaries({g: st.floats(0.9, 1.1) for g in GROUPS})
@@ -263,7 +264,7 @@ unit = st.floats(-1.0, 1.0)
        qbar=st.floats(182.5, 2200), alpha=st.floats(-5 * DEG, 5 * DEG))
 def test_law_is_defined_everywhere_in_theta(f1, f2, f3, V, qbar, alpha):
     """theta1^T B1 > 0 and det B_a bounded away from 0 for every estimate in Theta."""
-    from hypersonic.design_model import dot, regressors
+    from hypersonic.laws.design_model import dot, regressors
     boxes = ctl.make_inner_loop().boxes
     th = [tuple(c + f * r for c, f, r in zip(b.center, fs, b.half_width))
           for b, fs in zip(boxes, (f1, f2, f3))]
@@ -565,10 +566,10 @@ def test_controller_fmu_holds_the_trim_on_zero_inputs_before_any_real_value(proj
 
 def test_controller_fmu_predicts_inputs_a_step_old(project_fmus):
     """With t_x, t_ref at the step's start (Jacobi), the outputs after doStep are law
-    (3) at the inputs predicted to the step's end (hypersonic.sampling) with the
+    (3) at the inputs predicted to the step's end (hypersonic.laws.sampling) with the
     new estimates; with them at the step's end, at the inputs as held."""
     from fmi_run import SingleFmu
-    from hypersonic.sampling import predict_measured, predict_reference
+    from hypersonic.laws.sampling import predict_measured, predict_reference
     point = _operating_point()
     x = tuple(point[n] for n in ("V", "h", "gamma", "theta", "Q"))
     r = tuple(point[n] for n in SIGNALS)
@@ -609,7 +610,7 @@ def test_the_sparse_surface_law_equals_the_readable_one_bit_for_bit(V, qbar, gam
     the values of delta_from_regressors and _surface_regressor to the last bit, for
     estimates anywhere in and past Theta_2, Theta_3: they skip only products with
     the zero entries of B2's and B3's deflection columns."""
-    from hypersonic.design_model import B2C_AT, B2E_AT, B3C_AT, B3E_AT, regressors
+    from hypersonic.laws.design_model import B2C_AT, B2E_AT, B3C_AT, B3E_AT, regressors
 
     x = (V, altitude(qbar, V), gamma, gamma + alpha, 0.0)
     r = regressors(x, phi)
@@ -630,7 +631,7 @@ def _controller_near_phi0(v1_fraction=None, distance=0.004, push=2.0):
     above Phi_0, and a v1 that would move it `push` times that distance down in one
     step (v1 along +Gamma1 w1 lowers Phi: Phi_theta1 = -w1 / (theta1_hat^T B1))."""
     from hypersonic.components.controller import Controller
-    from hypersonic.design_model import THETA1 as names1
+    from hypersonic.laws.design_model import THETA1 as names1
 
     values = {} if v1_fraction is None else {"v1_fraction": v1_fraction}
     c = Controller.create(values)

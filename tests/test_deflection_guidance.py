@@ -1,4 +1,4 @@
-"""The deflection guidance (hypersonic.deflection_guidance, docs/surfaces.md): its
+"""The deflection guidance (hypersonic.laws.deflection_guidance, docs/surfaces.md): its
 recomputation of law (3) against the controller's, every partial derivative and
 the split against finite differences, the backward-Euler (proximal) step of
 kappa_h, the variable-bandwidth filter, a short closed loop of the surfaces
@@ -11,15 +11,15 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from hypersonic import params
-from hypersonic.atmosphere import altitude
+from hypersonic.vehicle.atmosphere import altitude
 from hypersonic.closed_loop import SampledLoop
-from hypersonic.controller import DEFAULT_GAINS, make_inner_loop
-from hypersonic.deflection_guidance import (HORIZON, DeflectionGuidance, DeflectionParams,
+from hypersonic.laws.controller import DEFAULT_GAINS, make_inner_loop
+from hypersonic.laws.deflection_guidance import (HORIZON, DeflectionGuidance, DeflectionParams,
                                             SurfaceGains, barrier_slope, barrier_terms, jerk,
                                             jerk_dk, surface_law)
-from hypersonic.design_model import theta_true
+from hypersonic.laws.design_model import theta_true
 from hypersonic.params import DEG, DELTA_MAX, DELTA_RATE_MAX
-from hypersonic.reference import Reference
+from hypersonic.laws.reference import Reference
 from hypersonic.scenario import SEED, SURFACES
 
 GROUPS = [g for g in params.GROUPS if g not in ("surface_drag", "flex")]
@@ -356,7 +356,7 @@ def test_short_surfaces_climb_saturates_without_and_not_with_the_deflection_guid
 def test_certified_step_along_the_surfaces_climb_is_the_search(monkeypatch):
     """The first 8 s of the surfaces climb (its saturation is in them): every step
     certified, and the run with the search alone the same to ~1e-12."""
-    from hypersonic import deflection_guidance as dg
+    from hypersonic.laws import deflection_guidance as dg
 
     declined = []
     certified_step = dg.DeflectionGuidance.certified_step
@@ -459,8 +459,8 @@ def test_fmu_predicts_the_state_for_the_deflection_barrier_as_for_phis(project_f
     outputs equal, to the bit, those of the same FMU given the predicted x as
     sampled at the step's end (the schedule in which it needs no prediction)."""
     from fmi_run import SingleFmu
-    from hypersonic.design_model import RIGID_STATE, THETA1, THETA2
-    from hypersonic.sampling import predict_measured
+    from hypersonic.laws.design_model import RIGID_STATE, THETA1, THETA2
+    from hypersonic.laws.sampling import predict_measured
 
     parameters = {"fixed_kappa": False, "deflection_guidance": True,
                   "qbar0_star": SEED.qbar, "qbar_star": SURFACES.qbar}

@@ -4,9 +4,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from hypersonic import params
-from hypersonic.atmosphere import altitude
-from hypersonic.design_model import P1, P2, P3, rigid_rates, theta_true
-from hypersonic.model import Vehicle
+from hypersonic.vehicle.atmosphere import altitude
+from hypersonic.laws.design_model import P1, P2, P3, rigid_rates, theta_true
+from hypersonic.vehicle.model import Vehicle
 from hypersonic.params import DEG
 
 groups = st.fixed_dictionaries({g: st.floats(0.9, 1.1) for g in params.GROUPS if g != "surface_drag"})

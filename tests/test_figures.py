@@ -75,6 +75,6 @@ def test_fig4_without_a_known_kappa_star_draws_none(drawn, tmp_path):
 def test_dimensionless_units_are_written_one_way():
     import inspect
 
-    from hypersonic import spline_fit
+    from hypersonic.vehicle import spline_fit
     for module in (figures, spline_fit):
         assert " [1]" not in inspect.getsource(module)  # a label, not an index

@@ -1,4 +1,4 @@
-"""Tests of hypersonic.gasdynamics against printed tables (gamma = 1.4).
+"""Tests of hypersonic.vehicle.gasdynamics against printed tables (gamma = 1.4).
 
 Table values: Anderson, Modern Compressible Flow (3rd ed.), Appendix A
 (isentropic), Appendix B (normal shock), Appendix C (Rayleigh flow), and
@@ -10,7 +10,7 @@ import math
 import pytest
 from hypothesis import given, strategies as st
 
-from hypersonic import gasdynamics as G
+from hypersonic.vehicle import gasdynamics as G
 from hypersonic.params import DEG
 
 

@@ -1,4 +1,4 @@
-"""The adaptive guidance core (hypersonic.guidance): every partial derivative
+"""The adaptive guidance core (hypersonic.laws.guidance): every partial derivative
 against finite differences, the split (8) of b_dot against the actual rate of b
 along the design-model closed loop, the update laws (10) against the cost's
 actual rate, the stiff kappa step, and set-point feasibility."""
@@ -9,18 +9,18 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from hypersonic import params
-from hypersonic.atmosphere import altitude, dqbar_dh, dqbar_dV, qbar as qbar_of
-from hypersonic.design_model import P1, P2, P3, dot, regressors, rigid_rates, theta_true
-from hypersonic.guidance import (B0, GuidanceParams, InfeasibleSetpoint, Sensitivity, barrier,
+from hypersonic.vehicle.atmosphere import altitude, dqbar_dh, dqbar_dV, qbar as qbar_of
+from hypersonic.laws.design_model import P1, P2, P3, dot, regressors, rigid_rates, theta_true
+from hypersonic.laws.guidance import (B0, GuidanceParams, InfeasibleSetpoint, Sensitivity, barrier,
                                  barrier_gradient, b0_bar, check_setpoints, cost,
                                  kappa_backward_euler, kappa_rate, phi_partials, rho_rate,
                                  sensitivities, steady_state_phi, steady_state_phi_range,
                                  tuning_inputs)
 from hypersonic.params import DEG, PHI_0
-from hypersonic.spline import phi_ch, phi_ch_with_gradient
+from hypersonic.vehicle.spline import phi_ch, phi_ch_with_gradient
 
 # the controller's law (3) and its update law (4)
-from hypersonic.controller import NOMINAL, Gains, InnerLoop, box_around, phi_command
+from hypersonic.laws.controller import NOMINAL, Gains, InnerLoop, box_around, phi_command
 
 K_V = 1.0      # test value of the controller's velocity gain [1/s]
 GROUPS = [g for g in params.GROUPS if g not in ("surface_drag", "flex")]
@@ -407,9 +407,9 @@ def test_infeasible_setpoint_is_refused_with_the_numbers():
 
 # --- AdaptiveGuidance: one communication step ---------------------------------------------
 def adaptive_guidance(**overrides):
-    from hypersonic import controller as law
-    from hypersonic.guidance import AdaptiveGuidance
-    from hypersonic.reference import Reference
+    from hypersonic.laws import controller as law
+    from hypersonic.laws.guidance import AdaptiveGuidance
+    from hypersonic.laws.reference import Reference
 
     p = GuidanceParams(**overrides)
     ref = Reference(p.Vinf_star, p.qbar_star, p.alpha_star, 0.5, 1.0, 0.9)
@@ -463,7 +463,7 @@ def test_rho_stays_positive_where_its_law_collapses_it():
     RHO_LOG_STEP_MIN keeps rho positive (found by hypothesis). With v1 as (11)
     gives it (v1_fraction = 0): v1's step rule (section 6b of docs/guidance.md)
     scales v1, and with it the term of l_0 that collapses rho, down at this state."""
-    from hypersonic.guidance import RHO_LOG_STEP_MIN
+    from hypersonic.laws.guidance import RHO_LOG_STEP_MIN
     g, law = adaptive_guidance(v1_fraction=0.0)
     s0 = g.ref.initial_state(9000.0, 2 * DEG)
     V = 9000.0 + 2.1494513292812822
@@ -528,7 +528,7 @@ def test_a_deceleration_past_tens_of_ft_s_starts_law_10_with_a_negative_kappa():
     minimum, b_Phi < 0) the slow manifold of law (10) has kappa = kappa* - rho
     b_Phi (V_inf - V_ref) / D, negative for V_inf 100 ft/s or more below V0
     (the prefilter (6) would drive V_ref away from V_inf), positive for a climb."""
-    from hypersonic.guidance import kappa_backward_euler
+    from hypersonic.laws.guidance import kappa_backward_euler
 
     for v_inf, sign in ((10500.0, 1.0), (9100.0, 1.0), (8900.0, -1.0), (8000.0, -1.0)):
         g, law = adaptive_guidance(Vinf_star=v_inf)
@@ -541,8 +541,8 @@ def test_a_deceleration_past_tens_of_ft_s_starts_law_10_with_a_negative_kappa():
 
 
 def test_the_guidance_refuses_a_deceleration_in_one_line():
-    from hypersonic.guidance import Deceleration, check_setpoints
-    from hypersonic import controller as law
+    from hypersonic.laws.guidance import Deceleration, check_setpoints
+    from hypersonic.laws import controller as law
 
     with pytest.raises(Deceleration) as e:
         check_setpoints(GuidanceParams(Vinf_star=8000.0), law.NOMINAL[0])
@@ -580,7 +580,7 @@ def _near_phi_ch(fraction_of_ch=0.97):
 
 def _phi_after(g, law, s, kappa, x, th1, v1, dt):
     """Law (3) at the controller's estimate after a step of (4) with v1 (no clip needed)."""
-    from hypersonic.controller import adaptation_rate
+    from hypersonic.laws.controller import adaptation_rate
     sens = g.sensitivity(s, kappa, x, th1, (0.0, 0.2))
     rate = adaptation_rate(th1, sens.w1, x[0] - s[0], g.gamma1, v1, g.theta1_set)
     th = tuple(a + dt * r for a, r in zip(th1, rate))
@@ -612,8 +612,8 @@ def test_rho_law_sees_the_v1_the_rule_lets_through():
     """Where the rule binds, the rho law's l0 is built from the theta1_hat_dot of the
     scaled v1 (what the controller applies), not from (11)'s v1: rho_dot is the law
     at that rate. Using the unscaled rate (a mutation) changes rho_dot here."""
-    from hypersonic.controller import adaptation_rate
-    from hypersonic.guidance import rho_rate, tuning_input
+    from hypersonic.laws.controller import adaptation_rate
+    from hypersonic.laws.guidance import rho_rate, tuning_input
 
     g, law, s, x, th1, kappa, sens = _near_phi_ch(0.995)
     th2, rho, dt = law.NOMINAL[1], 60.0, 0.02

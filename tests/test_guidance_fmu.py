@@ -1,5 +1,5 @@
 """The guidance FMU in its adaptive mode: FMI interface, equality with the core
-(hypersonic.guidance.AdaptiveGuidance), state save/restore, refusal of
+(hypersonic.laws.guidance.AdaptiveGuidance), state save/restore, refusal of
 infeasible set-points; the fixed mode ignores the new inputs."""
 import math
 
@@ -8,13 +8,13 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 
 from fmi_run import SingleFmu
-from hypersonic import controller as law
-from hypersonic.design_model import THETA1, THETA2
+from hypersonic.laws import controller as law
+from hypersonic.laws.design_model import THETA1, THETA2
 from fmus.framework.build import validate
-from hypersonic.guidance import AdaptiveGuidance, GuidanceParams
-from hypersonic.plant import VehicleSystem
-from hypersonic.reference import SIGNALS, Reference
-from hypersonic.atmosphere import altitude
+from hypersonic.laws.guidance import AdaptiveGuidance, GuidanceParams
+from hypersonic.vehicle.plant import VehicleSystem
+from hypersonic.laws.reference import SIGNALS, Reference
+from hypersonic.vehicle.atmosphere import altitude
 from hypersonic.params import DEG
 
 ADAPTIVE = {"fixed_kappa": False}   # the FMU's default (the guided climb), said here

@@ -1,4 +1,4 @@
-"""Pseudo-control hedging (hypersonic.hedging, the hedging FMU): the baseline of
+"""Pseudo-control hedging (hypersonic.laws.hedging, the hedging FMU): the baseline of
 issue 15, item 4 (docs/hedging.md).
 
 The hedge is zero when nothing limits the inputs, and the reference is then the
@@ -14,12 +14,12 @@ import math
 import pytest
 from hypothesis import given, strategies as st
 
-from hypersonic import controller as law
-from hypersonic import hedging as pch
+from hypersonic.laws import controller as law
+from hypersonic.laws import hedging as pch
 from hypersonic.components.guidance import Guidance
 from hypersonic.components.hedging import APPLIED, COMMANDED, Hedging
-from hypersonic.design_model import THETA1, THETA2, THETA3, dot, regressor_parts
-from hypersonic.reference import Reference
+from hypersonic.laws.design_model import THETA1, THETA2, THETA3, dot, regressor_parts
+from hypersonic.laws.reference import Reference
 from hypersonic.scenario import SEED
 
 REF = Reference(SEED.V_inf, SEED.qbar, SEED.alpha, 0.5, 1.0, 0.9)

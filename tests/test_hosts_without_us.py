@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hypersonic.atmosphere import qbar as dynamic_pressure
+from hypersonic.vehicle.atmosphere import qbar as dynamic_pressure
 from hypersonic.params import PHI_0
 from hypersonic.scenario import SEED
-from hypersonic.spline import functions
+from hypersonic.vehicle.spline import functions
 
 RUNNER = Path(__file__).with_name("strangers_run.py")
 SHORT = 20.0            # chosen: the default suite's climbs (1000 steps each)

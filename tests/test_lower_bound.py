@@ -1,5 +1,5 @@
 """The lower bound Phi_0 < Phi_cmd after the climb: v1's step rule
-(hypersonic/guidance.py, V1_BOUNDARY_FRACTION; docs/guidance.md, section 6b).
+(hypersonic/laws/guidance.py, V1_BOUNDARY_FRACTION; docs/guidance.md, section 6b).
 
 Monolithic sampled loop (the co-simulation's results without the FMI layer):
 the perturbed climbs that crossed Phi_0 now hold it, and a climb where the rule
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hypersonic.closed_loop import SampledLoop
-from hypersonic.guidance import V1_BOUNDARY_FRACTION, GuidanceParams
+from hypersonic.laws.guidance import V1_BOUNDARY_FRACTION, GuidanceParams
 from hypersonic.params import PHI_0
 from studies.climb import run_summary, uncertainty_draw
 from studies.parameter_sets import guided_parameters

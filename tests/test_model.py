@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from hypersonic import params
-from hypersonic.atmosphere import altitude
-from hypersonic.model import Vehicle
+from hypersonic.vehicle.atmosphere import altitude
+from hypersonic.vehicle.model import Vehicle
 from hypersonic.params import DEG
 
 

@@ -15,7 +15,7 @@ from hypersonic import closed_loop
 from hypersonic.closed_loop import (COLUMNS, GUIDED_COLUMNS, ContinuousLoop, SampledLoop,
                                     component_parameters)
 from hypersonic.params import DEG
-from hypersonic.plant import H_MAX
+from hypersonic.vehicle.plant import H_MAX
 from studies.climb import guided_parameters, parameters, run_guided, run_unguided
 
 # A climb that does not choke: kappa = 0.005 1/s asks V_ref_dot = 7.5 ft/s^2 at the
@@ -209,7 +209,7 @@ def test_starting_kappa_on_its_slow_manifold_stands_for_the_initial_layer(guided
     assert started["plant.h"] < held["plant.h"] / 5.0   # h_ref = h_c(V_ref) inherits it slowly
 
 
-# --- the plant's fast path (hypersonic/plant.py) against the generic RK4 -------------
+# --- the plant's fast path (hypersonic/vehicle/plant.py) against the generic RK4 -------------
 @pytest.mark.parametrize("flexible", [True, False])
 def test_held_input_step_matches_the_generic_rk4_of_the_model(flexible):
     """Random states, inputs, steps and perturbed vehicles: VehicleSystem.step
@@ -217,7 +217,7 @@ def test_held_input_step_matches_the_generic_rk4_of_the_model(flexible):
     against integrate.advance(Vehicle.derivatives). Rigid: the same RK4 to
     rounding. Flexible: against the generic RK4 at 0.1 ms substeps (the exact
     solution to about 1e-13), to the accuracy of a 10 ms substep."""
-    from hypersonic.plant import VehicleSystem
+    from hypersonic.vehicle.plant import VehicleSystem
 
     rng = np.random.default_rng(11)
     worst = np.zeros(11)
@@ -257,7 +257,7 @@ def test_held_input_step_matches_the_generic_rk4_of_the_model(flexible):
 def test_modal_propagator_is_the_matrix_exponential():
     from scipy.linalg import expm
 
-    from hypersonic.plant import modal_propagator
+    from hypersonic.vehicle.plant import modal_propagator
     for omega, zeta, tau in ((21.17, 0.02, 0.005), (109.1, 0.02, 0.01), (53.92, 0.5, 0.3)):
         L = np.array([[0.0, 1.0], [-omega * omega, -2.0 * zeta * omega]])
         got = np.array(modal_propagator(omega, zeta, tau)).reshape(2, 2)

@@ -16,7 +16,7 @@ from hypersonic.closed_loop import COLUMNS, GUIDED_COLUMNS, SampledLoop
 from hypersonic.components.base import ComponentError
 from hypersonic.components.plant import INITIAL_OFFSETS, Plant
 from hypersonic.params import DEG, PHI_0
-from hypersonic.plant import VehicleSystem
+from hypersonic.vehicle.plant import VehicleSystem
 from hypersonic.scenario import SEED
 from orchestrator.cli import main
 from studies.climb import ClimbError, offset_parameters, parse_offsets, run_guided

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from hypersonic.plant import STATE, domain_problem, in_domain
+from hypersonic.vehicle.plant import STATE, domain_problem, in_domain
 
 ROOT = Path(__file__).resolve().parents[1]
 GOOD = (9000.0, 85000.0, 0.0, 0.035, 0.0, 0.1, 0.0, 0.1, 0.0, 0.1, 0.0)

@@ -11,9 +11,9 @@ from scipy.integrate import solve_ivp
 from fmi_run import SingleFmu  # noqa: I001 (tests/ is on sys.path)
 from fmus.framework.build import validate
 from orchestrator.hosts.ecos import ecos_executable, read_ecos_csv, run_ecos
-from hypersonic.model import Vehicle
+from hypersonic.vehicle.model import Vehicle
 from hypersonic.params import DEG
-from hypersonic.trim import trim
+from hypersonic.vehicle.trim import trim
 
 DT, T_END = 0.01, 10.0
 # The open-loop airframe is statically unstable in pitch (real eigenvalue

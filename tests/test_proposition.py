@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from hypersonic.guidance import GuidanceParams, cost
+from hypersonic.laws.guidance import GuidanceParams, cost
 from hypersonic.params import PHI_0
 from studies import proposition as prop
 from studies.climb import run_guided

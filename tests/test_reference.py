@@ -5,10 +5,10 @@ import math
 import pytest
 from fmpy import read_model_description
 
-from hypersonic.atmosphere import altitude
+from hypersonic.vehicle.atmosphere import altitude
 from fmus.framework.build import validate
 from hypersonic.params import DEG, TABLE
-from hypersonic.reference import SIGNALS, STATE, Reference
+from hypersonic.laws.reference import SIGNALS, STATE, Reference
 
 HS = TABLE["hs"].value
 

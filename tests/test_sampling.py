@@ -1,14 +1,14 @@
-"""The sampled-data design (hypersonic.sampling): the age of an input and the
+"""The sampled-data design (hypersonic.laws.sampling): the age of an input and the
 one-step predictions of the measured state and of the reference."""
 
 import math
 
 import pytest
 
-from hypersonic import controller as law
+from hypersonic.laws import controller as law
 from hypersonic.params import DEG
-from hypersonic.plant import VehicleSystem
-from hypersonic.sampling import (AGE_TOL, MAX_AGE_STEPS, StaleInput, input_age,
+from hypersonic.vehicle.plant import VehicleSystem
+from hypersonic.laws.sampling import (AGE_TOL, MAX_AGE_STEPS, StaleInput, input_age,
                                  predict_measured, predict_reference)
 
 
@@ -72,7 +72,7 @@ def test_altitude_prediction_takes_the_midpoint_of_V_sin_gamma():
     model's constant rates: against the exact integral its error is third order,
     far below the second-order error of an end-point V (`V + tau V_dot` in place of
     `V + 0.5 tau V_dot`, a mutation this test kills) or a start-point gamma."""
-    from hypersonic.design_model import dot, regressors
+    from hypersonic.laws.design_model import dot, regressors
 
     x = (9500.0, 95000.0, 0.05, 0.05 + 2.0 * DEG, 0.01)   # climbing at 0.05 rad
     u = (0.4, -0.6 * DEG, 12.0 * DEG)

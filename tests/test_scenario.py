@@ -13,12 +13,12 @@ from pathlib import Path
 import pytest
 
 from hypersonic import closed_loop
-from hypersonic.atmosphere import altitude
+from hypersonic.vehicle.atmosphere import altitude
 from hypersonic.components.base import ComponentError
 from hypersonic.components.controller import SHARED, Controller, shared_ports, shared_values
 from hypersonic.components.guidance import Guidance
 from hypersonic.components.plant import Plant
-from hypersonic.guidance import GuidanceParams
+from hypersonic.laws.guidance import GuidanceParams
 from hypersonic.params import DEG
 from hypersonic.scenario import SCENARIOS, SEED, Scenario, scenario
 from studies import climb
@@ -80,7 +80,7 @@ def test_the_parameter_sets_read_the_scenario():
 # --- the numbers of the scenario are written once -------------------------------------
 SCANNED = ("hypersonic", "studies", "benchmarks", "fmus", "scripts", "build_fmus.py")
 # (file, number): written there for another reason than the scenario
-ALLOWED = {("hypersonic/spline_fit.py", 1800.0)}   # the seed's Fig. 1, drawn at its own qbar
+ALLOWED = {("hypersonic/vehicle/spline_fit.py", 1800.0)}   # the seed's Fig. 1, drawn at its own qbar
 
 
 def scenario_literals(path: Path) -> list[tuple[int, float]]:

@@ -1,4 +1,4 @@
-"""Tests of hypersonic.spline: accuracy against first principles, exact
+"""Tests of hypersonic.vehicle.spline: accuracy against first principles, exact
 derivatives, smoothness, stored data up to date, speed."""
 import math
 import random
@@ -7,9 +7,9 @@ import time
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from hypersonic import choking as C
-from hypersonic import spline as S
-from hypersonic import spline_fit
+from hypersonic.vehicle import choking as C
+from hypersonic.vehicle import spline as S
+from hypersonic.vehicle import spline_fit
 from hypersonic.params import DEG, ENVELOPE, TABLE
 
 A_LO, A_HI = ENVELOPE["alpha"][:2]
@@ -23,7 +23,7 @@ speeds = st.floats(V_LO, V_HI)
 
 def test_json_matches_parameter_table():
     for k, v in S.META["engine"].items():
-        assert TABLE[k].value == v, f"{k} changed: rerun python -m hypersonic.spline_fit fit"
+        assert TABLE[k].value == v, f"{k} changed: rerun python -m hypersonic.vehicle.spline_fit fit"
 
 
 def test_json_is_the_current_fit():
@@ -138,5 +138,5 @@ def test_cost_per_call():
 @given(alpha=st.floats(-0.1, 0.2), qbar=st.floats(300.0, 3000.0), V=st.floats(6000.0, 12000.0))
 def test_value_only_evaluation_equals_the_gradient_one(alpha, qbar, V):
     """phi_ch (the plant's, value only) is phi_ch_with_gradient's value to the last bit."""
-    from hypersonic.spline import phi_ch_with_gradient
+    from hypersonic.vehicle.spline import phi_ch_with_gradient
     assert S.phi_ch(alpha, qbar, V) == phi_ch_with_gradient(alpha, qbar, V)[0]

@@ -1,5 +1,5 @@
 """Trim of the seed's climb end points (issue 2 acceptance), and the trim at
-(V, h) of `python -m hypersonic.trim` against Parker et al. 2007 (issue 13)."""
+(V, h) of `python -m hypersonic.vehicle.trim` against Parker et al. 2007 (issue 13)."""
 import json
 import math
 import subprocess
@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from hypersonic.envelope import violations
-from hypersonic.model import Vehicle
+from hypersonic.vehicle.envelope import violations
+from hypersonic.vehicle.model import Vehicle
 from hypersonic.params import DEG
-from hypersonic.trim import main as trim_cli, trim, trim_at
+from hypersonic.vehicle.trim import main as trim_cli, trim, trim_at
 
 
 @pytest.mark.parametrize("flexible", [True, False])
@@ -48,7 +48,7 @@ def test_rigid_trim_has_no_bending():
     assert t.eta == (0.0, 0.0, 0.0)
 
 
-# --- trim at (V, h), canard held; python -m hypersonic.trim ---------------------------
+# --- trim at (V, h), canard held; python -m hypersonic.vehicle.trim ---------------------------
 PARKER = {"alpha_deg": 1.5153, "delta_e_deg": 11.4635, "Phi": 0.2514}   # h = 85,000 ft,
 PARKER_V, PARKER_H = 7702.0808, 85000.0                                # gamma = 0
 TOLERANCE = {"alpha_deg": 0.25, "delta_e_deg": 1.5, "Phi": 0.03}       # issue 13
@@ -141,11 +141,11 @@ def test_cli_no_trim_is_one_line_rc_1(capsys, argv):
 
 def test_module_entry_point(tmp_path):
     root = Path(__file__).resolve().parents[1]
-    ok = subprocess.run([sys.executable, "-m", "hypersonic.trim", "--V", "7702.0808", "--h",
+    ok = subprocess.run([sys.executable, "-m", "hypersonic.vehicle.trim", "--V", "7702.0808", "--h",
                          "85000", "--surface-drag", "--json"], cwd=root, capture_output=True,
                         text=True, timeout=120)
     assert ok.returncode == 0, ok.stderr
     assert set(PARKER) | {"delta_c_deg"} <= set(json.loads(ok.stdout))
-    bad = subprocess.run([sys.executable, "-m", "hypersonic.trim", "--V", "-1", "--h", "85000"],
+    bad = subprocess.run([sys.executable, "-m", "hypersonic.vehicle.trim", "--V", "-1", "--h", "85000"],
                          cwd=root, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stdout == "" and bad.stderr.count("\n") == 1

@@ -11,11 +11,11 @@ import pandas as pd
 import pytest
 
 from fmi_run import SingleFmu  # noqa: I001 (tests/ is on sys.path)
-from hypersonic import controller as law
+from hypersonic.laws import controller as law
 from hypersonic.components.plant import Plant
-from hypersonic.design_model import THETA1, THETA2, THETA3, theta_true
+from hypersonic.laws.design_model import THETA1, THETA2, THETA3, theta_true
 from hypersonic.params import COEFFICIENTS, GROUPS, TABLE, perturbed
-from hypersonic.plant import VehicleSystem
+from hypersonic.vehicle.plant import VehicleSystem
 from studies import sweep
 from studies.sweep import Campaign, campaign_names, draw_vehicle, run_campaign, theta_inside
 

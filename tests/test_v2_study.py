@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from hypersonic.guidance import SIGMA2
+from hypersonic.laws.guidance import SIGMA2
 from studies import v2_study
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "v2.md"

@@ -6,15 +6,16 @@ import math
 
 import pytest
 
-from hypersonic import choking, controller as law, spline
-from hypersonic.atmosphere import qbar as dynamic_pressure
-from hypersonic.design_model import deflection_drag_coefficients, deflection_drag_rate, dot
-from hypersonic.guidance import held_point, phi_at
-from hypersonic.model import Vehicle
+from hypersonic.vehicle import choking, spline
+from hypersonic.laws import controller as law
+from hypersonic.vehicle.atmosphere import qbar as dynamic_pressure
+from hypersonic.laws.design_model import deflection_drag_coefficients, deflection_drag_rate, dot
+from hypersonic.laws.guidance import held_point, phi_at
+from hypersonic.vehicle.model import Vehicle
 from hypersonic.params import DEG, ENGINES, ENVELOPE, PHI_0, engine, perturbed
-from hypersonic.reference import Reference
+from hypersonic.laws.reference import Reference
 from hypersonic.scenario import PARKER, SCENARIOS, SEED
-from hypersonic.trim import trim
+from hypersonic.vehicle.trim import trim
 from studies.climb import run_guided, vehicle_variant
 
 CORNER = (5.0 * DEG, 182.5, 7500.0)          # Table I's least-energy corner (alpha, qbar, V)
@@ -171,8 +172,8 @@ def test_envelope_corner_is_table_i():
 # --- the guidance's split (8) with the design model's drag term --------------------------
 def _drag_loop_classes():
     import test_guidance as tg   # the split (8)'s closed loop of tests/test_guidance.py
-    from hypersonic.controller import adaptation_rate
-    from hypersonic.guidance import sensitivity_at, tuning_inputs
+    from hypersonic.laws.controller import adaptation_rate
+    from hypersonic.laws.guidance import sensitivity_at, tuning_inputs
 
     c = law.NOMINAL_DEFLECTION_DRAG
 

@@ -3,12 +3,12 @@
     base        Component, the base of a spec; ComponentError
     ports       Port, the declaration of one input, output or parameter
     units       the unit of every named signal the components exchange
-    plant       the vehicle, eq. (1)                    (hypersonic.plant)
-    controller  the adaptive inner loop, eqs. (3)-(4)    (hypersonic.controller)
-    guidance    the reference and the adaptive guidance (hypersonic.reference,
-                hypersonic.guidance)
+    plant       the vehicle, eq. (1)                    (hypersonic.vehicle.plant)
+    controller  the adaptive inner loop, eqs. (3)-(4)    (hypersonic.laws.controller)
+    guidance    the reference and the adaptive guidance (hypersonic.laws.reference,
+                hypersonic.laws.guidance)
     hedging     the reference with pseudo-control hedging, a baseline that
-                replaces the guidance                  (hypersonic.hedging)
+                replaces the guidance                  (hypersonic.laws.hedging)
     loop        Diagram: components wired by port name, stepped in one process
                 on the master's schedule (the monolithic reference's loop)
 

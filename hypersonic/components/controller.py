@@ -1,11 +1,11 @@
 """The controller: the robust adaptive inner loop of the seed, eqs. (3)-(4), specified once.
 
-Over hypersonic.controller.InnerLoop. Sampled data (docs/guidance.md, section
+Over hypersonic.laws.controller.InnerLoop. Sampled data (docs/guidance.md, section
 4b): a step advances the estimates over [t, t + dt] with the rates of law (3)
 evaluated at the inputs held (forward Euler, clipped into Theta_i), then
 evaluates the law for t + dt with the new estimates, at the inputs as held
 when they are of t + dt (inputs t_x, t_ref: their sample times) and at the
-inputs predicted to t + dt otherwise (Jacobi: hypersonic.sampling). Outputs
+inputs predicted to t + dt otherwise (Jacobi: hypersonic.laws.sampling). Outputs
 read after inputs are set without a step are recomputed from them (direct
 feedthrough); that evaluation is then the one the next step adapts from.
 Until a valid input has reached a step, a zero V or V_ref (hosts that start
@@ -15,20 +15,20 @@ after that it is an error.
 Port names: the measured inputs are the plant's outputs (V, h, gamma, theta, Q),
 the references are the guidance's outputs (reference.SIGNALS), the tuning
 inputs v1_<name>, v2_<name> and the estimates theta<i>_<name> use the names of
-hypersonic.design_model.THETA1..3. Phi, delta_c, delta_e and the tracking
+hypersonic.laws.design_model.THETA1..3. Phi, delta_c, delta_e and the tracking
 errors depend directly on the inputs; the estimates are states.
 """
 from functools import cache
 from itertools import chain
 from operator import itemgetter
 
-from hypersonic import controller as law
-from hypersonic.atmosphere import altitude
-from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
+from hypersonic.laws import controller as law
+from hypersonic.vehicle.atmosphere import altitude
+from hypersonic.laws.design_model import RIGID_STATE, THETA1, THETA2, THETA3
 from hypersonic.params import PHI_0, V1_BOUNDARY_FRACTION, V1_SCALE_HALVINGS
-from hypersonic.plant import VehicleSystem
-from hypersonic.reference import SIGNALS
-from hypersonic.sampling import (AGE_TOL, UNKNOWN_TIME, StaleInput, input_age,
+from hypersonic.vehicle.plant import VehicleSystem
+from hypersonic.laws.reference import SIGNALS
+from hypersonic.laws.sampling import (AGE_TOL, UNKNOWN_TIME, StaleInput, input_age,
                                  predict_measured, predict_reference)
 from hypersonic.scenario import SEED
 
@@ -48,7 +48,7 @@ SHARED = ("k_V", "Gamma1", "Gamma2", "Theta1_width", "Theta_eps", "deflection_dr
 SHARED_WITH = ("guidance",)
 SCALAR_OUTPUTS = law.Evaluation._fields[:13]  # Phi .. Q_cmd, in Evaluation's order
 MEASURED = RIGID_STATE
-# Direct feedthrough, by output (see hypersonic.controller.commands).
+# Direct feedthrough, by output (see hypersonic.laws.controller.commands).
 _H_LOOP = ("h", "h_ref", "h_ref_dot", "V_ref")
 _THETA_LOOP = ("theta", "alpha_ref", "h_ref_dot", "V_ref")
 _Q_LOOP = ("Q", "alpha_ref_dot", "h_ref_ddot", "V_ref_dot") + _THETA_LOOP
@@ -281,7 +281,7 @@ class Controller(Component):
     def _evaluate_at_end(self, t: float, dt: float, estimates):
         """Law (3) for t + dt with the new estimates. Inputs sampled before t + dt
         (Jacobi, or t_x/t_ref unconnected) are first predicted to t + dt
-        (hypersonic.sampling), with the estimates of the step and the commands
+        (hypersonic.laws.sampling), with the estimates of the step and the commands
         the plant held over it, as the guidance predicts them."""
         x, ref = self._inputs()
         d, end, tol = self.__dict__, t + dt, AGE_TOL * dt

@@ -1,10 +1,10 @@
 """The guidance: the reference generator, with or without the adaptive guidance,
 specified once.
 
-Over hypersonic.reference.Reference (the prefilter (6), the alpha_ref
+Over hypersonic.laws.reference.Reference (the prefilter (6), the alpha_ref
 second-order filter of the step alpha0_star -> alpha_star, h_ref from the
 constant-qbar law through a third-order command filter; why:
-hypersonic/reference.py) and, in the adaptive mode, hypersonic.guidance.
+hypersonic/laws/reference.py) and, in the adaptive mode, hypersonic.laws.guidance.
 AdaptiveGuidance (the seed's Section IV, eqs. 6-11).
 
 fixed_kappa = true (the seed's first simulation): kappa = kappa_star held
@@ -13,7 +13,7 @@ Phi_guidance, l0, l_kappa) are not evaluated (NaN) and the inputs are not used.
 
 fixed_kappa = false (the adaptive guidance, the default: the FMU's start values
 are the seed's guided climb): kappa and rho are states, updated
-by (10); v1, v2 by (11) with the weights sigma1, sigma2 (hypersonic/guidance.py,
+by (10); v1, v2 by (11) with the weights sigma1, sigma2 (hypersonic/laws/guidance.py,
 SIGMA2). The guidance reads the plant's V, h, gamma, theta, Q, the controller's
 estimates theta1_<name>, theta2_<name> and its applied delta_c, delta_e; it
 recomputes the controller's Phi (law 3) at its own reference (output
@@ -28,7 +28,7 @@ Outputs at t_k+1 are for t_k+1 (docs/guidance.md, section 4b): the laws are
 evaluated at the plant's state of t_k+1, given when the plant stepped first
 (input t_x = t_k+1) and predicted by the design model (2) from the state of
 t_k and the applied Phi, delta_c, delta_e otherwise (Jacobi, or the guidance
-stepped before the plant; hypersonic.sampling). No output depends directly on
+stepped before the plant; hypersonic.laws.sampling). No output depends directly on
 the inputs of the same instant. Until a valid input has reached a doStep,
 invalid inputs (hosts that start every input at 0) are replaced by the
 inputs' start values with a warning; after that they are an error.
@@ -39,18 +39,18 @@ import operator
 from itertools import chain
 from operator import itemgetter
 
-from hypersonic import controller as law
-from hypersonic.atmosphere import altitude
-from hypersonic.deflection_guidance import (DeflectionGuidance, DeflectionParams,
+from hypersonic.laws import controller as law
+from hypersonic.vehicle.atmosphere import altitude
+from hypersonic.laws.deflection_guidance import (DeflectionGuidance, DeflectionParams,
                                             Evaluation as DeflectionEvaluation, SurfaceGains)
-from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
+from hypersonic.laws.design_model import RIGID_STATE, THETA1, THETA2, THETA3
 from hypersonic.params import ENGINE_NAMES
-from hypersonic.guidance import (B0, KAPPA_MAX_FACTOR, SIGMA2, AdaptiveGuidance, GuidanceParams,
+from hypersonic.laws.guidance import (B0, KAPPA_MAX_FACTOR, SIGMA2, AdaptiveGuidance, GuidanceParams,
                                  InfeasibleSetpoint, check_setpoints)
 from hypersonic.params import DELTA_MAX, DELTA_RATE_MAX, ENVELOPE
-from hypersonic.plant import VehicleSystem
-from hypersonic.reference import SIGNALS, Reference
-from hypersonic.sampling import (AGE_TOL, UNKNOWN_TIME, StaleInput, input_age,
+from hypersonic.vehicle.plant import VehicleSystem
+from hypersonic.laws.reference import SIGNALS, Reference
+from hypersonic.laws.sampling import (AGE_TOL, UNKNOWN_TIME, StaleInput, input_age,
                                  predict_measured)
 from hypersonic.scenario import SEED
 
@@ -383,7 +383,7 @@ class Guidance(Component):
 
     def _input_age(self, t: float, dt: float) -> float:
         """How long before the end of this step the measured inputs were sampled
-        (hypersonic.sampling.input_age: 0 when the plant stepped first, dt under
+        (hypersonic.laws.sampling.input_age: 0 when the plant stepped first, dt under
         Jacobi or with t_x unconnected; then warned once)."""
         age = t + dt - self.t_x
         if -AGE_TOL * dt <= age <= AGE_TOL * dt:   # the plant stepped first (fast path)

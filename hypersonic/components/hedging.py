@@ -1,8 +1,8 @@
 """The hedging guidance: the seed's reference model with pseudo-control hedging,
 specified once (a baseline from the literature, docs/hedging.md).
 
-Over hypersonic.reference.Reference (kappa = kappa_star fixed) and
-hypersonic.hedging (Johnson and Calise's PCH). It replaces the guidance: its
+Over hypersonic.laws.reference.Reference (kappa = kappa_star fixed) and
+hypersonic.laws.hedging (Johnson and Calise's PCH). It replaces the guidance: its
 outputs carry the names the controller reads from the guidance (the reference
 SIGNALS, t_ref, the tuning inputs v1_*, v2_*, which are zero here), so that it
 is swapped in by SSP or `--fmu guidance=build/hedging.fmu` with the instance
@@ -18,7 +18,7 @@ saturation), its Phi (at which its delta law was evaluated) and its estimates
 theta1_*, theta2_*, theta3_*.
 
 A step hedges the reference over [t, t + dt] by the deficits of the inputs
-held at t (hypersonic.hedging.deficits), held over the step; the outputs at
+held at t (hypersonic.laws.hedging.deficits), held over the step; the outputs at
 t + dt are the reference model's own rates at the hedged state. No output
 depends directly on an input. Until a valid input (V > 0) has reached a
 doStep, an invalid one (hosts that start every input at 0) gives no hedge,
@@ -26,13 +26,13 @@ with a warning; after that it is an error.
 """
 from operator import itemgetter
 
-from hypersonic import controller as law
-from hypersonic.atmosphere import altitude
-from hypersonic.design_model import RIGID_STATE, THETA1, THETA2, THETA3
-from hypersonic.hedging import HEDGES, ZERO, Hedge, advance, deficits, hedged_v_rate
+from hypersonic.laws import controller as law
+from hypersonic.vehicle.atmosphere import altitude
+from hypersonic.laws.design_model import RIGID_STATE, THETA1, THETA2, THETA3
+from hypersonic.laws.hedging import HEDGES, ZERO, Hedge, advance, deficits, hedged_v_rate
 from hypersonic.params import ENGINE_NAMES
-from hypersonic.reference import SIGNALS, Reference
-from hypersonic.sampling import AGE_TOL, UNKNOWN_TIME
+from hypersonic.laws.reference import SIGNALS, Reference
+from hypersonic.laws.sampling import AGE_TOL, UNKNOWN_TIME
 
 from .base import Component, ComponentError
 from .controller import shared_ports
@@ -231,7 +231,7 @@ class Hedging(Component):
         self.check_inputs()
         self.t_ref = t + dt
         # the fuel ratio at its limit: the deficit follows V_ref through law (3)'s
-        # Phi_cmd within the step (hypersonic.hedging.advance, k_V)
+        # Phi_cmd within the step (hypersonic.laws.hedging.advance, k_V)
         self._fuel_limited = False
         self.hedge = self._deficits(t, dt)
         limited = self._fuel_limited and self.hedge.nu_V != 0.0

@@ -1,12 +1,12 @@
 """The plant: the flexible hypersonic vehicle of the seed's eq. (1), specified once.
 
-Over hypersonic.plant.VehicleSystem. The plant starts trimmed (gamma = 0) at
+Over hypersonic.vehicle.plant.VehicleSystem. The plant starts trimmed (gamma = 0) at
 V_init, qbar_init, alpha_init; its input start values are the trim of the
 nominal vehicle at the default parameters (the trim inputs depend on qbar and
 alpha only, not on V). It integrates inside a step in substeps of at most
 `substep` seconds, whatever the communication step: RK4 for the rigid body,
 RK4 with an integrating factor for the bending modes
-(hypersonic.plant.held_input_step).
+(hypersonic.vehicle.plant.held_input_step).
 
 Off-trim starts: the parameters dV_init, dh_init, dgamma_init, dtheta_init,
 dQ_init (INITIAL_OFFSETS) are added to the trimmed initial state's V, h, gamma,
@@ -19,7 +19,7 @@ Options beyond the seed (issue 15; docs/actuators.md), both off by default, and
 then every result is the seed's plant's, bit for bit:
 
 * `actuators`: each surface follows its command through a first-order lag with
-  position and rate saturation (hypersonic.actuator; actuator_bandwidth,
+  position and rate saturation (hypersonic.vehicle.actuator; actuator_bandwidth,
   delta_rate_max, delta_max). The actuator positions are plant state (the
   attribute `actuator`, in the FMU state), starting at the trim deflections.
 * `fuel_limiter`: the engine applies Phi clamped to [Phi_0, Phi_ch - margin],
@@ -30,11 +30,11 @@ receives (the inputs when the options are off).
 """
 from operator import itemgetter
 
-from hypersonic.actuator import fuel_limit, position_limit
+from hypersonic.vehicle.actuator import fuel_limit, position_limit
 from hypersonic.params import (ACTUATOR_BANDWIDTH, COEFFICIENTS, DEFAULT_MULTIPLIERS,
                                DELTA_MAX, DELTA_RATE_MAX, ENGINE_NAMES, ENVELOPE, GROUPS)
-from hypersonic.envelope import violations
-from hypersonic.plant import (H_MAX, MEASURED, STATE, VehicleSystem, domain_problem,
+from hypersonic.vehicle.envelope import violations
+from hypersonic.vehicle.plant import (H_MAX, MEASURED, STATE, VehicleSystem, domain_problem,
                               in_domain)
 from hypersonic.scenario import SEED
 
@@ -67,7 +67,7 @@ INITIAL_OFFSETS = {
 
 
 def offset_state(x, offsets: dict[str, float]) -> tuple[float, ...]:
-    """The state x (hypersonic.plant.STATE order) with {rigid state: offset} added;
+    """The state x (hypersonic.vehicle.plant.STATE order) with {rigid state: offset} added;
     the bending modes as in x."""
     x = list(x)
     for name, value in offsets.items():
@@ -188,7 +188,7 @@ def _ports():
 
 class Plant(Component):
     """The vehicle: inputs Phi, delta_c, delta_e; outputs its measurements
-    (hypersonic.plant.MEASURED), the applied inputs, the trim, t_x, choked and
+    (hypersonic.vehicle.plant.MEASURED), the applied inputs, the trim, t_x, choked and
     in_envelope."""
 
     default_experiment = SEED_CLIMB  # the FMU's <DefaultExperiment>

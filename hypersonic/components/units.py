@@ -3,7 +3,7 @@
 Units: ft, slug, lbf, s, rad (FMI unit names, as in modelDescription.xml;
 fmi_units gives each its BaseUnit).
 
-The modal coordinates eta_i (hypersonic.plant) of the mass-normalised bending
+The modal coordinates eta_i (hypersonic.vehicle.plant) of the mass-normalised bending
 modes have a unit with half-integer powers (ft sqrt(slug/ft), as
 hypersonic/params.py writes it; "ft.slug0.5" here before), which FMI's BaseUnit
 cannot express. They are declared dimensionless: the value of eta_i is the
@@ -11,7 +11,7 @@ coordinate over one unit of it, and eta_i_dot is declared 1/s; the values are
 the model's, unchanged (docs/architecture.md, "Units: the modal coordinates").
 """
 UNITS = {
-    # the vehicle's state and measured outputs (hypersonic.plant.MEASURED)
+    # the vehicle's state and measured outputs (hypersonic.vehicle.plant.MEASURED)
     "V": "ft/s", "h": "ft", "gamma": "rad", "theta": "rad", "alpha": "rad", "Q": "rad/s",
     "qbar": "lbf/ft2", "Mach": "1", "Phi_ch": "1",
     # the modal coordinates, declared dimensionless (see above)
@@ -19,11 +19,11 @@ UNITS = {
     "eta1_dot": "1/s", "eta2_dot": "1/s", "eta3_dot": "1/s",
     # the vehicle's inputs: the controller's commands
     "Phi": "1", "delta_c": "rad", "delta_e": "rad",
-    # the reference signals (hypersonic.reference.SIGNALS)
+    # the reference signals (hypersonic.laws.reference.SIGNALS)
     "V_ref": "ft/s", "V_ref_dot": "ft/s2", "V_ref_ddot": "ft/s3",
     "h_ref": "ft", "h_ref_dot": "ft/s", "h_ref_ddot": "ft/s2", "h_ref_dddot": "ft/s3",
     "alpha_ref": "rad", "alpha_ref_dot": "rad/s", "alpha_ref_ddot": "rad/s2",
-    # sample times (hypersonic.sampling)
+    # sample times (hypersonic.laws.sampling)
     "t_x": "s", "t_ref": "s",
 }
 # What each named signal is (the ports' descriptions: the plant's outputs, the
@@ -50,7 +50,7 @@ DESCRIPTIONS = {
     "alpha_ref_dot": "first time derivative of alpha_ref",
     "alpha_ref_ddot": "second time derivative of alpha_ref",
 }
-# Components of theta1, theta2, theta3 (hypersonic.design_model.THETA1..3):
+# Components of theta1, theta2, theta3 (hypersonic.laws.design_model.THETA1..3):
 # theta1, theta2 = S/m * coefficient, theta3 = zT S/Iyy or cbar S/Iyy * coefficient
 # (coefficients per rad^n, rad dropped); the component g is gravity.
 THETA_UNITS = ("ft2/slug", "ft2/slug", "ft/slug")

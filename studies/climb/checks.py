@@ -7,17 +7,17 @@ from __future__ import annotations
 import math
 import sys
 
-from hypersonic import controller as law
+from hypersonic.laws import controller as law
 from hypersonic.components.plant import INITIAL_OFFSETS, initial_values, offset_state
-from hypersonic.envelope import violations
-from hypersonic.guidance import (Deceleration, GuidanceParams, InfeasibleSetpoint,
+from hypersonic.vehicle.envelope import violations
+from hypersonic.laws.guidance import (Deceleration, GuidanceParams, InfeasibleSetpoint,
                                  check_setpoints as feasible)
-from hypersonic.model import Vehicle
+from hypersonic.vehicle.model import Vehicle
 from hypersonic.params import DEG, ENGINE_NAMES, ENVELOPE, PHI_0, perturbed
-from hypersonic.plant import VehicleSystem
+from hypersonic.vehicle.plant import VehicleSystem
 from hypersonic.scenario import SEED, Scenario
-from hypersonic.spline import functions
-from hypersonic.trim import trim
+from hypersonic.vehicle.spline import functions
+from hypersonic.vehicle.trim import trim
 
 from orchestrator.simulation import MAX_STEPS
 
@@ -53,7 +53,7 @@ def check_ranges(**values: float) -> None:
 # V_inf to the last bit within the first communication step: the reference is
 # then a step in V whatever the gain, and a larger kappa changes nothing in it but
 # multiplies the h_ref filter's substeps (their number grows with kappa step,
-# hypersonic.reference.advance) and the reference's derivatives (kappa, kappa^2).
+# hypersonic.laws.reference.advance) and the reference's derivatives (kappa, kappa^2).
 # The time constant 1/kappa must be at least step / KAPPA_STEP_MAX.
 KAPPA_STEP_MAX = -math.log(sys.float_info.epsilon / 2.0)
 

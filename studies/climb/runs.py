@@ -7,7 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from hypersonic.controller import DEFAULT_WIDTH
+from hypersonic.laws.controller import DEFAULT_WIDTH
 from hypersonic.params import DEG
 from hypersonic.scenario import SEED, Scenario
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from hypersonic.atmosphere import altitude
-from hypersonic.controller import DEFAULT_EPS, DEFAULT_WIDTH, NOMINAL, box_around, box_bounds
-from hypersonic.design_model import THETA1, THETA2, THETA3
+from hypersonic.vehicle.atmosphere import altitude
+from hypersonic.laws.controller import DEFAULT_EPS, DEFAULT_WIDTH, NOMINAL, box_around, box_bounds
+from hypersonic.laws.design_model import THETA1, THETA2, THETA3
 from hypersonic.params import DEG, ENVELOPE, PHI_0
 
 

@@ -1,13 +1,13 @@
 """Generation and checks of the thermal-choking spline (offline; scipy, matplotlib).
 
-    python -m hypersonic.spline_fit fit             regenerate hypersonic/data/phi_ch_spline.json
-    python -m hypersonic.spline_fit fit --engine parker   the same for another engine
+    python -m hypersonic.vehicle.spline_fit fit             regenerate hypersonic/data/phi_ch_spline.json
+    python -m hypersonic.vehicle.spline_fit fit --engine parker   the same for another engine
                                                     variant (params.ENGINES):
                                                     hypersonic/data/phi_ch_spline_parker.json
-    python -m hypersonic.spline_fit plot --out F    Phi_ch against Mach (the seed's Fig. 1)
+    python -m hypersonic.vehicle.spline_fit plot --out F    Phi_ch against Mach (the seed's Fig. 1)
 
-fit() interpolates hypersonic.choking's first-principles Phi_ch on the grid of
-hypersonic.spline (N_ALPHA x N_QBAR x N_V nodes over Table I) and stores each
+fit() interpolates hypersonic.vehicle.choking's first-principles Phi_ch on the grid of
+hypersonic.vehicle.spline (N_ALPHA x N_QBAR x N_V nodes over Table I) and stores each
 cell in the power form that spline.phi_ch evaluates. The evaluator needs none
 of this module: it depends on the choking model only through the JSON.
 """
@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hypersonic import atmosphere as atm
-from hypersonic import choking, spline
+from hypersonic.vehicle import atmosphere as atm
+from hypersonic.vehicle import choking, spline
 from hypersonic.params import DEG, ENGINE_NAMES, ENVELOPE, TABLE, engine as engine_values
-from hypersonic.spline import N_ALPHA, N_QBAR, N_V
+from hypersonic.vehicle.spline import N_ALPHA, N_QBAR, N_V
 
 
 def _axis_transforms(t, n):
@@ -76,10 +76,10 @@ def fit(n_alpha: int = N_ALPHA, n_qbar: int = N_QBAR, n_v: int = N_V,
     return {
         "description": "Thermal-choking limit Phi_ch(alpha, qbar, V): C2 tensor-product "
                        "cubic spline (not-a-knot interpolant) in (alpha [rad], ln qbar "
-                       "[ln psf], V [ft/s]) of hypersonic.choking.phi_ch_exact. "
+                       "[ln psf], V [ft/s]) of hypersonic.vehicle.choking.phi_ch_exact. "
                        "cells[(i*NQ + j)*NV + k][16*s1 + 4*s2 + s3] multiplies "
                        "u^s1 v^s2 w^s3, local coordinates scaled to [0, 1].",
-        "generated_by": "python -m hypersonic.spline_fit fit"
+        "generated_by": "python -m hypersonic.vehicle.spline_fit fit"
                         + ("" if engine == "seed" else f" --engine {engine}"),
         "nodes": {"alpha": axes[0].tolist(), "lnqbar": axes[1].tolist(), "V": axes[2].tolist()},
         "breaks": {"alpha": ba.tolist(), "lnqbar": bq.tolist(), "V": bv.tolist()},
@@ -157,7 +157,7 @@ def plot_fig1(out: str, qbar: float = 1800.0,
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m hypersonic.spline_fit")
+    parser = argparse.ArgumentParser(prog="python -m hypersonic.vehicle.spline_fit")
     sub = parser.add_subparsers(dest="cmd", required=True)
     p_fit = sub.add_parser("fit", help="regenerate hypersonic/data/phi_ch_spline.json")
     p_fit.add_argument("--engine", default="seed",

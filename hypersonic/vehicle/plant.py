@@ -36,9 +36,9 @@ from .actuator import advance as actuator_advance
 from .atmosphere import H0, HS, RHO0, mach
 from .atmosphere import qbar as dynamic_pressure
 from .envelope import inside
-from .integrate import advance, substeps
+from ..integrate import advance, substeps
 from .model import Vehicle
-from .params import perturbed
+from ..params import perturbed
 from .spline import functions as spline_functions, phi_ch
 from .trim import Trim, trim
 
@@ -109,7 +109,7 @@ class VehicleSystem:
 
     def actuated_step(self, phi: float, targets, positions, dt: float, omega: float,
                       rate: float) -> tuple[float, float]:
-        """step() with the surfaces behind their actuators (hypersonic.actuator):
+        """step() with the surfaces behind their actuators (hypersonic.vehicle.actuator):
         targets = the position-limited (delta_c, delta_e) commands held over dt,
         positions = the actuators' state at the start; returns it at the end.
         See actuated_step (the function)."""
@@ -259,7 +259,7 @@ def actuated_step(v: Vehicle, x, phi: float, targets, positions, dt: float, h_ma
                   omega: float, rate: float):
     """(x, actuator positions) after dt of eq. (1) with Phi and the surface commands
     `targets` held: over each of substeps(dt, h_max) equal sub-intervals the
-    actuators are integrated exactly (hypersonic.actuator.advance) and the vehicle
+    actuators are integrated exactly (hypersonic.vehicle.actuator.advance) and the vehicle
     takes one held_input_step with each deflection held at its exact mean over the
     sub-interval (docs/actuators.md measures the error of this)."""
     n = substeps(dt, h_max)

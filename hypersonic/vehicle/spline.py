@@ -1,7 +1,7 @@
 """Smooth (C2) tensor-product cubic spline of the thermal-choking limit.
 
 Phi_ch(alpha, qbar, V) is fitted (at generation time, with scipy) to the
-first-principles values of ``hypersonic.choking`` on a grid over the seed's
+first-principles values of ``hypersonic.vehicle.choking`` on a grid over the seed's
 Table I ranges, in the coordinates (alpha [rad], ln qbar [ln psf], V [ft/s]):
 ln qbar because the altitude, hence the temperature, is linear in it. The fit
 is the cubic B-spline interpolant with not-a-knot ends along each axis.
@@ -16,7 +16,7 @@ Outside the grid each coordinate uses its end cell's cubic piece, extended:
 the value and its derivatives stay continuous, but the extension is a cubic
 extrapolation, not first principles; keep queries inside Table I.
 
-Regenerate with ``python -m hypersonic.spline_fit fit``.
+Regenerate with ``python -m hypersonic.vehicle.spline_fit fit``.
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ import math
 from bisect import bisect_right
 from pathlib import Path
 
-DATA = Path(__file__).with_name("data") / "phi_ch_spline.json"
+DATA = Path(__file__).resolve().parents[1] / "data" / "phi_ch_spline.json"   # hypersonic/data
 
 
 def data_path(engine: str = "seed") -> Path:
@@ -130,7 +130,7 @@ class EngineSpline:
         path = data_path(engine)
         if not path.exists():
             raise FileNotFoundError(f"no choking spline for engine {engine!r} ({path}); "
-                                    f"generate it: python -m hypersonic.spline_fit fit "
+                                    f"generate it: python -m hypersonic.vehicle.spline_fit fit "
                                     f"--engine {engine}")
         self.engine = engine
         self.meta, (self._ba, self._bq, self._bv), self._cells = _load(path)

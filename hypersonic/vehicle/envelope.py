@@ -1,7 +1,7 @@
 """The admissible ranges of the seed's Table I, checked on plain floats."""
 from __future__ import annotations
 
-from .params import ENVELOPE
+from ..params import ENVELOPE
 
 _RANGES = tuple((name, lo, hi) for name, (lo, hi, _unit) in ENVELOPE.items())
 

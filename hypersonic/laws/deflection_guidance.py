@@ -3,7 +3,7 @@
 The seed (Sec. IV) says the surface limits "can be accomplished in a
 straightforward manner by mimicking the development of the guidance loop for
 V_ref", through h_ref and alpha_ref. This module does it for h_ref (derivation:
-docs/surfaces.md). The command filter of hypersonic.reference gets a variable
+docs/surfaces.md). The command filter of hypersonic.laws.reference gets a variable
 bandwidth kappa_h in place of the fixed omega_h,
 
     h_ref''' = u(kappa_h) = kappa_h^3 (h_c - h_ref) - 3 kappa_h^2 h_ref' - 3 kappa_h h_ref'',
@@ -58,7 +58,7 @@ be, and b_h = beta(u(kappa_h)) with beta convex in u and u the cubic bounds G''
 from below there; when that proves G strictly convex on the bracket, safeguarded
 Newton on G' finds the same minimiser in a few evaluations (on the surfaces
 climb, at every step); otherwise the search above (proximal_search) runs.
-rho_h by the exponential Euler step of its law, as rho (hypersonic.guidance).
+rho_h by the exponential Euler step of its law, as rho (hypersonic.laws.guidance).
 
 Plain floats and tuples (runs every communication step).
 """
@@ -71,8 +71,8 @@ from typing import NamedTuple
 from .controller import commands, delta_from_regressors
 from .design_model import dot, regressor_parts, with_phi
 from .guidance import B0, RHO_LOG_STEP_MIN, rho_rate
-from .params import DELTA_MAX, DELTA_RATE_MAX, PHI_0, PHI_1
-from .scenario import SEED
+from ..params import DELTA_MAX, DELTA_RATE_MAX, PHI_0, PHI_1
+from ..scenario import SEED
 
 # kappa_h in [0, KAPPA_H_MAX_FACTOR kappa_h*] (chosen). 0 freezes the jerk (h_ref''
 # held); above kappa_h* the filter is faster than today's, which the barrier may
@@ -474,7 +474,7 @@ class DeflectionGuidance:
         """(kappa_h, rho_h, evaluation) at t = 0: kappa_h(0) = kappa_h0, rho_h(0) = rho0.
 
         kappa_h0 = 0 (chosen; not the slow manifold, unlike the prefilter's kappa,
-        hypersonic.guidance.AdaptiveGuidance.start): the filter starts with zero
+        hypersonic.laws.guidance.AdaptiveGuidance.start): the filter starts with zero
         jerk, so law (3)'s command at t = 0 is the one of the fixed filter at rest
         (the trim's, on a trim start), and the first step's rate barrier is taken
         from it. The slow manifold at t = 0 has no rate term to weigh (there is no

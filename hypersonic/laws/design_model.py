@@ -4,7 +4,7 @@
     gamma_dot = theta2^T Psi2(x, Phi) + theta2^T B2(x) delta + P2(x) eta
     Q_dot     = theta3^T Psi3(x, Phi) + theta3^T B3(x) delta + P3(x) eta
 
-with delta = (delta_c, delta_e). Derived from hypersonic.model's forces: the
+with delta = (delta_c, delta_e). Derived from hypersonic.vehicle.model's forces: the
 rigid-body part is reproduced exactly; P2 eta, P3 eta (the bending coupling
 through CL_eta, CM_eta) are what the design model leaves out, and so is the
 deflection drag when the plant's surface_drag multiplier is raised from 0.
@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import operator
 
-from .atmosphere import qbar as dynamic_pressure
+from ..vehicle.atmosphere import qbar as dynamic_pressure
 
 _CT_PHI = ("CT_Phi_a3", "CT_Phi_a2", "CT_Phi_a", "CT_Phi_0")
 _CT = ("CT_a3", "CT_a2", "CT_a", "CT_0")

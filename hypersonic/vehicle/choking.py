@@ -19,14 +19,14 @@ In this perfect-gas model Phi_ch depends on qbar only through the altitude's
 temperature (pressure does not enter Rayleigh choking). Constants come from
 ``params.TABLE`` (engine block). Units: ft, slug, lbf, s, rad, deg R.
 
-The smooth spline the vehicle uses (hypersonic.spline) is fitted to this
-model offline: ``python -m hypersonic.spline_fit fit`` (and ``plot`` draws the
+The smooth spline the vehicle uses (hypersonic.vehicle.spline) is fitted to this
+model offline: ``python -m hypersonic.vehicle.spline_fit fit`` (and ``plot`` draws the
 seed's Fig. 1).
 """
 from __future__ import annotations
 
-from hypersonic import atmosphere as atm
-from hypersonic import gasdynamics as gd
+from hypersonic.vehicle import atmosphere as atm
+from hypersonic.vehicle import gasdynamics as gd
 from hypersonic.params import TABLE, DEG, engine as engine_values
 
 TAU1 = TABLE["tau1"].value     # rad, quoted

@@ -44,7 +44,7 @@ from typing import NamedTuple
 from .design_model import (B2C_AT, B2E_AT, B3C_AT, B3E_AT, deflection_drag_coefficients,
                            deflection_drag_rate, dot, regressor_parts, regressors, theta_true,
                            with_phi)
-from .params import ENVELOPE, PHI_0, PHI_1, perturbed
+from ..params import ENVELOPE, PHI_0, PHI_1, perturbed
 
 
 class Box(NamedTuple):

@@ -13,7 +13,7 @@ R sign(e); from |e| = R / omega on, e decays as exp(-omega t) and the rate
 omega |e| stays <= R. delta moves monotonically from its start towards c, so
 |delta| <= P holds whenever it holds at the start. `advance` integrates it
 exactly and also returns the exact mean of delta over the interval, which
-the plant holds over that sub-interval of its step (hypersonic.plant).
+the plant holds over that sub-interval of its step (hypersonic.vehicle.plant).
 
 The fuel limiter clamps the Phi the engine receives to
 [PHI_0, Phi_ch - margin] (the upper bound wins where the two cross: the
@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 
-from .params import PHI_0
+from ..params import PHI_0
 
 
 def position_limit(command: float, limit: float) -> float:

@@ -1,7 +1,7 @@
 """Pseudo-control hedging (PCH) of the seed's reference model: a baseline from the
 literature for the fuel and surface limits (Johnson and Calise; docs/hedging.md).
 
-The reference model is the seed's (hypersonic.reference.Reference, kappa held at
+The reference model is the seed's (hypersonic.laws.reference.Reference, kappa held at
 kappa_star: the prefilter (6), the h_ref command filter on h_c(V_ref), the
 alpha_ref filter). PCH moves it "backwards" by the part of the commanded
 pseudo-control the limited inputs did not deliver, so that the tracking errors
@@ -46,9 +46,9 @@ import math
 from typing import NamedTuple
 
 from .design_model import deflection_drag_rate, dot, regressor_parts, with_phi
-from .integrate import substeps
+from ..integrate import substeps
 from .reference import H_DDOT_TOL, Reference, _accel, _jerk
-from .atmosphere import altitude
+from ..vehicle.atmosphere import altitude
 
 HEDGES = ("nu_V", "nu_gamma", "nu_Q")
 ZERO = (0.0, 0.0, 0.0)
@@ -114,7 +114,7 @@ def _error_after(e0: float, kappa: float, nu: float, t: float, k_V=None) -> floa
 
 def advance(ref: Reference, s, kappa: float, dt: float, h_max: float, hedge=ZERO,
             k_V=None):
-    """The reference state s (hypersonic.reference.STATE) after dt, hedged by
+    """The reference state s (hypersonic.laws.reference.STATE) after dt, hedged by
     `hedge` = (nu_V, nu_gamma, nu_Q) held over the step (module docstring).
     hedge == 0: Reference.advance, bit for bit."""
     nu_V, nu_g, nu_q = hedge

@@ -54,13 +54,13 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from .atmosphere import altitude, dqbar_dh, dqbar_dV
+from ..vehicle.atmosphere import altitude, dqbar_dh, dqbar_dV
 from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate, fraction_bounds, largest_share
 from .design_model import deflection_drag_rate, dot, regressor_parts, regressors, with_phi
-from .params import DEG, PHI_0, PHI_1, V1_BOUNDARY_FRACTION, V1_SCALE_HALVINGS
+from ..params import DEG, PHI_0, PHI_1, V1_BOUNDARY_FRACTION, V1_SCALE_HALVINGS
 from .sampling import predict_measured
-from .scenario import SEED
-from .spline import functions as spline_functions, phi_ch_with_gradient
+from ..scenario import SEED
+from ..vehicle.spline import functions as spline_functions, phi_ch_with_gradient
 
 # b_0 (chosen): the seed asks only for b_0 > 0 with b >= b0_bar > 0 on the domain.
 # -ln(Phi - Phi_0) - ln(Phi_ch - Phi) >= 2 ln(2 / (Phi_ch - Phi_0)), and the spline's
@@ -290,7 +290,7 @@ class HeldPoint(NamedTuple):
 
 def held_point(x, theta1_hat, delta, ch_fn=phi_ch_with_gradient, drag=None) -> HeldPoint:
     """HeldPoint at state x, estimate theta1_hat and deflections delta = (delta_c, delta_e)
-    (ch_fn: the engine's Phi_ch with its gradient, hypersonic.spline.functions; drag:
+    (ch_fn: the engine's Phi_ch with its gradient, hypersonic.vehicle.spline.functions; drag:
     the design model's deflection-drag coefficients, InnerLoop.drag, or None: the known
     term deflection_drag_rate at the held delta joins theta1_hat^T Psi1, and its
     qbar-derivative d(th^T Psi1)/dqbar; delta is held, as for gamma_dot)."""
@@ -598,7 +598,7 @@ class Evaluation(NamedTuple):
 class AdaptiveGuidance:
     """Prefilter (6) with kappa adapted by (10), on top of the fixed reference filters.
 
-    ref: hypersonic.reference.Reference (V_ref, the h_ref command filter, alpha_ref);
+    ref: hypersonic.laws.reference.Reference (V_ref, the h_ref command filter, alpha_ref);
     the state is (s, kappa, rho), s the reference's state. The controller's k_V,
     Gamma_1, Gamma_2 and Theta_1 are needed for Phi, v = Gamma l rho / sigma and
     theta1_hat_dot (they must equal the controller's own).
@@ -782,7 +782,7 @@ class AdaptiveGuidance:
         returned (at the end state) has as kappa_dot the step's actual rate, not
         the stiff law at a point off its slow manifold.
         omega_h: the h_ref filter's bandwidth held over the step (None: the
-        reference's fixed omega_h; hypersonic.deflection_guidance adapts it).
+        reference's fixed omega_h; hypersonic.laws.deflection_guidance adapts it).
 
         One step per communication step, no substeps: in the Gauss-Seidel order
         (plant, guidance, controller) the held inputs are the plant's values at

@@ -14,7 +14,7 @@ with the deflection drag); Newton from alpha = 2 deg.
 
 Command line (issue 13): the trim at any (V, h), e.g. at Parker's point
 
-    python -m hypersonic.trim --V 7702.0808 --h 85000 --surface-drag --json
+    python -m hypersonic.vehicle.trim --V 7702.0808 --h 85000 --surface-drag --json
 
 --surface-drag adds Parker's deflection drag (the plant's k_surface_drag = 1;
 off by default, as in the seed's D = qbar S C_D(alpha)); --rigid removes the
@@ -33,7 +33,7 @@ import numpy as np
 
 from .atmosphere import altitude, mach, qbar as dynamic_pressure
 from .model import Vehicle
-from .params import ENVELOPE, perturbed
+from ..params import ENVELOPE, perturbed
 
 _EQUATIONS = (0, 2, 4, 6, 8, 10)  # V_dot, gamma_dot, Q_dot, eta_i_ddot
 
@@ -195,7 +195,7 @@ def _altitude(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m hypersonic.trim",
+    p = _Parser(prog="python -m hypersonic.vehicle.trim",
                 description="Level-flight trim (gamma = 0) at speed V and altitude h, "
                             "canard held: alpha, delta_e, Phi (and eta when flexible).")
     p.add_argument("--V", type=_speed, required=True, help="speed [ft/s]")

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 
-from . import params
+from .. import params
 from .atmosphere import qbar as dynamic_pressure
 
 STATES = ("V", "h", "gamma", "theta", "Q",

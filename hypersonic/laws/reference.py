@@ -34,8 +34,8 @@ from __future__ import annotations
 
 import math
 
-from .atmosphere import altitude
-from .integrate import substeps
+from ..vehicle.atmosphere import altitude
+from ..integrate import substeps
 
 STATE = ("V_ref", "h_ref", "h_ref_dot", "h_ref_ddot", "alpha_ref", "alpha_ref_dot")
 SIGNALS = ("V_ref", "V_ref_dot", "V_ref_ddot", "h_ref", "h_ref_dot", "h_ref_ddot",
@@ -112,7 +112,7 @@ class Reference:
                 omega_h: float | None = None) -> tuple[float, ...]:
         """SIGNALS at state s, gain kappa and its rate kappa_dot; omega_h: the h_ref
         filter's bandwidth at this instant (None: the fixed self.omega_h; a
-        variable bandwidth kappa_h is hypersonic.deflection_guidance's)."""
+        variable bandwidth kappa_h is hypersonic.laws.deflection_guidance's)."""
         v_dot = -kappa * (s[0] - self.V_inf)
         v_ddot = -kappa_dot * (s[0] - self.V_inf) - kappa * v_dot
         return (s[0], v_dot, v_ddot, s[1], s[2], s[3], self._h_jerk(s, omega_h),
