@@ -29,8 +29,14 @@ def one_system(fmus: dict) -> dict:
     """The FMUs of one closed loop from a map {instance: FMU} that may hold every
     FMU built (ensure_fmus, a test's build of fmus/): the alternatives given under
     their own name are left out; swapped in, they carry the replaced component's
-    instance name (`guidance`), as hedging_compare does."""
-    return {n: p for n, p in fmus.items() if n not in ALTERNATIVES}
+    instance name (`guidance`), as hedging_compare does.
+
+    The components come in COMPONENTS order whatever the map's order: the SSP
+    declares them in it, and the Gauss-Seidel order's ties follow the declaration
+    (orchestrator.graph), so a climb does not depend on how a caller built the map."""
+    kept = {n: p for n, p in fmus.items() if n not in ALTERNATIVES}
+    ordered = {n: kept.pop(n) for n in COMPONENTS if n in kept}
+    return {**ordered, **kept}
 STEP = SEED.step                  # the seed's climb (hypersonic.scenario)
 GUIDED_STOP = SEED.stop_guided
 

@@ -479,3 +479,14 @@ def test_the_rule_count_is_of_steps_not_of_the_start_row():
                           "guidance.v1_scale": [1.0, 0.25, 0.5, 1.0]})
     row = sweep.summarize(frame, Campaign())
     assert row["steps_v1_scaled_controller"] == 1 and row["steps_v1_scaled_guidance"] == 2
+
+
+def test_one_system_declares_the_components_in_one_order():
+    """A map of FMUs in any order (a test's build is alphabetical) gives the SSP's
+    components in COMPONENTS order: the Gauss-Seidel order's ties follow it, and the
+    same vehicle otherwise climbs differently (0.12 ft/s at 133 s, found by the
+    diagram engine's test)."""
+    from studies.parameter_sets import one_system
+
+    given = {"controller": "c", "guidance": "g", "hedging": "x", "plant": "p", "other": "o"}
+    assert list(one_system(given)) == ["plant", "controller", "guidance", "other"]
