@@ -92,6 +92,8 @@ SAMPLED_COEFFICIENTS = ("m", "Iyy", "S", "cbar", "zT") + tuple(
     k for k in COEFFICIENTS if k.startswith(("CL_", "CD_", "CM_", "CT_"))
     and k not in ("CD_de2", "CD_de", "CD_dc2", "CD_dc"))
 OUTSIDE_THETA = ("redraw", "keep")
+# what steps a sample's components (Campaign.engine)
+ENGINES = ("fmu", "diagram")
 MAX_DRAWS = 1000             # redraws before a sample is refused (a level too wide for Theta)
 DEFAULT_LEVEL = 0.1          # chosen: the spread the controller's sets Theta_i contain
 SETTLING_BAND = 0.01         # chosen: 1% of |V_final - V0| (15 ft/s on the seed's climb)
@@ -196,9 +198,17 @@ class Campaign:
     # also measure Proposition 4.1's claims (studies.claims.measure) on each sample
     # that ran to its stop: columns p41_<claim> (the value) and p41_<claim>_holds
     proposition: bool = False
+    # what steps the components (ENGINES): "fmu", the co-simulation of the built FMUs
+    # by orchestrator.simulate, or "diagram", the same component specs stepped in one
+    # process on the same schedule (hypersonic.components.loop.Diagram: bit for bit the
+    # co-simulation, tests/test_loop.py and tests/test_sweep_engine.py). Recorded in
+    # every row, not in the campaign's key: both give the same rows, so a campaign may
+    # be resumed on the other
+    engine: str = "fmu"
 
     def key(self) -> dict:
         d = asdict(self)
+        del d["engine"]
         d["groups"] = list(self.groups)
         d["coefficients"] = list(self.coefficients)
         return d
@@ -235,6 +245,7 @@ def run_sample(task: SampleTask) -> tuple[dict, object]:
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     row["algorithm"] = c.algorithm
     row["step"] = c.step or SEED.step
+    row["engine"] = c.engine
     frame, error = None, None
     values = None
     try:
@@ -243,7 +254,8 @@ def run_sample(task: SampleTask) -> tuple[dict, object]:
             if c.proposition:
                 from . import claims  # noqa: F401 (the core's laws, not an FMU's subset)
         with tempfile.TemporaryDirectory(prefix=f"sweep-{task.sample}-") as out:
-            frame, error, values = run_climb(task, Path(out))
+            run = run_climb if c.engine == "fmu" else run_climb_diagram
+            frame, error, values = run(task, Path(out))
     except Exception as e:  # the campaign records the failure and goes on
         error = f"{type(e).__name__}: {e}"
     if error:
@@ -314,6 +326,37 @@ def run_climb(task: SampleTask, out: Path):
             return None, str(e), values
         return e.results, str(e), values
     return frame, None, values
+
+
+def run_climb_diagram(task: SampleTask, out: Path):
+    """run_climb on the diagram engine: the FMUs' component specs with the same
+    parameter set, stepped in one process on the campaign's schedule and
+    recording what the master records (every output and connected input). A
+    refused step ends the climb without its partial record (out is unused)."""
+    from hypersonic.closed_loop import SPECS, component_parameters
+    from hypersonic.components.loop import Diagram
+
+    c = task.campaign
+    values = sample_values(c, task.multipliers)
+    diagram = Diagram.create(SPECS, component_parameters(values), c.algorithm == "jacobi")
+    step = c.step or SEED.step
+    try:
+        frame = diagram.frame(c.stop, step, stop_when=() if c.keep_going else ("plant.choked",))
+    except Exception as e:  # the row records it, as run_climb records a master's error
+        return None, f"{type(e).__name__}: {e}", values
+    if c.keep_going:   # the master's events of a run that goes on after a choke
+        frame.attrs["events"] = choke_events(frame)
+    return frame, None, values
+
+
+def choke_events(frame) -> list[dict]:
+    """The master's events of plant.choked in a record that went on (keep_going): one
+    at each time it becomes true, {"time", "variable", "stopped": False}."""
+    choked = frame["plant.choked"].to_numpy()
+    times = frame["time"].to_numpy()
+    rising = [i for i in range(len(choked)) if choked[i] and (i == 0 or not choked[i - 1])]
+    return [{"time": float(times[i]), "variable": "plant.choked", "stopped": False}
+            for i in rising]
 
 
 def summarize(frame, c: Campaign) -> dict:
@@ -820,6 +863,10 @@ def register(subparsers) -> None:
     add_algorithm_options(p, jacobi_help="step every FMU from the same inputs (Jacobi, as "
                           "ecos and libcosim do) instead of Gauss-Seidel in the climb's order")
     p.add_argument("--keep-going", action="store_true", help="do not stop a climb at its first choke")
+    p.add_argument("--engine", choices=ENGINES, default="fmu",
+                   help="fmu: the co-simulation of the built FMUs (default); diagram: the "
+                        "same components stepped in one process on the same schedule, "
+                        "bit for bit the co-simulation and about twice as fast")
     p.add_argument("--proposition", action="store_true",
                    help="also measure Proposition 4.1's claims on every sample (p41_* columns)")
     p.add_argument("--retry-failed", action="store_true",
@@ -844,6 +891,11 @@ def check_campaign(campaign: Campaign, samples: int, workers: int) -> None:
     if campaign.algorithm not in algorithms.REGISTRY:
         raise ValueError(f"algorithm {campaign.algorithm!r} must be one of "
                          f"{', '.join(algorithms.names())}")
+    if campaign.engine not in ENGINES:
+        raise ValueError(f"engine {campaign.engine!r} must be one of {', '.join(ENGINES)}")
+    if campaign.engine == "diagram" and campaign.algorithm not in ("gauss-seidel", "jacobi"):
+        raise ValueError(f"the diagram engine steps gauss-seidel or jacobi, not "
+                         f"{campaign.algorithm!r} (use --engine fmu)")
     climb.check_run(campaign.stop, campaign.step or climb.STEP, campaign.kappa)
     if campaign.proposition and not campaign.stop > TAIL:
         raise ValueError(f"--proposition measures the claims over the last {TAIL:g} s: "
@@ -879,7 +931,8 @@ def command_sweep(args) -> int:
                         v_initial=args.v_initial, v_final=args.v_final, qbar=args.qbar,
                         alpha_deg=args.alpha_deg, stop=args.stop, step=args.step,
                         keep_going=args.keep_going,
-                        algorithm=args.algorithm, proposition=args.proposition)
+                        algorithm=args.algorithm, proposition=args.proposition,
+                        engine=args.engine)
     try:
         frame = run_campaign(args.out, args.samples, args.workers, args.scheduler, campaign,
                              retry_failed=args.retry_failed, build_dir=args.build,

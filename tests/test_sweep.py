@@ -481,6 +481,77 @@ def test_the_rule_count_is_of_steps_not_of_the_start_row():
     assert row["steps_v1_scaled_controller"] == 1 and row["steps_v1_scaled_guidance"] == 2
 
 
+# --- the diagram engine ----------------------------------------------------------------
+TIMINGS = {"engine", "worker", "wall_time_s", "cpu_time_s", "finished_at", "sim_wall_time_s"}
+
+
+def same_numbers(a: dict, b: dict) -> list[str]:
+    """The keys of two rows whose values differ (NaN equals NaN), timings aside."""
+    def equal(x, y):
+        return x == y or (isinstance(x, float) and isinstance(y, float) and x != x and y != y)
+    return [k for k in a if k not in TIMINGS and not equal(a[k], b[k])]
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_the_diagram_engine_gives_the_rows_of_the_fmus(fmus, algorithm):
+    """sweep --engine diagram steps the FMUs' component specs in one process on the
+    campaign's schedule: a guided sample's row (its margins, rule counts, final
+    state, Proposition 4.1's columns) equals the co-simulation's in every number,
+    in both schedules, and the two traces are equal."""
+    from dataclasses import replace
+
+    c = Campaign(seed=20261215, stop=sweep.STOP / 3, algorithm=algorithm, proposition=True)
+    m, draws = c.draw(3)
+    rows = {}
+    for engine in sweep.ENGINES:
+        task = sweep.SampleTask(3, m, replace(c, engine=engine), fmus, draws)
+        rows[engine] = sweep.run_sample(task)
+    (fmu, fmu_trace), (diagram, diagram_trace) = rows["fmu"], rows["diagram"]
+    assert fmu["status"] == diagram["status"] == "ok", (fmu["error"], diagram["error"])
+    assert (fmu["engine"], diagram["engine"]) == ("fmu", "diagram")
+    assert any(k.startswith("p41_") for k in fmu) and fmu["steps"] == round(c.stop / 0.02)
+    assert {k: (fmu[k], diagram[k]) for k in same_numbers(fmu, diagram)} == {}
+    assert fmu_trace.equals(diagram_trace)
+
+
+def test_a_campaign_resumes_on_the_other_engine_and_refuses_what_it_cannot_step(fmus,
+                                                                             tmp_path):
+    """The engine is in each row, not in the campaign's key (both give the same rows);
+    the diagram steps Gauss-Seidel and Jacobi only."""
+    first = run_campaign(tmp_path, 2, workers=1, campaign=Campaign(**SHORT), fmus=fmus,
+                         figure=False)
+    both = run_campaign(tmp_path, 4, workers=1, campaign=Campaign(**SHORT, engine="diagram"),
+                        fmus=fmus, figure=False).set_index("sample")
+    assert both.loc[[0, 1], "engine"].tolist() == ["fmu", "fmu"]
+    assert both.loc[[2, 3], "engine"].tolist() == ["diagram", "diagram"]
+    assert (both["status"] == "ok").all() and len(first) == 2
+    alone = run_campaign(tmp_path / "d", 2, workers=1, campaign=Campaign(**SHORT, engine="diagram"),
+                         fmus=fmus, figure=False).set_index("sample")
+    for k in (0, 1):
+        assert same_numbers(both.loc[k].to_dict(), alone.loc[k].to_dict()) == []
+    with pytest.raises(ValueError, match="engine"):
+        run_campaign(tmp_path / "x", 1, campaign=Campaign(**SHORT, engine="numba"), fmus=fmus)
+    from orchestrator import algorithms
+
+    class Toy:
+        name = "toy-engine-test"
+    algorithms.REGISTRY[Toy.name] = Toy()
+    try:
+        with pytest.raises(ValueError, match="diagram engine steps gauss-seidel or jacobi"):
+            run_campaign(tmp_path / "y", 1, fmus=fmus,
+                         campaign=Campaign(**SHORT, engine="diagram", algorithm=Toy.name))
+    finally:
+        del algorithms.REGISTRY[Toy.name]
+
+
+def test_choke_events_are_the_masters_rising_edges():
+    frame = pd.DataFrame({"time": [0.0, 0.02, 0.04, 0.06, 0.08],
+                          "plant.choked": [True, False, True, True, False]})
+    assert sweep.choke_events(frame) == [
+        {"time": 0.0, "variable": "plant.choked", "stopped": False},
+        {"time": 0.04, "variable": "plant.choked", "stopped": False}]
+
+
 def test_one_system_declares_the_components_in_one_order():
     """A map of FMUs in any order (a test's build is alphabetical) gives the SSP's
     components in COMPONENTS order: the Gauss-Seidel order's ties follow it, and the
