@@ -340,13 +340,23 @@ def run_climb_diagram(task: SampleTask, out: Path):
     values = sample_values(c, task.multipliers)
     diagram = Diagram.create(SPECS, component_parameters(values), c.algorithm == "jacobi")
     step = c.step or SEED.step
+    # what the row needs: every column for Proposition 4.1's claims, else the summary's
+    # (recording all of the ~230 columns is about a sixth of a step)
+    record = None if c.proposition else [n for n in diagram.columns() if n in SUMMARY_COLUMNS]
     try:
-        frame = diagram.frame(c.stop, step, stop_when=() if c.keep_going else ("plant.choked",))
+        frame = diagram.frame(c.stop, step, record,
+                              stop_when=() if c.keep_going else ("plant.choked",))
     except Exception as e:  # the row records it, as run_climb records a master's error
         return None, f"{type(e).__name__}: {e}", values
     if c.keep_going:   # the master's events of a run that goes on after a choke
         frame.attrs["events"] = choke_events(frame)
     return frame, None, values
+
+
+# the columns summarize and trace_of read (and plant.choked, for choke_events)
+SUMMARY_COLUMNS = frozenset((
+    "plant.Phi", "plant.Phi_ch", "plant.V", "plant.h", "plant.choked", "controller.Phi_cmd",
+    "controller.V_tilde", "controller.h_tilde", "guidance.v1_scale", "controller.v1_scale"))
 
 
 def choke_events(frame) -> list[dict]:

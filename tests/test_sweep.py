@@ -492,15 +492,18 @@ def same_numbers(a: dict, b: dict) -> list[str]:
     return [k for k in a if k not in TIMINGS and not equal(a[k], b[k])]
 
 
-@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-def test_the_diagram_engine_gives_the_rows_of_the_fmus(fmus, algorithm):
+@pytest.mark.parametrize("algorithm, proposition", [("gauss-seidel", True), ("jacobi", True),
+                                                     ("jacobi", False)])
+def test_the_diagram_engine_gives_the_rows_of_the_fmus(fmus, algorithm, proposition):
     """sweep --engine diagram steps the FMUs' component specs in one process on the
     campaign's schedule: a guided sample's row (its margins, rule counts, final
     state, Proposition 4.1's columns) equals the co-simulation's in every number,
-    in both schedules, and the two traces are equal."""
+    in both schedules, and the two traces are equal; without the claims the diagram
+    records only the summary's columns (SUMMARY_COLUMNS), with the same row."""
     from dataclasses import replace
 
-    c = Campaign(seed=20261215, stop=sweep.STOP / 3, algorithm=algorithm, proposition=True)
+    c = Campaign(seed=20261215, stop=sweep.STOP / 3, algorithm=algorithm,
+                 proposition=proposition)
     m, draws = c.draw(3)
     rows = {}
     for engine in sweep.ENGINES:
@@ -509,7 +512,8 @@ def test_the_diagram_engine_gives_the_rows_of_the_fmus(fmus, algorithm):
     (fmu, fmu_trace), (diagram, diagram_trace) = rows["fmu"], rows["diagram"]
     assert fmu["status"] == diagram["status"] == "ok", (fmu["error"], diagram["error"])
     assert (fmu["engine"], diagram["engine"]) == ("fmu", "diagram")
-    assert any(k.startswith("p41_") for k in fmu) and fmu["steps"] == round(c.stop / 0.02)
+    assert any(k.startswith("p41_") for k in fmu) == proposition
+    assert fmu["steps"] == round(c.stop / 0.02)
     assert {k: (fmu[k], diagram[k]) for k in same_numbers(fmu, diagram)} == {}
     assert fmu_trace.equals(diagram_trace)
 
