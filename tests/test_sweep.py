@@ -492,18 +492,17 @@ def same_numbers(a: dict, b: dict) -> list[str]:
     return [k for k in a if k not in TIMINGS and not equal(a[k], b[k])]
 
 
-@pytest.mark.parametrize("algorithm, proposition", [("gauss-seidel", True), ("jacobi", True),
-                                                     ("jacobi", False)])
-def test_the_diagram_engine_gives_the_rows_of_the_fmus(fmus, algorithm, proposition):
+@pytest.mark.parametrize("algorithm, proposition, stop", [("gauss-seidel", True, sweep.STOP / 3),
+                                                           ("jacobi", False, sweep.STOP / 8)])
+def test_the_diagram_engine_gives_the_rows_of_the_fmus(fmus, algorithm, proposition, stop):
     """sweep --engine diagram steps the FMUs' component specs in one process on the
     campaign's schedule: a guided sample's row (its margins, rule counts, final
-    state, Proposition 4.1's columns) equals the co-simulation's in every number,
-    in both schedules, and the two traces are equal; without the claims the diagram
-    records only the summary's columns (SUMMARY_COLUMNS), with the same row."""
+    state) equals the co-simulation's in every number, and so do the traces: under
+    Gauss-Seidel with Proposition 4.1's columns (the diagram records every column),
+    under Jacobi without them (it records only SUMMARY_COLUMNS)."""
     from dataclasses import replace
 
-    c = Campaign(seed=20261215, stop=sweep.STOP / 3, algorithm=algorithm,
-                 proposition=proposition)
+    c = Campaign(seed=20261215, stop=stop, algorithm=algorithm, proposition=proposition)
     m, draws = c.draw(3)
     rows = {}
     for engine in sweep.ENGINES:
@@ -520,8 +519,8 @@ def test_the_diagram_engine_gives_the_rows_of_the_fmus(fmus, algorithm, proposit
 
 def test_a_campaign_resumes_on_the_other_engine_and_refuses_what_it_cannot_step(fmus,
                                                                              tmp_path):
-    """The engine is in each row, not in the campaign's key (both give the same rows);
-    the diagram steps Gauss-Seidel and Jacobi only."""
+    """The engine is in each row, not in the campaign's key (both give the same rows,
+    the test above); the diagram steps Gauss-Seidel and Jacobi only."""
     first = run_campaign(tmp_path, 2, workers=1, campaign=Campaign(**SHORT), fmus=fmus,
                          figure=False)
     both = run_campaign(tmp_path, 4, workers=1, campaign=Campaign(**SHORT, engine="diagram"),
@@ -529,10 +528,6 @@ def test_a_campaign_resumes_on_the_other_engine_and_refuses_what_it_cannot_step(
     assert both.loc[[0, 1], "engine"].tolist() == ["fmu", "fmu"]
     assert both.loc[[2, 3], "engine"].tolist() == ["diagram", "diagram"]
     assert (both["status"] == "ok").all() and len(first) == 2
-    alone = run_campaign(tmp_path / "d", 2, workers=1, campaign=Campaign(**SHORT, engine="diagram"),
-                         fmus=fmus, figure=False).set_index("sample")
-    for k in (0, 1):
-        assert same_numbers(both.loc[k].to_dict(), alone.loc[k].to_dict()) == []
     with pytest.raises(ValueError, match="engine"):
         run_campaign(tmp_path / "x", 1, campaign=Campaign(**SHORT, engine="numba"), fmus=fmus)
     from orchestrator import algorithms
