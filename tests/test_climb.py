@@ -29,10 +29,10 @@ from studies.climb import (CSV_COLUMNS, GUIDED_STOP, ClimbError, guided_paramete
 
 V_FINAL, QBAR = 10500.0, 1800.0
 TRIM_H = altitude(QBAR, V_FINAL)     # trim altitude of 10500 ft/s at 1800 psf
-# seed 6 is the draw that commands Phi to Phi_0 (the docstring below); the other
-# four run under -m slow: the campaigns (docs/campaigns.md) cover the perturbed vehicle
-# by the thousand, and the default suite must stay under 10 minutes
-SEEDS = [0, 1, 2, 6] + [pytest.param(s, marks=pytest.mark.slow) for s in (3, 4, 5, 7)]
+# seeds 0, 1 and 6 by default (6 is the draw that commands Phi to Phi_0, the docstring
+# below), the other five under -m slow: the campaigns (docs/campaigns.md) cover the
+# perturbed vehicle by the thousand, and the default suite must stay under 10 minutes
+SEEDS = [0, 1, 6] + [pytest.param(s, marks=pytest.mark.slow) for s in (2, 3, 4, 5, 7)]
 
 
 @pytest.fixture(scope="module")

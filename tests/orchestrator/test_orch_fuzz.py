@@ -120,7 +120,7 @@ def cli_examples(examples: int):
     return check
 
 
-test_mutated_command_lines = cli_examples(15)
+test_mutated_command_lines = cli_examples(10)
 test_mutated_command_lines_many = pytest.mark.slow(cli_examples(300))
 
 
@@ -191,7 +191,7 @@ def ssd_examples(examples: int):
     return check
 
 
-test_mutated_ssd_files = ssd_examples(15)
+test_mutated_ssd_files = ssd_examples(10)
 test_mutated_ssd_files_many = pytest.mark.slow(ssd_examples(300))
 
 
