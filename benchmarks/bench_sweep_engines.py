@@ -17,10 +17,7 @@ co-simulation bit for bit).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,38 +25,18 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from studies import climb  # noqa: E402
-from studies.sweep import ENGINES, STOP, Campaign, run_campaign  # noqa: E402
+from studies.sweep import ENGINES, STOP, Campaign, differing_keys  # noqa: E402
 import bench_args  # noqa: E402 (benchmarks/ is the script's folder)
-
-TIMINGS = {"engine", "worker", "wall_time_s", "cpu_time_s", "finished_at", "sim_wall_time_s"}
-
-
-def campaign_run(samples: int, workers: int, campaign: Campaign, fmus) -> tuple[dict, object]:
-    with tempfile.TemporaryDirectory(prefix=f"bench-engines-{campaign.engine}-") as out:
-        start = time.perf_counter()
-        frame = run_campaign(out, samples, workers=workers, campaign=campaign, fmus=fmus,
-                             figure=False, quiet=True)
-        wall = time.perf_counter() - start
-    if (frame["status"] != "ok").any():
-        raise RuntimeError(f"failed samples: {frame[frame['status'] != 'ok']['error'].tolist()}")
-    begin = (frame["finished_at"] - frame["wall_time_s"]).min()
-    span = frame["finished_at"].max() - begin
-    return {"wall": wall, "span": span, "throughput": samples / span,
-            "per_sample": float(frame["wall_time_s"].median())}, frame.set_index("sample")
+from bench_sweep_scaling import timed_campaign  # noqa: E402
 
 
 def differing(a, b) -> list[str]:
-    """Columns (timings aside) where two campaigns' rows differ (NaN equals NaN)."""
-    out = []
-    for column in a.columns:
-        if column in TIMINGS:
-            continue
-        x, y = a[column].to_numpy(), b.loc[a.index, column].to_numpy()
-        same = [(p == q) or (isinstance(p, float) and math.isnan(p) and math.isnan(q))
-                for p, q in zip(x, y)]
-        if not all(same):
-            out.append(column)
-    return out
+    """Columns where two campaigns' rows differ (studies.sweep.differing_keys, by sample)."""
+    found: set[str] = set()
+    for row in a.to_dict("records"):
+        other = b[b["sample"] == row["sample"]].to_dict("records")[0]
+        found.update(differing_keys(row, other))
+    return sorted(found)
 
 
 def main(argv=None) -> int:
@@ -79,7 +56,7 @@ def main(argv=None) -> int:
     for _ in range(args.repeat):
         for engine in ENGINES:
             campaign = Campaign(stop=args.stop, proposition=args.proposition, engine=engine)
-            r, frame = campaign_run(args.samples, args.workers, campaign, fmus)
+            r, frame = timed_campaign(args.samples, args.workers, campaign, fmus)
             rows[engine] = frame
             if engine not in best or r["throughput"] > best[engine]["throughput"]:
                 best[engine] = r

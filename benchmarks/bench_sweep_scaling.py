@@ -31,7 +31,8 @@ import bench_args  # noqa: E402 (benchmarks/ is the script's folder)
 KAPPA = 0.005  # 1/s: the fixed gain that does not choke (studies/accuracy.py)
 
 
-def campaign_throughput(samples: int, workers: int, campaign: Campaign, fmus) -> dict:
+def timed_campaign(samples: int, workers: int, campaign: Campaign, fmus) -> tuple[dict, object]:
+    """One campaign in a fresh folder: (its throughput figures, its table)."""
     with tempfile.TemporaryDirectory(prefix=f"bench-sweep-{workers}-") as out:
         start = time.perf_counter()
         frame = run_campaign(out, samples, workers=workers, campaign=campaign, fmus=fmus,
@@ -43,7 +44,11 @@ def campaign_throughput(samples: int, workers: int, campaign: Campaign, fmus) ->
     span = frame["finished_at"].max() - begin
     return {"wall": wall, "span": span, "throughput": samples / span,
             "per_sample": frame["wall_time_s"].median(),
-            "cpu_share": frame["cpu_time_s"].sum() / frame["wall_time_s"].sum()}
+            "cpu_share": frame["cpu_time_s"].sum() / frame["wall_time_s"].sum()}, frame
+
+
+def campaign_throughput(samples: int, workers: int, campaign: Campaign, fmus) -> dict:
+    return timed_campaign(samples, workers, campaign, fmus)[0]
 
 
 def main(argv=None) -> int:

@@ -343,30 +343,32 @@ def run_climb_diagram(task: SampleTask, out: Path):
     # what the row needs: every column for Proposition 4.1's claims, else the summary's
     # (recording all of the ~230 columns is about a sixth of a step)
     record = None if c.proposition else [n for n in diagram.columns() if n in SUMMARY_COLUMNS]
+    choked = ("plant.choked",)   # the master's stop_when, or its keep_going watch
     try:
-        frame = diagram.frame(c.stop, step, record,
-                              stop_when=() if c.keep_going else ("plant.choked",))
+        frame = diagram.frame(c.stop, step, record, stop_when=() if c.keep_going else choked,
+                              watch=choked if c.keep_going else ())
     except Exception as e:  # the row records it, as run_climb records a master's error
         return None, f"{type(e).__name__}: {e}", values
-    if c.keep_going:   # the master's events of a run that goes on after a choke
-        frame.attrs["events"] = choke_events(frame)
     return frame, None, values
 
 
-# the columns summarize and trace_of read (and plant.choked, for choke_events)
+# the columns summarize and trace_of read
 SUMMARY_COLUMNS = frozenset((
-    "plant.Phi", "plant.Phi_ch", "plant.V", "plant.h", "plant.choked", "controller.Phi_cmd",
+    "plant.Phi", "plant.Phi_ch", "plant.V", "plant.h", "controller.Phi_cmd",
     "controller.V_tilde", "controller.h_tilde", "guidance.v1_scale", "controller.v1_scale"))
+# a row's columns that time the run rather than describe the climb: the two engines'
+# rows agree in every other one (differing_keys)
+TIMING_KEYS = frozenset(("engine", "worker", "wall_time_s", "cpu_time_s", "finished_at",
+                         "sim_wall_time_s"))
 
 
-def choke_events(frame) -> list[dict]:
-    """The master's events of plant.choked in a record that went on (keep_going): one
-    at each time it becomes true, {"time", "variable", "stopped": False}."""
-    choked = frame["plant.choked"].to_numpy()
-    times = frame["time"].to_numpy()
-    rising = [i for i in range(len(choked)) if choked[i] and (i == 0 or not choked[i - 1])]
-    return [{"time": float(times[i]), "variable": "plant.choked", "stopped": False}
-            for i in rising]
+def differing_keys(a: dict, b: dict) -> list[str]:
+    """The keys of row a whose values differ in row b (NaN equals NaN), timings aside."""
+    def equal(x, y):
+        return x == y or (isinstance(x, float) and isinstance(y, float) and x != x and y != y)
+    return [k for k in a if k not in TIMING_KEYS and not equal(a[k], b[k])]
+
+
 
 
 def summarize(frame, c: Campaign) -> dict:

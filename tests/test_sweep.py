@@ -482,16 +482,6 @@ def test_the_rule_count_is_of_steps_not_of_the_start_row():
 
 
 # --- the diagram engine ----------------------------------------------------------------
-TIMINGS = {"engine", "worker", "wall_time_s", "cpu_time_s", "finished_at", "sim_wall_time_s"}
-
-
-def same_numbers(a: dict, b: dict) -> list[str]:
-    """The keys of two rows whose values differ (NaN equals NaN), timings aside."""
-    def equal(x, y):
-        return x == y or (isinstance(x, float) and isinstance(y, float) and x != x and y != y)
-    return [k for k in a if k not in TIMINGS and not equal(a[k], b[k])]
-
-
 @pytest.mark.parametrize("algorithm, proposition, stop", [("gauss-seidel", True, sweep.STOP / 3),
                                                            ("jacobi", False, sweep.STOP / 8)])
 def test_the_diagram_engine_gives_the_rows_of_the_fmus(fmus, algorithm, proposition, stop):
@@ -513,7 +503,7 @@ def test_the_diagram_engine_gives_the_rows_of_the_fmus(fmus, algorithm, proposit
     assert (fmu["engine"], diagram["engine"]) == ("fmu", "diagram")
     assert any(k.startswith("p41_") for k in fmu) == proposition
     assert fmu["steps"] == round(c.stop / 0.02)
-    assert {k: (fmu[k], diagram[k]) for k in same_numbers(fmu, diagram)} == {}
+    assert {k: (fmu[k], diagram[k]) for k in sweep.differing_keys(fmu, diagram)} == {}
     assert fmu_trace.equals(diagram_trace)
 
 
@@ -543,12 +533,25 @@ def test_a_campaign_resumes_on_the_other_engine_and_refuses_what_it_cannot_step(
         del algorithms.REGISTRY[Toy.name]
 
 
-def test_choke_events_are_the_masters_rising_edges():
-    frame = pd.DataFrame({"time": [0.0, 0.02, 0.04, 0.06, 0.08],
-                          "plant.choked": [True, False, True, True, False]})
-    assert sweep.choke_events(frame) == [
-        {"time": 0.0, "variable": "plant.choked", "stopped": False},
-        {"time": 0.04, "variable": "plant.choked", "stopped": False}]
+def test_a_climb_that_goes_on_after_a_choke_has_the_masters_events(fmus, tmp_path):
+    """--keep-going: the diagram notes plant.choked each time it becomes true and goes
+    on (Diagram.run's watch, the master's watch(stop=False)); the seed's gain 75
+    without guidance chokes at once, and both engines give the same events and row."""
+    from dataclasses import replace
+
+    c = Campaign(guided=False, stop=1.0, keep_going=True)
+    m, draws = c.draw(0)
+    task = sweep.SampleTask(0, m, c, fmus, draws)
+    fmu, _, _ = sweep.run_climb(task, tmp_path)
+    diagram, error, _ = sweep.run_climb_diagram(task, tmp_path)
+    assert error is None
+    events = diagram.attrs["events"]
+    assert events and all(e["variable"] == "plant.choked" and not e["stopped"] for e in events)
+    assert events == fmu.attrs["events"]
+    assert diagram["time"].iloc[-1] == fmu["time"].iloc[-1] == 1.0   # it went on
+    rows = [sweep.run_sample(replace(task, campaign=replace(c, engine=e)))[0]
+            for e in sweep.ENGINES]
+    assert rows[0]["choked"] and sweep.differing_keys(*rows) == []
 
 
 def test_one_system_declares_the_components_in_one_order():

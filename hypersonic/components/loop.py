@@ -354,14 +354,16 @@ class Diagram:
         return variable, self.blocks[instance].d, name
 
     def run(self, stop: float, step: float, record=None, record_every: int = 1,
-            stop_when=(), start: float = 0.0):
+            stop_when=(), start: float = 0.0, watch=()):
         """Initialise and step from start to the communication point at stop.
 
         record: the columns ("instance.name"; default self.columns()); stop_when:
         Boolean outputs, the run stopping at the first communication point where
-        one is true (the step's row recorded even off record_every). Returns
-        (times, values, columns, events, steps): a row per recorded point, Booleans
-        as 0.0 / 1.0; events [{"time", "variable", "stopped"}]."""
+        one is true (the step's row recorded even off record_every); watch: Boolean
+        outputs noted at each point where one becomes true, the run going on (the
+        master's watch(stop=False), simulate's keep_going). Returns (times, values,
+        columns, events, steps): a row per recorded point, Booleans as 0.0 / 1.0;
+        events [{"time", "variable", "kind", "stopped"}], as the master's."""
         import numpy as np
 
         if not step > 0.0:
@@ -371,6 +373,7 @@ class Diagram:
         readers = self.readers(columns)
         watched = [self.watch(v) for v in
                    ((stop_when,) if isinstance(stop_when, str) else stop_when)]
+        noted = [(*self.watch(v), [False]) for v in ((watch,) if isinstance(watch, str) else watch)]
         end = max(0, math.ceil((stop - start) / h - 1e-9))
         rows = end // record_every + 2
         times = np.empty(rows)
@@ -387,13 +390,24 @@ class Diagram:
         def stopping(t: float) -> bool:
             for variable, d, name in watched:
                 if d[name]:
-                    events.append({"time": t, "variable": variable, "stopped": True})
+                    events.append({"time": t, "variable": variable, "kind": "became true",
+                                   "stopped": True})
                     return True
             return False
+
+        def noting(t: float) -> None:
+            for variable, d, name, last in noted:
+                value = bool(d[name])
+                if value and not last[0]:
+                    events.append({"time": t, "variable": variable, "kind": "became true",
+                                   "stopped": False})
+                last[0] = value
 
         events: list[dict] = []
         row(0, start)
         n, k = 1, 0
+        if noted:
+            noting(start)
         if watched and stopping(start):
             end = 0
         advance = self.step
@@ -404,6 +418,8 @@ class Diagram:
             if k % record_every == 0:
                 row(n, t)
                 n += 1
+            if noted:
+                noting(t)
             if watched and stopping(t):
                 if k % record_every:
                     row(n, t)
@@ -412,7 +428,7 @@ class Diagram:
         return times[:n], data[:n], columns, events, k
 
     def frame(self, stop: float, step: float, record=None, record_every: int = 1,
-              stop_when=(), start: float = 0.0):
+              stop_when=(), start: float = 0.0, watch=()):
         """run() as a DataFrame: time, then the columns (Booleans as bool); attrs
         "events", "run" (steps, end_time, wall_time_s)."""
         import time as clock
@@ -421,7 +437,7 @@ class Diagram:
 
         wall = clock.perf_counter()
         times, data, columns, events, k = self.run(stop, step, record, record_every,
-                                                   stop_when, start)
+                                                   stop_when, start, watch)
         frame = pd.DataFrame(data, columns=columns)
         frame.insert(0, "time", times)
         for column in columns:
