@@ -25,7 +25,12 @@ PARKER_POINT = (1.5153 * DEG, 2000.0, 7702.0808)
 # --- the engine ------------------------------------------------------------------------
 def test_the_seed_engine_is_the_table_and_its_spline_the_module_functions():
     assert engine("seed") == {"A2_A1": 0.040, "eta_c": 1.0}
-    assert spline.functions("seed") == (spline.phi_ch, spline.phi_ch_with_gradient)
+    # the readable pair is the module functions; the compiled one runs the same
+    # operations on the same table (tests/test_kernels.py holds them bit for bit)
+    assert spline.functions("seed", compiled=False) == (spline.phi_ch, spline.phi_ch_with_gradient)
+    point = (2 * DEG, 1800.0, 9000.0)
+    assert [f(*point) for f in spline.functions("seed")] == [
+        spline.phi_ch(*point), spline.phi_ch_with_gradient(*point)]
     assert choking.phi_ch_exact(2 * DEG, 1800.0, 9000.0, "seed") == choking.phi_ch_exact(
         2 * DEG, 1800.0, 9000.0)
     with pytest.raises(KeyError, match="unknown engine 'nope'"):
@@ -58,7 +63,7 @@ def test_the_parker_engine_meets_its_design_rules():
 def test_the_parker_spline_follows_its_engine():
     value, grad = spline.functions("parker")
     assert spline.data_path("parker").name == "phi_ch_spline_parker.json"
-    assert spline.functions("parker")[0].__self__.meta["engine"]["eta_c"] == 0.9
+    assert spline.functions("parker", compiled=False)[0].__self__.meta["engine"]["eta_c"] == 0.9
     for a, q, v in ((2 * DEG, 1800.0, 9000.0), (2 * DEG, 1800.0, 10500.0), PARKER_POINT,
                     (-3 * DEG, 500.0, 10000.0)):
         exact = choking.phi_ch_exact(a, q, v, "parker")

@@ -39,7 +39,7 @@ from ..integrate import advance, substeps
 from . import atmosphere
 from .model import Vehicle
 from ..params import perturbed
-from .spline import functions as spline_functions, phi_ch
+from .spline import functions as spline_functions
 from .trim import Trim, trim
 
 H_MAX = 0.01  # s, largest substep (chosen): see the note below
@@ -93,7 +93,9 @@ class VehicleSystem:
         self.x = tuple(float(v) for v in x0)
         self.h_max = h_max
         self.engine = engine
-        self.phi_ch = phi_ch if engine == "seed" else spline_functions(engine)[0]
+        # Phi_ch: the readable evaluator until the first step binds the compiled one
+        # (the same value to the last bit; a process that only trims imports no numba)
+        self.phi_ch = spline_functions(engine, compiled=False)[0]
         # the kernel and the coefficients as it takes them, at the first step (_kernels)
         self.coefficients = None
         self._held_step = self._first_step
@@ -130,6 +132,7 @@ class VehicleSystem:
     def _load_kernel(self) -> None:
         self.coefficients = coefficients(self.vehicle)
         self._held_step = _kernels().held_step
+        self.phi_ch = spline_functions(self.engine)[0]
 
     def _first_step(self, _, *arguments):
         """step()'s kernel the first time: loads it, then steps with it."""

@@ -55,9 +55,11 @@ def _reload(path: Path = DATA) -> None:
     global META, _BA, _BQ, _BV, _CELLS, _NQ, _NV
     META, (_BA, _BQ, _BV), _CELLS = _load(path)
     _NQ, _NV = len(_BQ) - 1, len(_BV) - 1
+    _ENGINES.clear()  # functions() binds the tables anew
 
 
 META, _BA, _BQ, _BV, _CELLS, _NQ, _NV = None, [], [], [], [], 0, 0
+_ENGINES: dict = {}  # (engine, compiled) -> (phi_ch, phi_ch_with_gradient): functions()
 if DATA.exists():
     _reload()
 
@@ -145,15 +147,42 @@ class EngineSpline:
                       self._nq, self._nv)
 
 
-_ENGINES: dict = {}
+def functions(engine: str = "seed", compiled: bool = True):
+    """(phi_ch, phi_ch_with_gradient) of the named engine variant: the compiled
+    evaluators (spline_kernel) bound to its table where they compiled, else (or
+    with compiled=False, which imports no numba) the readable ones (for the seed,
+    the module functions). Both run the same operations, to the last bit."""
+    key = (engine, compiled)
+    if key not in _ENGINES:
+        _ENGINES[key] = (compiled and _compiled(engine)) or (
+            (phi_ch, phi_ch_with_gradient) if engine == "seed" else
+            (lambda e: (e.phi_ch, e.phi_ch_with_gradient))(EngineSpline(engine)))
+    return _ENGINES[key]
 
 
-def functions(engine: str = "seed"):
-    """(phi_ch, phi_ch_with_gradient) of the named engine variant; the seed's are the
-    module functions themselves (so the seed's climb runs the same operations)."""
+def _compiled(engine: str):
+    """(phi_ch, phi_ch_with_gradient) of spline_kernel on the engine's table, or None
+    when the kernels run as Python (the readable evaluators are faster then)."""
+    from . import spline_kernel as k
+
+    if not k.COMPILED:
+        return None
+    import numpy as np
+
     if engine == "seed":
-        return phi_ch, phi_ch_with_gradient
-    if engine not in _ENGINES:
-        _ENGINES[engine] = EngineSpline(engine)
-    e = _ENGINES[engine]
-    return e.phi_ch, e.phi_ch_with_gradient
+        ba, bq, bv, cells = _BA, _BQ, _BV, _CELLS
+    else:
+        e = EngineSpline(engine)
+        ba, bq, bv, cells = e._ba, e._bq, e._bv, e._cells
+    ba, bq, bv = (np.array(b, dtype=np.float64) for b in (ba, bq, bv))
+    flat = np.array(k.flat_cells(cells), dtype=np.float64)
+    nq, nv = len(bq) - 1, len(bv) - 1
+    value, with_gradient = k.value, k.with_gradient
+
+    def compiled_phi_ch(alpha: float, qbar: float, V: float) -> float:
+        return value(alpha, qbar, V, ba, bq, bv, flat, nq, nv)
+
+    def compiled_phi_ch_with_gradient(alpha: float, qbar: float, V: float):
+        return with_gradient(alpha, qbar, V, ba, bq, bv, flat, nq, nv)
+
+    return compiled_phi_ch, compiled_phi_ch_with_gradient

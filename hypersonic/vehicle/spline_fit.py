@@ -107,7 +107,8 @@ def _reload(engine: str, path: Path) -> None:
     if engine == "seed":
         spline._reload(path)
     else:
-        spline._ENGINES.pop(engine, None)
+        for compiled in (True, False):
+            spline._ENGINES.pop((engine, compiled), None)
 
 
 def write_json(path: Path | None = None, engine: str = "seed") -> Path:
