@@ -436,41 +436,18 @@ def kappa_backward_euler(kappa_n: float, h: float, rho: float, s: Sensitivity, e
 
 
 def _kappa_root(kappa_n, h, rho, s, eps1, kappa_star, phi_0, tol, max_iter):
-    d = s.dphi_dkappa
-    # F divided by h eps1, so that h = inf (inv_he = 0) is the slow manifold itself
-    inv_he = 1.0 / (h * eps1)
-    if rho <= 0.0 or abs(d) < 1e-300:
-        return (kappa_n * inv_he + kappa_star) / (inv_he + 1.0)
-    ch, phi_n = s.phi_ch, s.phi
-    # bracket in k where Phi(k) is inside
-    k_a = kappa_n + (phi_0 - phi_n) / d
-    k_b = kappa_n + (ch - phi_n) / d
-    lo, hi = (k_a, k_b) if k_a < k_b else (k_b, k_a)
-    if not hi > lo:
-        raise ValueError(f"barrier domain empty: Phi_0 = {phi_0}, Phi_ch = {ch}")
-
-    def F(k):
-        phi = phi_n + d * (k - kappa_n)
-        r_lo, r_hi = 1.0 / (phi - phi_0), 1.0 / (ch - phi)
-        return ((k - kappa_n) * inv_he + k - kappa_star + rho * (r_hi - r_lo) * d,
-                inv_he + 1.0 + rho * d * d * (r_lo * r_lo + r_hi * r_hi))
-
-    k = min(max(kappa_n, lo), hi)
-    if not lo < k < hi:
-        k = 0.5 * (lo + hi)
-    for _ in range(max_iter):
-        f, df = F(k)
-        if f > 0.0:
-            hi = k
-        else:
-            lo = k
-        k_new = k - f / df
-        if not lo < k_new < hi:
-            k_new = 0.5 * (lo + hi)
-        if abs(k_new - k) <= tol * max(1.0, abs(k)) or hi - lo <= tol * max(1.0, abs(k)):
-            return k_new
-        k = k_new
+    """guidance_kernel.kappa_root at the sensitivity s (compiled where numba is)."""
+    global _root
+    if _root is None:   # bound at the first call: importing this module loads no numba
+        from .guidance_kernel import kappa_root as _root
+    k = _root(kappa_n, h, rho, s.dphi_dkappa, s.phi_ch, s.phi, eps1, kappa_star, phi_0, tol,
+              max_iter)
+    if k != k and rho > 0.0 and abs(s.dphi_dkappa) >= 1e-300:
+        raise ValueError(f"barrier domain empty: Phi_0 = {phi_0}, Phi_ch = {s.phi_ch}")
     return k
+
+
+_root = None
 
 
 # --- set-point feasibility (Section IV, and reading-the-paper.md point 6) --------------
