@@ -29,6 +29,15 @@ def python_twin(fn):
     return getattr(fn, "py_func", fn)
 
 
+@pytest.fixture
+def pure(monkeypatch):
+    """Inside a twin, the kernels it calls are their Python source too."""
+    from hypersonic.vehicle import spline_kernel
+
+    monkeypatch.setattr(plant_kernel, "propagator", python_twin(plant_kernel.propagator))
+    monkeypatch.setattr(spline_kernel, "locate", python_twin(spline_kernel.locate))
+
+
 def draws(rng, flexible, count):
     """(coefficients as the kernel and as the twin take them, x, u, h, n) of
     perturbed vehicles about random trims with random disturbances."""
@@ -51,7 +60,7 @@ def draws(rng, flexible, count):
 
 @needs_numba
 @pytest.mark.parametrize("flexible", [True, False])
-def test_compiled_plant_step_is_its_python_source_bit_for_bit(flexible):
+def test_compiled_plant_step_is_its_python_source_bit_for_bit(flexible, pure):
     twin = python_twin(plant_kernel.held_step)
     for c, c_tuple, x, u, h, n in draws(np.random.default_rng(3), flexible, 200):
         got = plant_kernel.held_step(c, x, *u, h, n, flexible)
@@ -69,7 +78,7 @@ def test_compiled_propagator_is_modal_propagator_bit_for_bit():
 
 
 @needs_numba
-def test_a_recorded_climb_is_the_same_with_and_without_the_compiled_plant():
+def test_a_recorded_climb_is_the_same_with_and_without_the_compiled_plant(pure):
     """15,000 steps of 10 ms of a guided-like free run from a trim: the plant
     stepped by the compiled kernel and by its Python source, state by state."""
     system, _ = VehicleSystem.trimmed(7846.0, 2000.0, 1.5 * DEG)
@@ -126,6 +135,7 @@ def test_without_numba_the_python_kernels_run_and_say_so_once(tmp_path):
     (tmp_path / "numba" / "__init__.py").write_text("raise ImportError('broken on purpose')\n")
     env = dict(os.environ, PYTHONPATH=str(tmp_path) + os.pathsep + os.environ.get(
         "PYTHONPATH", ""))
+    env.pop(compiled.SWITCH, None)
     broken = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                             text=True, check=True)
     assert broken.stdout == off.stdout
@@ -164,3 +174,94 @@ def test_the_cache_is_keyed_on_content_not_on_the_folder(tmp_path):
     assert outputs[0][1] == "Counter()"          # the first compiled
     assert outputs[1][1] != "Counter()", outputs  # the second loaded what the first wrote
     assert len(list((tmp_path / "cache").iterdir())) == 1
+
+
+# --- the choking spline (hypersonic/vehicle/spline_kernel.py) ------------------------
+def spline_points(rng, count):
+    """Random (alpha, qbar, V) over Table I and beyond it on every side (the end
+    cells' extension), break points themselves included."""
+    from hypersonic.vehicle import spline
+
+    points = [(a, math_exp(lq), v) for a, lq, v in zip(spline._BA, spline._BQ, spline._BV)]
+    lo = np.array([spline._BA[0], spline._BQ[0], spline._BV[0]])
+    hi = np.array([spline._BA[-1], spline._BQ[-1], spline._BV[-1]])
+    span = hi - lo
+    for a, lq, v in rng.uniform(lo - 0.2 * span, hi + 0.2 * span, (count, 3)):
+        points.append((float(a), math_exp(float(lq)), float(v)))
+    return points
+
+
+def math_exp(x):
+    import math
+
+    return math.exp(x)
+
+
+@needs_numba
+def test_compiled_spline_is_the_readable_evaluator_bit_for_bit():
+    from hypersonic.vehicle import spline
+
+    phi_ch, with_gradient = spline.functions("seed")
+    assert phi_ch is not spline.phi_ch   # the compiled pair serves here
+    for alpha, qbar, V in spline_points(np.random.default_rng(13), 3000):
+        assert phi_ch(alpha, qbar, V) == spline.phi_ch(alpha, qbar, V)
+        assert with_gradient(alpha, qbar, V) == spline.phi_ch_with_gradient(alpha, qbar, V)
+
+
+@needs_numba
+def test_compiled_spline_of_another_engine_is_its_readable_evaluator():
+    from hypersonic.params import ENGINES
+    from hypersonic.vehicle import spline
+
+    others = [e for e in ENGINES if e != "seed" and spline.data_path(e).exists()]
+    if not others:
+        pytest.skip("no other engine's table here")
+    phi_ch, with_gradient = spline.functions(others[0])
+    readable = spline.EngineSpline(others[0])
+    for alpha, qbar, V in spline_points(np.random.default_rng(17), 500):
+        assert phi_ch(alpha, qbar, V) == readable.phi_ch(alpha, qbar, V)
+        assert with_gradient(alpha, qbar, V) == readable.phi_ch_with_gradient(alpha, qbar, V)
+
+
+def test_the_spline_kernels_python_source_is_the_readable_evaluator(pure):
+    """Where numba is missing the readable evaluators serve; the kernels' own
+    Python source must still be the same function (it is what numba compiles)."""
+    from hypersonic.vehicle import spline, spline_kernel
+
+    ba, bq, bv = (tuple(b) for b in (spline._BA, spline._BQ, spline._BV))
+    flat = tuple(spline_kernel.flat_cells(spline._CELLS))
+    nq, nv = len(bq) - 1, len(bv) - 1
+    value = python_twin(spline_kernel.value)
+    with_gradient = python_twin(spline_kernel.with_gradient)
+    for alpha, qbar, V in spline_points(np.random.default_rng(19), 300):
+        assert value(alpha, qbar, V, ba, bq, bv, flat, nq, nv) == spline.phi_ch(alpha, qbar, V)
+        assert with_gradient(alpha, qbar, V, ba, bq, bv, flat, nq, nv) == \
+            spline.phi_ch_with_gradient(alpha, qbar, V)
+
+
+# --- the guidance's kappa root (hypersonic/laws/guidance_kernel.py) ---------------------
+@needs_numba
+def test_compiled_kappa_root_is_its_python_source_bit_for_bit():
+    """Random held states inside the barrier, steps from 1 ms to the slow manifold
+    (h = inf), rho from 0 up, slopes of both signs."""
+    from hypersonic.laws.guidance_kernel import kappa_root
+
+    twin = python_twin(kappa_root)
+    rng = np.random.default_rng(23)
+    for _ in range(3000):
+        phi_0, ch = 0.05, float(rng.uniform(0.2, 1.5))
+        phi_n = float(rng.uniform(phi_0, ch))
+        args = (float(rng.uniform(0.0, 150.0)), float(rng.choice([1e-3, 0.02, 0.04, np.inf])),
+                float(rng.choice([0.0, rng.uniform(0, 10)])), float(rng.normal(0, 1e-3)), ch,
+                phi_n, 0.1, 75.0, phi_0, 1e-13, 100)
+        assert kappa_root(*args) == twin(*args)
+    empty = (75.0, 0.02, 1.0, 1e-3, 0.05, 0.05, 0.1, 75.0, 0.05, 1e-13, 100)
+    assert np.isnan(kappa_root(*empty)) and np.isnan(twin(*empty))
+
+
+def test_an_empty_barrier_domain_is_named():
+    from hypersonic.laws import guidance
+
+    s = guidance.Sensitivity(0.05, 0.05, *([0.0] * 9), 1e-3, (), ())
+    with pytest.raises(ValueError, match="barrier domain empty: Phi_0 = 0.05, Phi_ch = 0.05"):
+        guidance.kappa_backward_euler(75.0, 0.02, 1.0, s, 0.1, 75.0, 0.05)
