@@ -1,29 +1,41 @@
 """Compiled step kernels: numba when it works, the same Python source when not.
 
+    from hypersonic import compiled
     from hypersonic.compiled import kernel
 
     @kernel("UniTuple(float64, 11)(float64[::1], UniTuple(float64, 11), float64)")
     def step(c, x, h): ...
 
-A kernel is written once, in the subset of Python that numba compiles (floats,
-ints, tuples, 1-D float arrays, the math module). `kernel` compiles it for the
-given signature at import (eagerly, so that a failure shows at once and the
-first step costs no compile) and returns numba's dispatcher, whose `py_func`
-is the readable Python of the same source: tests/test_kernels.py holds the two
-to each other bit for bit (same operations, same libm).
+    compiled.load(module)   # module.step is numba's now (if numba serves)
 
-When numba is missing, cannot compile, or HYPERSONIC_COMPILED=0 is set, the
-Python function itself is returned, after one warning line on stderr (none
-when the switch asks for it): results are the same, only slower.
-`COMPILED` says which path this process took.
+A kernel is written once, in the subset of Python that numba compiles (floats,
+ints, tuples, 1-D float arrays, the math module). `kernel` only marks it: the
+module's functions stay Python until `load(module)` compiles every kernel of
+the module for its signature, in the order they are defined (a kernel calls
+the ones above it), and puts numba's dispatchers in their place. A
+dispatcher's `py_func` is the readable Python of the same source:
+tests/test_kernels.py holds the two to each other bit for bit (same
+operations, same libm).
+
+Who loads, and when. Importing numba and loading the kernels costs about
+0.6-0.9 s per process, about what the compiled plant, spline and kappa root
+save over 20,000 steps of the guided climb. So a component steps on the
+Python kernels for its first WARMUP_STEPS steps and loads the compiled ones
+then (or at once, when an earlier component of the process has loaded them):
+a short run (a test, a quick look, an FMU started and stopped) never imports
+numba, and a long run or a campaign's worker pays once.
+
+When numba is missing or cannot compile, or HYPERSONIC_COMPILED=0 is set,
+load() leaves the Python functions in place, after one warning line on stderr
+(none when the switch asks for it): the same results, only slower.
+`COMPILED` says whether this process has compiled kernels.
 
 Caching. numba keys its on-disk cache on the source file's folder, so an FMU
 unpacked into a fresh temporary folder would compile again (about 3 s) at
-every instantiation. ContentCacheLocator keys the cache of our kernels on the
-source file's content instead, in one lasting per-user folder
-(cache_folder()): the first process on a machine compiles and later ones,
-whichever folder their copy of the package sits in, load in well under a
-second.
+every load. ContentCacheLocator keys the cache of our kernels on the source
+file's content instead, in one lasting per-user folder (cache_folder()):
+the first process on a machine compiles and later ones, whichever folder
+their copy of the package sits in, load.
 """
 from __future__ import annotations
 
@@ -35,7 +47,7 @@ from pathlib import Path
 SWITCH = "HYPERSONIC_COMPILED"  # "0": run the Python kernels (no numba import)
 PACKAGE = __name__.partition(".")[0]  # kernels of this package use our locator
 
-COMPILED = False  # True once a kernel compiled (or loaded from the cache)
+COMPILED = False  # True once load() compiled a module's kernels (or loaded them from the cache)
 _warned = False
 
 
@@ -98,35 +110,62 @@ def _locator_class(caching):
     return ContentCacheLocator
 
 
+# Steps a component runs on the Python kernels before it loads the compiled ones
+# (chosen: 30 s of the seed's 0.02 s step; see the module docstring).
+WARMUP_STEPS = 1500
+
+_KERNELS: dict[str, list[tuple[str, str]]] = {}  # module -> [(function, signature)]
+_LOADED: dict[str, bool] = {}                    # module -> whether load() compiled it
+
+
 def kernel(signature: str):
-    """Decorator: the function compiled by numba for `signature` (nopython,
-    cached, no fastmath: IEEE arithmetic as in Python), or the function itself
-    (module docstring)."""
+    """Decorator: marks the function as a kernel of its module for `signature`
+    (nopython, cached, no fastmath: IEEE arithmetic as in Python), compiled by
+    load(module). Returns the function itself."""
 
-    def wrap(fn):
-        global COMPILED
-        numba = _numba()
-        if numba is None:
-            return fn
-        try:
-            compiled = numba.njit(signature, cache=True)(fn)
-        except Exception as e:  # noqa: BLE001 - any compile failure: Python runs
-            _warn(f"{fn.__qualname__} does not compile: {type(e).__name__}: "
-                  f"{str(e).splitlines()[0] if str(e) else ''}")
-            return fn
-        COMPILED = True
-        return compiled
+    def mark(fn):
+        _KERNELS.setdefault(fn.__module__, []).append((fn.__name__, signature))
+        return fn
 
-    return wrap
+    return mark
 
 
-def packer(fn):
-    """How `fn` (a kernel) takes a flat sequence of floats: a contiguous float64
-    array when compiled (one pointer to pass), a tuple when Python runs it (a
-    tuple's items are Python floats: numpy scalars would be slow and would
-    change the results' type)."""
+def loaded(module) -> bool:
+    """Whether load(module) has compiled the module's kernels."""
+    return _LOADED.get(module.__name__, False)
+
+
+def load(module) -> bool:
+    """Compile the module's kernels and put them in place of its functions, once;
+    True if they are compiled now (module docstring)."""
+    global COMPILED
+    name = module.__name__
+    if name in _LOADED:
+        return _LOADED[name]
+    _LOADED[name] = False
+    numba = _numba()
+    if numba is None:
+        return False
+    originals = {f: getattr(module, f) for f, _ in _KERNELS.get(name, [])}
+    try:
+        for function, signature in _KERNELS.get(name, []):
+            setattr(module, function, numba.njit(signature, cache=True)(originals[function]))
+    except Exception as e:  # noqa: BLE001 - any compile failure: Python runs
+        for function, fn in originals.items():
+            setattr(module, function, fn)
+        _warn(f"{name}.{function} does not compile: {type(e).__name__}: "
+              f"{str(e).splitlines()[0] if str(e) else ''}")
+        return False
+    _LOADED[name] = COMPILED = True
+    return True
+
+
+def pack(fn, values):
+    """A flat sequence of floats as the kernel `fn` takes it: a contiguous float64
+    array when compiled (one pointer to pass), a tuple of Python floats when
+    Python runs it (numpy scalars would be slow and change the results' type)."""
     if hasattr(fn, "py_func"):
         import numpy as np
 
-        return lambda values: np.array(values, dtype=np.float64)
-    return tuple
+        return np.array(values, dtype=np.float64)
+    return tuple(float(v) for v in values)

@@ -17,12 +17,15 @@ import numpy as np
 import pytest
 
 from hypersonic import compiled
-from hypersonic.vehicle import plant_kernel
+from hypersonic.laws import guidance_kernel
+from hypersonic.vehicle import plant_kernel, spline_kernel
 from hypersonic.vehicle.plant import VehicleSystem, coefficients, modal_propagator
 
 DEG = np.pi / 180.0
-needs_numba = pytest.mark.skipif(not hasattr(plant_kernel.held_step, "py_func"),
-                                 reason="numba is not available here: only the Python runs")
+KERNEL_MODULES = (plant_kernel, spline_kernel, guidance_kernel)
+HERE = all([compiled.load(m) for m in KERNEL_MODULES])   # this process compiles them
+needs_numba = pytest.mark.skipif(not HERE, reason="numba is not available here: only the "
+                                                  "Python runs")
 
 
 def python_twin(fn):
@@ -115,8 +118,6 @@ def test_coefficients_check_each_modes_damping():
     system, _ = VehicleSystem.trimmed(7846.0, 2000.0, 1.5 * DEG)
     system.vehicle.zeta2 = 1.0
     with pytest.raises(ValueError, match="zeta"):
-        system.step((0.2, 0.0, 0.0), 0.02)
-    with pytest.raises(ValueError, match="zeta"):
         coefficients(system.vehicle)
 
 
@@ -125,7 +126,7 @@ def test_without_numba_the_python_kernels_run_and_say_so_once(tmp_path):
     not import gives one warning line and the same step."""
     code = ("import sys; from hypersonic.vehicle.plant import VehicleSystem;"
             "from hypersonic import compiled;"
-            "s, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026);"
+            "s, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026); s.load_kernels();"
             "s.step((0.2, 0.0, 0.01), 0.02); print(compiled.COMPILED, repr(s.x[0]))")
     env = dict(os.environ, HYPERSONIC_COMPILED="0")
     off = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
@@ -142,8 +143,9 @@ def test_without_numba_the_python_kernels_run_and_say_so_once(tmp_path):
     lines = broken.stderr.splitlines()
     assert len(lines) == 1 and "pure-Python kernels" in lines[0] and "broken on purpose" in \
         lines[0], broken.stderr
-    if compiled.COMPILED:  # this process compiled: the compiled step is the same number
+    if HERE:  # this process compiled: the compiled step is the same number
         s, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026)
+        assert s._held_step is plant_kernel.held_step and hasattr(s._held_step, "py_func")
         s.step((0.2, 0.0, 0.01), 0.02)
         assert repr(s.x[0]) == off.stdout.split()[1]
 
@@ -151,15 +153,16 @@ def test_without_numba_the_python_kernels_run_and_say_so_once(tmp_path):
 def test_the_cache_is_keyed_on_content_not_on_the_folder(tmp_path):
     """Two copies of the package in two folders (as two unpacked FMUs) share
     one cache entry: the second process loads, it does not compile."""
-    if not compiled.COMPILED:
+    if not HERE:
         pytest.skip("numba is not available here")
     import shutil
 
     import hypersonic
 
     src = os.path.dirname(hypersonic.__file__)
-    code = ("import time; t = time.perf_counter(); import hypersonic.vehicle.plant_kernel as k;"
-            "import hypersonic; print(hypersonic.__file__, k.held_step.stats.cache_hits)")
+    code = ("import hypersonic, hypersonic.vehicle.plant_kernel as k;"
+            "from hypersonic import compiled; assert compiled.load(k);"
+            "print(hypersonic.__file__, k.held_step.stats.cache_hits)")
     outputs = []
     for copy in ("a", "b"):
         shutil.copytree(src, tmp_path / copy / "hypersonic",
@@ -265,3 +268,48 @@ def test_an_empty_barrier_domain_is_named():
     s = guidance.Sensitivity(0.05, 0.05, *([0.0] * 9), 1e-3, (), ())
     with pytest.raises(ValueError, match="barrier domain empty: Phi_0 = 0.05, Phi_ch = 0.05"):
         guidance.kappa_backward_euler(75.0, 0.02, 1.0, s, 0.1, 75.0, 0.05)
+
+
+# --- when the compiled kernels are loaded (hypersonic.compiled.WARMUP_STEPS) ----------
+def test_a_short_run_imports_no_numba_and_a_long_one_switches_without_a_trace():
+    """In a fresh process: the seed's plant and guidance through WARMUP_STEPS - 1
+    steps leave numba unimported; the next step loads the kernels; the states
+    are bit for bit those of a run on the Python kernels throughout."""
+    code = textwrap.dedent("""
+        import sys
+        from hypersonic import compiled
+        from hypersonic.vehicle.plant import VehicleSystem
+        s, t = VehicleSystem.trimmed(7846.0, 2000.0, 0.026)
+        u = tuple(t.u)
+        for _ in range(compiled.WARMUP_STEPS - 1):
+            s.step(u, 0.02)
+        print("numba" in sys.modules)
+        for _ in range(200):
+            s.step(u, 0.02)
+        print(compiled.COMPILED, repr(s.x), repr(s.phi_ch(0.03, 1800.0, 9000.0)))
+    """)
+    runs = []
+    for switch in ("1", "0"):
+        env = dict(os.environ, HYPERSONIC_COMPILED=switch)
+        done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                              text=True, check=True)
+        runs.append(done.stdout.splitlines())
+    (short, on), (short_off, off) = runs
+    assert short == "False" and short_off == "False"
+    assert on.split()[0] in ("True", "False") and off.split()[0] == "False"
+    assert on.split(None, 1)[1] == off.split(None, 1)[1]   # the same states, to every digit
+
+
+def test_a_guidance_made_after_the_kernels_loaded_uses_them_at_once():
+    from hypersonic.closed_loop import Parts
+    from hypersonic.laws import guidance as g
+    from hypersonic.vehicle import spline
+
+    if not HERE:
+        pytest.skip("numba is not available here")
+    P = Parts()
+    guid = g.AdaptiveGuidance(g.GuidanceParams(), P.ref, P.loop.gains.k_V, P.loop.gamma[0],
+                              P.loop.gamma[1], P.loop.boxes[0], P.ref_substep)
+    assert guid._warmup == 0 and guid._ch is not spline.phi_ch_with_gradient
+    assert guid._ch(0.03, 1800.0, 9000.0) == spline.phi_ch_with_gradient(0.03, 1800.0, 9000.0)
+    assert hasattr(guidance_kernel.kappa_root, "py_func")

@@ -54,7 +54,9 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from .. import compiled
 from ..vehicle.atmosphere import altitude, dqbar_dh, dqbar_dV
+from . import guidance_kernel
 from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate, fraction_bounds, largest_share
 from .design_model import deflection_drag_rate, dot, regressor_parts, regressors, with_phi
 from ..params import DEG, PHI_0, PHI_1, V1_BOUNDARY_FRACTION, V1_SCALE_HALVINGS
@@ -436,18 +438,13 @@ def kappa_backward_euler(kappa_n: float, h: float, rho: float, s: Sensitivity, e
 
 
 def _kappa_root(kappa_n, h, rho, s, eps1, kappa_star, phi_0, tol, max_iter):
-    """guidance_kernel.kappa_root at the sensitivity s (compiled where numba is)."""
-    global _root
-    if _root is None:   # bound at the first call: importing this module loads no numba
-        from .guidance_kernel import kappa_root as _root
-    k = _root(kappa_n, h, rho, s.dphi_dkappa, s.phi_ch, s.phi, eps1, kappa_star, phi_0, tol,
+    """guidance_kernel.kappa_root at the sensitivity s (compiled once AdaptiveGuidance
+    has loaded the kernels: hypersonic.compiled)."""
+    k = guidance_kernel.kappa_root(kappa_n, h, rho, s.dphi_dkappa, s.phi_ch, s.phi, eps1, kappa_star, phi_0, tol,
               max_iter)
     if k != k and rho > 0.0 and abs(s.dphi_dkappa) >= 1e-300:
         raise ValueError(f"barrier domain empty: Phi_0 = {phi_0}, Phi_ch = {s.phi_ch}")
     return k
-
-
-_root = None
 
 
 # --- set-point feasibility (Section IV, and reading-the-paper.md point 6) --------------
@@ -523,7 +520,7 @@ def check_setpoints(p: GuidanceParams, theta1_nominal, theta1_box=None,
     Raises InfeasibleSetpoint with a one-line message per failing set-point.
     """
     out = []
-    limit = spline_functions(p.engine)[0]
+    limit = spline_functions(p.engine, compiled=False)[0]
     for name, V in (("initial", p.V0_star), ("final", p.Vinf_star)):
         nom = steady_state_phi(theta1_nominal, p.alpha_star, p.qbar_star, V)
         lo, hi = (nom, nom) if theta1_box is None else steady_state_phi_range(
@@ -585,7 +582,7 @@ class AdaptiveGuidance:
     """
 
     __slots__ = ("p", "ref", "k_V", "gamma1", "gamma2", "theta1_set", "ref_substep", "_ch",
-                 "drag", "_bounds_cache")
+                 "drag", "_bounds_cache", "_warmup")
 
     def __init__(self, p: GuidanceParams, ref, k_V: float, gamma1, gamma2, theta1_set,
                  ref_substep: float, drag=None):
@@ -594,9 +591,20 @@ class AdaptiveGuidance:
         self.p, self.ref, self.k_V = p, ref, float(k_V)
         self.gamma1, self.gamma2 = tuple(gamma1), tuple(gamma2)
         self.theta1_set, self.ref_substep = theta1_set, float(ref_substep)
-        self._ch = spline_functions(p.engine)[1]
+        # Phi_ch and the kappa root: the Python kernels for the first WARMUP_STEPS
+        # steps, then the compiled ones (hypersonic.compiled; the same numbers)
+        self._ch = spline_functions(p.engine, compiled=False)[1]
+        self._warmup = compiled.WARMUP_STEPS
+        if compiled.loaded(guidance_kernel):   # another component of this process did
+            self.load_kernels()
         self.drag = drag   # the controller's design-model deflection drag (InnerLoop.drag)
         self._bounds_cache = None   # Theta_1's faces (_theta1_bounds)
+
+    def load_kernels(self) -> None:
+        """Evaluate with the compiled kernels from now on (where they compile)."""
+        self._warmup = 0
+        self._ch = spline_functions(self.p.engine)[1]
+        compiled.load(guidance_kernel)
 
     def initial_state(self, alpha0: float):
         return self.ref.initial_state(self.p.V0_star, alpha0), self.p.kappa0, self.p.rho0
@@ -766,6 +774,10 @@ class AdaptiveGuidance:
         the end of the step, and substeps with them held are less accurate
         than one step (docs/guidance.md, section 4)."""
         p = self.p
+        if self._warmup:
+            self._warmup -= 1
+            if not self._warmup:
+                self.load_kernels()
         if age > 0.0:
             x = predict_measured(x, theta1_hat, theta2_hat, u, age)
         s = self.ref.advance(s, kappa, dt, self.ref_substep, omega_h)

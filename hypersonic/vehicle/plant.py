@@ -36,7 +36,8 @@ from .atmosphere import mach
 from .atmosphere import qbar as dynamic_pressure
 from .envelope import inside
 from ..integrate import advance, substeps
-from . import atmosphere
+from .. import compiled
+from . import atmosphere, plant_kernel
 from .model import Vehicle
 from ..params import perturbed
 from .spline import functions as spline_functions
@@ -93,12 +94,15 @@ class VehicleSystem:
         self.x = tuple(float(v) for v in x0)
         self.h_max = h_max
         self.engine = engine
-        # Phi_ch: the readable evaluator until the first step binds the compiled one
-        # (the same value to the last bit; a process that only trims imports no numba)
+        # the step's kernel and Phi_ch: the Python ones for the first WARMUP_STEPS
+        # steps, then the compiled ones (hypersonic.compiled; the same numbers to
+        # the last bit): a short run imports no numba
         self.phi_ch = spline_functions(engine, compiled=False)[0]
-        # the kernel and the coefficients as it takes them, at the first step (_kernels)
-        self.coefficients = None
-        self._held_step = self._first_step
+        self._held_step = plant_kernel.held_step
+        self.coefficients = coefficients(vehicle, self._held_step)  # as the kernel takes them
+        self._warmup = compiled.WARMUP_STEPS
+        if compiled.loaded(plant_kernel):   # another component of this process loaded them
+            self.load_kernels()
 
     @classmethod
     def trimmed(cls, V: float, qbar: float, alpha: float, multipliers=None,
@@ -110,6 +114,8 @@ class VehicleSystem:
 
     def step(self, u, dt: float) -> None:
         """Integrate over dt with the inputs u held (substeps <= h_max, held_input_step)."""
+        if self._warmup:
+            self._count_step()
         n = substeps(dt, self.h_max)
         x = self._held_step(self.coefficients, self.x, u[0], u[1], u[2], dt / n, n,
                             self.vehicle.flexible)
@@ -123,21 +129,26 @@ class VehicleSystem:
         targets = the position-limited (delta_c, delta_e) commands held over dt,
         positions = the actuators' state at the start; returns it at the end.
         See actuated_step (the function)."""
-        if self.coefficients is None:
-            self._load_kernel()
+        if self._warmup:
+            self._count_step()
         self.x, positions = actuated_step(self.vehicle, self.x, phi, targets, positions, dt,
-                                          self.h_max, omega, rate, self.coefficients)
+                                          self.h_max, omega, rate,
+                                          (self._held_step, self.coefficients))
         return positions
 
-    def _load_kernel(self) -> None:
-        self.coefficients = coefficients(self.vehicle)
-        self._held_step = _kernels().held_step
-        self.phi_ch = spline_functions(self.engine)[0]
+    def _count_step(self) -> None:
+        self._warmup -= 1
+        if not self._warmup:
+            self.load_kernels()
 
-    def _first_step(self, _, *arguments):
-        """step()'s kernel the first time: loads it, then steps with it."""
-        self._load_kernel()
-        return self._held_step(self.coefficients, *arguments)
+    def load_kernels(self) -> None:
+        """Step with the compiled kernels from now on (if they compile: else the
+        Python ones, after one warning line; hypersonic.compiled)."""
+        self._warmup = 0
+        compiled.load(plant_kernel)
+        self._held_step = plant_kernel.held_step
+        self.coefficients = coefficients(self.vehicle, self._held_step)
+        self.phi_ch = spline_functions(self.engine)[0]
 
     def choking_limit(self) -> float:
         """Phi_ch(alpha, qbar, V) at the current state (as measure() computes it)."""
@@ -167,7 +178,7 @@ class VehicleSystem:
 
 
 def held_input_step(v: Vehicle, x, u, dt: float, h_max: float,
-                    packed=None) -> tuple[float, ...]:
+                    kernel=None) -> tuple[float, ...]:
     """x after dt of eq. (1) with u held, substeps(dt, h_max) equal substeps: RK4
     for the rigid body; for the bending modes RK4 with an integrating factor about
     their static deflection (module docstring).
@@ -175,12 +186,12 @@ def held_input_step(v: Vehicle, x, u, dt: float, h_max: float,
     The equations of Vehicle.forces/derivatives (model.py), regrouped: with
     u = (Phi, dc, de) fixed, CT_Phi(a) Phi + CT(a) is one cubic in a, and the
     deflection terms of C_L, C_M, C_D and N_i are constants. The integrator is
-    the kernel plant_kernel.held_step (compiled where numba is); packed is
-    coefficients(v), when the caller keeps it."""
+    the kernel plant_kernel.held_step (compiled or not: hypersonic.compiled);
+    kernel: (that function, coefficients(v) for it) when the caller keeps them."""
     n = substeps(dt, h_max)
-    c = coefficients(v) if packed is None else packed
+    step, c = kernel or _current(v)
     x = tuple(x)
-    end = _kernels().held_step(c, x, u[0], u[1], u[2], dt / n, n, v.flexible)
+    end = step(c, x, u[0], u[1], u[2], dt / n, n, v.flexible)
     if not math.isfinite(end[0] + end[1] + end[2] + end[3] + end[4]):
         return explained_step(c, x, u, dt / n, n, v.flexible)
     return end
@@ -192,33 +203,31 @@ def explained_step(c, x, u, h: float, n: int, flexible: bool) -> tuple[float, ..
     code only carries an inf or NaN on (OverflowError in exp, ValueError, ...),
     so the caller reports the same error whichever ran (or, if Python's run
     ends the same, gets its not-finite state)."""
-    step = _kernels().held_step
+    step = plant_kernel.held_step
     return getattr(step, "py_func", step)(tuple(map(float, c)), x, u[0], u[1], u[2], h, n,
                                           flexible)
 
 
-def coefficients(v: Vehicle):
-    """v's coefficients as plant_kernel.held_step takes them (its COEFFICIENTS, then
-    the atmosphere's constants); checks each mode's damping (modal_propagator)."""
+def coefficients(v: Vehicle, step=None):
+    """v's coefficients as `step` (plant_kernel.held_step, compiled or not; default:
+    the module's now) takes them: its COEFFICIENTS, then the atmosphere's constants.
+    Checks each mode's damping (modal_propagator)."""
     if v.flexible:
         for omega, zeta in ((v.omega1, v.zeta1), (v.omega2, v.zeta2), (v.omega3, v.zeta3)):
             modal_propagator(omega, zeta, 0.0)
-    k = _kernels()
-    return k.pack([getattr(v, name) for name in k.COEFFICIENTS]
-                  + [getattr(atmosphere, name) for name in k.ATMOSPHERE])
+    return compiled.pack(step or plant_kernel.held_step,
+                         [getattr(v, name) for name in plant_kernel.COEFFICIENTS]
+                         + [getattr(atmosphere, name) for name in plant_kernel.ATMOSPHERE])
 
 
-def _kernels():
-    """The module of the compiled step, imported at the first VehicleSystem: a
-    process that only trims (the controller's and guidance's FMUs) does not pay
-    for numba's import (about 0.3 s) and the kernels' load."""
-    from . import plant_kernel
-
-    return plant_kernel
+def _current(v: Vehicle):
+    """(the module's kernel now, v's coefficients for it)."""
+    step = plant_kernel.held_step
+    return step, coefficients(v, step)
 
 
 def actuated_step(v: Vehicle, x, phi: float, targets, positions, dt: float, h_max: float,
-                  omega: float, rate: float, packed=None):
+                  omega: float, rate: float, kernel=None):
     """(x, actuator positions) after dt of eq. (1) with Phi and the surface commands
     `targets` held: over each of substeps(dt, h_max) equal sub-intervals the
     actuators are integrated exactly (hypersonic.vehicle.actuator.advance) and the vehicle
@@ -227,11 +236,11 @@ def actuated_step(v: Vehicle, x, phi: float, targets, positions, dt: float, h_ma
     n = substeps(dt, h_max)
     h = dt / n
     (tc, te), (dc, de) = targets, positions
-    packed = coefficients(v) if packed is None else packed
+    kernel = kernel or _current(v)
     for _ in range(n):
         dc, mc = actuator_advance(dc, tc, h, omega, rate)
         de, me = actuator_advance(de, te, h, omega, rate)
-        x = held_input_step(v, x, (phi, mc, me), h, h, packed)
+        x = held_input_step(v, x, (phi, mc, me), h, h, kernel)
     return x, (dc, de)
 
 

@@ -3,7 +3,7 @@
 `held_step` is plant.held_input_step's integrator (its docstring and the
 module docstring of plant.py say what it integrates and how) written in the
 subset of Python numba compiles: the vehicle's coefficients come in one flat
-float array (`pack`), in the order of COEFFICIENTS, with the atmosphere's
+float array (hypersonic.compiled.pack), in the order of COEFFICIENTS, with the atmosphere's
 constants after them, so that the compiled code depends on nothing but its
 arguments (numba's cache knows only this file). The operations are those of
 the Python step in the same order, so the compiled and the Python runs of this
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from ..compiled import kernel, packer
+from ..compiled import kernel
 
 # The vehicle's coefficients the step reads, in the order of held_step's unpack
 # (tests/test_kernels.py checks the two agree); then the atmosphere's constants.
@@ -156,5 +156,3 @@ def held_step(c, x, phi, dc, de, h, n, flexible):
                   w10 * x3 + w11 * d3 + h6 * (2.0 * u11 * H23 + H4 - H1))
     return (V, alt, gm, th, Q, e1, d1, e2, d2, e3, d3)
 
-
-pack = packer(held_step)  # pack(values) -> what held_step takes as `c`

@@ -163,9 +163,10 @@ def functions(engine: str = "seed", compiled: bool = True):
 def _compiled(engine: str):
     """(phi_ch, phi_ch_with_gradient) of spline_kernel on the engine's table, or None
     when the kernels run as Python (the readable evaluators are faster then)."""
+    from .. import compiled
     from . import spline_kernel as k
 
-    if not k.COMPILED:
+    if not compiled.load(k):
         return None
     import numpy as np
 

@@ -85,5 +85,3 @@ def flat_cells(cells):
     """spline's nested cells (cell, s1, s2, c) as one flat list, in walking order."""
     return [c for cell in cells for row in cell for quad in row for c in quad]
 
-
-COMPILED = hasattr(value, "py_func")

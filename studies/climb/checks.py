@@ -91,7 +91,7 @@ def check_setpoints(v_initial: float, v_final: float, qbar: float, alpha: float,
     vehicle for the seed) is outside Table I or not feasible."""
     check_ranges(v_initial=v_initial, v_final=v_final, qbar=qbar, alpha=alpha)
     vehicle = Vehicle(perturbed(scenario.plant_multipliers()) if scenario.multipliers else None)
-    phi_ch = functions(scenario.engine)[0]
+    phi_ch = functions(scenario.engine, compiled=False)[0]
     for label, V in (("initial", v_initial), ("final", v_final)):
         t = trim(vehicle, V, qbar, alpha)
         values = dict(V=V, h=t.h, gamma=0.0, theta=alpha, Q=0.0, alpha=alpha, qbar=qbar,
@@ -181,7 +181,7 @@ def check_guided_setpoints(values: dict[str, object]) -> None:
                        qbar_star=get("guidance.qbar_star", d.qbar_star),
                        alpha_star=get("guidance.alpha_star", d.alpha_star),
                        engine=ENGINE_NAMES[int(values.get("guidance.engine", 0))])
-    phi_ch = functions(p.engine)[0]
+    phi_ch = functions(p.engine, compiled=False)[0]
     width = get("controller.Theta1_width", law.DEFAULT_WIDTH)
     box = law.box_around(law.NOMINAL[0], width, get("controller.Theta_eps", law.DEFAULT_EPS))
     try:
