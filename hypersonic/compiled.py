@@ -18,12 +18,17 @@ tests/test_kernels.py holds the two to each other bit for bit (same
 operations, same libm).
 
 Who loads, and when. Importing numba and loading the kernels costs about
-0.6-0.9 s per process, about what the compiled plant, spline and kappa root
-save over 20,000 steps of the guided climb. So a component steps on the
-Python kernels for its first WARMUP_STEPS steps and loads the compiled ones
-then (or at once, when an earlier component of the process has loaded them):
-a short run (a test, a quick look, an FMU started and stopped) never imports
-numba, and a long run or a campaign's worker pays once.
+0.6-1.0 s per process; the compiled plant step saves about 25 us and the
+guidance's spline and kappa root about 20 us per component step. So the
+plant and the guidance step on the Python kernels until the process has run
+WARMUP_STEPS component steps (due(): the break-even, a guided climb of about
+450 s at the seed's step), then load the compiled ones: a test, a quick look
+or the seed's 300 s climb never imports numba and loses nothing, and a longer
+run pays the load once, when it has run long enough to have earned it back
+(at most twice the best choice made knowing the run's length in advance).
+A caller that knows the process will run long (a campaign's worker:
+studies.sweep) calls now(), and HYPERSONIC_COMPILED=1 does the same for a
+whole process (a benchmark of the compiled speed).
 
 When numba is missing or cannot compile, or HYPERSONIC_COMPILED=0 is set,
 load() leaves the Python functions in place, after one warning line on stderr
@@ -44,7 +49,7 @@ import os
 import sys
 from pathlib import Path
 
-SWITCH = "HYPERSONIC_COMPILED"  # "0": run the Python kernels (no numba import)
+SWITCH = "HYPERSONIC_COMPILED"  # "0": the Python kernels only; "1": compiled at once
 PACKAGE = __name__.partition(".")[0]  # kernels of this package use our locator
 
 COMPILED = False  # True once load() compiled a module's kernels (or loaded them from the cache)
@@ -110,9 +115,31 @@ def _locator_class(caching):
     return ContentCacheLocator
 
 
-# Steps a component runs on the Python kernels before it loads the compiled ones
-# (chosen: 30 s of the seed's 0.02 s step; see the module docstring).
-WARMUP_STEPS = 1500
+# Component steps a process runs on the Python kernels before it loads the
+# compiled ones (chosen: the break-even of the module docstring, 1 s of load
+# over about 22 us saved per component step, measured on this 2-core machine:
+# docs/performance.md, "Compiled kernels").
+WARMUP_STEPS = 45_000
+_left = 0 if os.environ.get(SWITCH) == "1" else WARMUP_STEPS
+
+
+def due() -> bool:
+    """Counts one component step on the Python kernels; True once the process
+    has run WARMUP_STEPS of them (at once after now() or with the switch at 1)."""
+    global _left
+    _left -= 1
+    return _left <= 0
+
+
+def ready() -> bool:
+    """Whether components made now should load the compiled kernels at once."""
+    return _left <= 0
+
+
+def now() -> None:
+    """Load the compiled kernels at the next step: this process will run long."""
+    global _left
+    _left = 0
 
 _KERNELS: dict[str, list[tuple[str, str]]] = {}  # module -> [(function, signature)]
 _LOADED: dict[str, bool] = {}                    # module -> whether load() compiled it

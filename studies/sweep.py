@@ -76,6 +76,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from hypersonic import compiled
 from hypersonic.params import COEFFICIENTS, DEG, GROUPS
 from hypersonic.scenario import SEED
 
@@ -236,6 +237,7 @@ class SampleTask:
 def run_sample(task: SampleTask) -> tuple[dict, object]:
     """Run one climb; return (row, trace). Never raises for a failing climb:
     the error text goes into the row."""
+    compiled.now()   # a worker runs sample after sample: the compiled kernels pay at once
     wall, cpu = time.perf_counter(), time.process_time()
     c = task.campaign
     row = {"sample": task.sample, "status": "ok", "error": ""}

@@ -270,34 +270,55 @@ def test_an_empty_barrier_domain_is_named():
         guidance.kappa_backward_euler(75.0, 0.02, 1.0, s, 0.1, 75.0, 0.05)
 
 
-# --- when the compiled kernels are loaded (hypersonic.compiled.WARMUP_STEPS) ----------
+# --- when the compiled kernels are loaded (hypersonic.compiled.due) ------------------
+SWITCH_CODE = textwrap.dedent("""
+    import sys
+    from hypersonic import compiled
+    compiled.WARMUP_STEPS = compiled._left = 600   # a short warm-up for the test
+    from hypersonic.vehicle.plant import VehicleSystem
+    s, t = VehicleSystem.trimmed(7846.0, 2000.0, 0.026)
+    u = tuple(t.u)
+    for _ in range(599):
+        s.step(u, 0.02)
+    print("numba" in sys.modules)
+    for _ in range(200):
+        s.step(u, 0.02)
+    late, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026)   # made after the load
+    print(compiled.COMPILED, hasattr(late._held_step, "py_func"), repr(s.x),
+          repr(s.phi_ch(0.03, 1800.0, 9000.0)))
+""")
+
+
 def test_a_short_run_imports_no_numba_and_a_long_one_switches_without_a_trace():
-    """In a fresh process: the seed's plant and guidance through WARMUP_STEPS - 1
-    steps leave numba unimported; the next step loads the kernels; the states
-    are bit for bit those of a run on the Python kernels throughout."""
-    code = textwrap.dedent("""
-        import sys
-        from hypersonic import compiled
-        from hypersonic.vehicle.plant import VehicleSystem
-        s, t = VehicleSystem.trimmed(7846.0, 2000.0, 0.026)
-        u = tuple(t.u)
-        for _ in range(compiled.WARMUP_STEPS - 1):
-            s.step(u, 0.02)
-        print("numba" in sys.modules)
-        for _ in range(200):
-            s.step(u, 0.02)
-        print(compiled.COMPILED, repr(s.x), repr(s.phi_ch(0.03, 1800.0, 9000.0)))
-    """)
+    """In a fresh process: a plant through one step less than the warm-up leaves
+    numba unimported; the next step loads the kernels, and a plant made later
+    starts on them; the states are bit for bit those of a run on the Python
+    kernels throughout (HYPERSONIC_COMPILED=0)."""
     runs = []
-    for switch in ("1", "0"):
-        env = dict(os.environ, HYPERSONIC_COMPILED=switch)
-        done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                              text=True, check=True)
+    for switch in (None, "0"):
+        env = {k: v for k, v in os.environ.items() if k != compiled.SWITCH}
+        if switch:
+            env[compiled.SWITCH] = switch
+        done = subprocess.run([sys.executable, "-c", SWITCH_CODE], env=env,
+                              capture_output=True, text=True, check=True)
         runs.append(done.stdout.splitlines())
     (short, on), (short_off, off) = runs
     assert short == "False" and short_off == "False"
-    assert on.split()[0] in ("True", "False") and off.split()[0] == "False"
-    assert on.split(None, 1)[1] == off.split(None, 1)[1]   # the same states, to every digit
+    on_compiled, on_late, on_rest = on.split(None, 2)
+    off_compiled, off_late, off_rest = off.split(None, 2)
+    assert on_compiled == on_late and on_compiled in ("True", "False")
+    assert off_compiled == off_late == "False"
+    assert on_rest == off_rest   # the same states and Phi_ch, to every digit
+
+
+@needs_numba
+def test_the_switch_at_1_loads_at_once():
+    code = ("import sys; from hypersonic.vehicle.plant import VehicleSystem;"
+            "s, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026);"
+            "print(hasattr(s._held_step, 'py_func'))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True, env=dict(os.environ, HYPERSONIC_COMPILED="1"))
+    assert done.stdout.strip() == "True"
 
 
 def test_a_guidance_made_after_the_kernels_loaded_uses_them_at_once():
@@ -310,6 +331,6 @@ def test_a_guidance_made_after_the_kernels_loaded_uses_them_at_once():
     P = Parts()
     guid = g.AdaptiveGuidance(g.GuidanceParams(), P.ref, P.loop.gains.k_V, P.loop.gamma[0],
                               P.loop.gamma[1], P.loop.boxes[0], P.ref_substep)
-    assert guid._warmup == 0 and guid._ch is not spline.phi_ch_with_gradient
+    assert guid._warmup is False and guid._ch is not spline.phi_ch_with_gradient
     assert guid._ch(0.03, 1800.0, 9000.0) == spline.phi_ch_with_gradient(0.03, 1800.0, 9000.0)
     assert hasattr(guidance_kernel.kappa_root, "py_func")

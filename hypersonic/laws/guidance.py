@@ -591,18 +591,18 @@ class AdaptiveGuidance:
         self.p, self.ref, self.k_V = p, ref, float(k_V)
         self.gamma1, self.gamma2 = tuple(gamma1), tuple(gamma2)
         self.theta1_set, self.ref_substep = theta1_set, float(ref_substep)
-        # Phi_ch and the kappa root: the Python kernels for the first WARMUP_STEPS
-        # steps, then the compiled ones (hypersonic.compiled; the same numbers)
+        # Phi_ch and the kappa root: the Python kernels until the process has run
+        # long enough (hypersonic.compiled.due), then the compiled ones (the same numbers)
         self._ch = spline_functions(p.engine, compiled=False)[1]
-        self._warmup = compiled.WARMUP_STEPS
-        if compiled.loaded(guidance_kernel):   # another component of this process did
+        self._warmup = True
+        if compiled.loaded(guidance_kernel) or compiled.ready():
             self.load_kernels()
         self.drag = drag   # the controller's design-model deflection drag (InnerLoop.drag)
         self._bounds_cache = None   # Theta_1's faces (_theta1_bounds)
 
     def load_kernels(self) -> None:
         """Evaluate with the compiled kernels from now on (where they compile)."""
-        self._warmup = 0
+        self._warmup = False
         self._ch = spline_functions(self.p.engine)[1]
         compiled.load(guidance_kernel)
 
@@ -774,10 +774,8 @@ class AdaptiveGuidance:
         the end of the step, and substeps with them held are less accurate
         than one step (docs/guidance.md, section 4)."""
         p = self.p
-        if self._warmup:
-            self._warmup -= 1
-            if not self._warmup:
-                self.load_kernels()
+        if self._warmup and compiled.due():
+            self.load_kernels()
         if age > 0.0:
             x = predict_measured(x, theta1_hat, theta2_hat, u, age)
         s = self.ref.advance(s, kappa, dt, self.ref_substep, omega_h)

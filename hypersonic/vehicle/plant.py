@@ -94,14 +94,14 @@ class VehicleSystem:
         self.x = tuple(float(v) for v in x0)
         self.h_max = h_max
         self.engine = engine
-        # the step's kernel and Phi_ch: the Python ones for the first WARMUP_STEPS
-        # steps, then the compiled ones (hypersonic.compiled; the same numbers to
-        # the last bit): a short run imports no numba
+        # the step's kernel and Phi_ch: the Python ones until the process has run
+        # long enough (hypersonic.compiled.due), then the compiled ones (the same
+        # numbers to the last bit): a short run imports no numba
         self.phi_ch = spline_functions(engine, compiled=False)[0]
         self._held_step = plant_kernel.held_step
         self.coefficients = coefficients(vehicle, self._held_step)  # as the kernel takes them
-        self._warmup = compiled.WARMUP_STEPS
-        if compiled.loaded(plant_kernel):   # another component of this process loaded them
+        self._warmup = True
+        if compiled.loaded(plant_kernel) or compiled.ready():
             self.load_kernels()
 
     @classmethod
@@ -114,8 +114,8 @@ class VehicleSystem:
 
     def step(self, u, dt: float) -> None:
         """Integrate over dt with the inputs u held (substeps <= h_max, held_input_step)."""
-        if self._warmup:
-            self._count_step()
+        if self._warmup and compiled.due():
+            self.load_kernels()
         n = substeps(dt, self.h_max)
         x = self._held_step(self.coefficients, self.x, u[0], u[1], u[2], dt / n, n,
                             self.vehicle.flexible)
@@ -129,22 +129,17 @@ class VehicleSystem:
         targets = the position-limited (delta_c, delta_e) commands held over dt,
         positions = the actuators' state at the start; returns it at the end.
         See actuated_step (the function)."""
-        if self._warmup:
-            self._count_step()
+        if self._warmup and compiled.due():
+            self.load_kernels()
         self.x, positions = actuated_step(self.vehicle, self.x, phi, targets, positions, dt,
                                           self.h_max, omega, rate,
                                           (self._held_step, self.coefficients))
         return positions
 
-    def _count_step(self) -> None:
-        self._warmup -= 1
-        if not self._warmup:
-            self.load_kernels()
-
     def load_kernels(self) -> None:
         """Step with the compiled kernels from now on (if they compile: else the
         Python ones, after one warning line; hypersonic.compiled)."""
-        self._warmup = 0
+        self._warmup = False
         compiled.load(plant_kernel)
         self._held_step = plant_kernel.held_step
         self.coefficients = coefficients(self.vehicle, self._held_step)
