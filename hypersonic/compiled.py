@@ -44,6 +44,7 @@ their copy of the package sits in, load.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import sys
@@ -141,18 +142,20 @@ def now() -> None:
     global _left
     _left = 0
 
-_KERNELS: dict[str, list[tuple[str, str]]] = {}  # module -> [(function, signature)]
+_KERNELS: dict[str, list[tuple[str, str, object]]] = {}  # module -> [(name, signature, fn)]
 _LOADED: dict[str, bool] = {}                    # module -> whether load() compiled it
 
 
-def kernel(signature: str):
+def kernel(signature: str, memo: bool = False):
     """Decorator: marks the function as a kernel of its module for `signature`
     (nopython, cached, no fastmath: IEEE arithmetic as in Python), compiled by
-    load(module). Returns the function itself."""
+    load(module). Returns the function itself, or with memo=True (a pure
+    function called with few distinct arguments) its lru_cache while it runs as
+    Python: the same values, computed once."""
 
     def mark(fn):
-        _KERNELS.setdefault(fn.__module__, []).append((fn.__name__, signature))
-        return fn
+        _KERNELS.setdefault(fn.__module__, []).append((fn.__name__, signature, fn))
+        return functools.lru_cache(maxsize=64)(fn) if memo else fn
 
     return mark
 
@@ -173,10 +176,11 @@ def load(module) -> bool:
     numba = _numba()
     if numba is None:
         return False
-    originals = {f: getattr(module, f) for f, _ in _KERNELS.get(name, [])}
+    kernels = _KERNELS.get(name, [])
+    originals = {f: getattr(module, f) for f, _, _ in kernels}
     try:
-        for function, signature in _KERNELS.get(name, []):
-            setattr(module, function, numba.njit(signature, cache=True)(originals[function]))
+        for function, signature, fn in kernels:
+            setattr(module, function, numba.njit(signature, cache=True)(fn))
     except Exception as e:  # noqa: BLE001 - any compile failure: Python runs
         for function, fn in originals.items():
             setattr(module, function, fn)

@@ -30,7 +30,7 @@ COEFFICIENTS = (
 ATMOSPHERE = ("RHO0", "H0", "HS")  # hypersonic.vehicle.atmosphere's, appended
 
 
-@kernel("UniTuple(float64, 4)(float64, float64, float64)")
+@kernel("UniTuple(float64, 4)(float64, float64, float64)", memo=True)
 def propagator(omega, zeta, tau):
     """exp(L tau) of a bending mode's free dynamics, row-major (plant.modal_propagator,
     which checks 0 <= zeta < 1; pack() calls it for every mode)."""
