@@ -142,6 +142,7 @@ def now() -> None:
     global _left
     _left = 0
 
+
 _KERNELS: dict[str, list[tuple[str, str, object]]] = {}  # module -> [(name, signature, fn)]
 _LOADED: dict[str, bool] = {}                    # module -> whether load() compiled it
 

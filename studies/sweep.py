@@ -371,8 +371,6 @@ def differing_keys(a: dict, b: dict) -> list[str]:
     return [k for k in a if k not in TIMING_KEYS and not equal(a[k], b[k])]
 
 
-
-
 def summarize(frame, c: Campaign) -> dict:
     """The row's numbers from a climb's results (NaN where there are none)."""
     import numpy as np

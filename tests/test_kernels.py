@@ -145,7 +145,7 @@ def test_without_numba_the_python_kernels_run_and_say_so_once(tmp_path):
         lines[0], broken.stderr
     if HERE:  # this process compiled: the compiled step is the same number
         s, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026)
-        assert s._held_step is plant_kernel.held_step and hasattr(s._held_step, "py_func")
+        assert s.kernel[0] is plant_kernel.held_step and hasattr(s.kernel[0], "py_func")
         s.step((0.2, 0.0, 0.01), 0.02)
         assert repr(s.x[0]) == off.stdout.split()[1]
 
@@ -284,7 +284,7 @@ SWITCH_CODE = textwrap.dedent("""
     for _ in range(200):
         s.step(u, 0.02)
     late, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026)   # made after the load
-    print(compiled.COMPILED, hasattr(late._held_step, "py_func"), repr(s.x),
+    print(compiled.COMPILED, hasattr(late.kernel[0], "py_func"), repr(s.x),
           repr(s.phi_ch(0.03, 1800.0, 9000.0)))
 """)
 
@@ -315,7 +315,7 @@ def test_a_short_run_imports_no_numba_and_a_long_one_switches_without_a_trace():
 def test_the_switch_at_1_loads_at_once():
     code = ("import sys; from hypersonic.vehicle.plant import VehicleSystem;"
             "s, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026);"
-            "print(hasattr(s._held_step, 'py_func'))")
+            "print(hasattr(s.kernel[0], 'py_func'))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True, env=dict(os.environ, HYPERSONIC_COMPILED="1"))
     assert done.stdout.strip() == "True"

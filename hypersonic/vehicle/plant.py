@@ -98,8 +98,7 @@ class VehicleSystem:
         # long enough (hypersonic.compiled.due), then the compiled ones (the same
         # numbers to the last bit): a short run imports no numba
         self.phi_ch = spline_functions(engine, compiled=False)[0]
-        self._held_step = plant_kernel.held_step
-        self.coefficients = coefficients(vehicle, self._held_step)  # as the kernel takes them
+        self.kernel = _current(vehicle)   # (plant_kernel.held_step, coefficients for it)
         self._warmup = True
         if compiled.loaded(plant_kernel) or compiled.ready():
             self.load_kernels()
@@ -116,12 +115,7 @@ class VehicleSystem:
         """Integrate over dt with the inputs u held (substeps <= h_max, held_input_step)."""
         if self._warmup and compiled.due():
             self.load_kernels()
-        n = substeps(dt, self.h_max)
-        x = self._held_step(self.coefficients, self.x, u[0], u[1], u[2], dt / n, n,
-                            self.vehicle.flexible)
-        if not math.isfinite(x[0] + x[1] + x[2] + x[3] + x[4]):
-            x = explained_step(self.coefficients, self.x, u, dt / n, n, self.vehicle.flexible)
-        self.x = x
+        self.x = held_input_step(self.vehicle, self.x, u, dt, self.h_max, self.kernel)
 
     def actuated_step(self, phi: float, targets, positions, dt: float, omega: float,
                       rate: float) -> tuple[float, float]:
@@ -132,8 +126,7 @@ class VehicleSystem:
         if self._warmup and compiled.due():
             self.load_kernels()
         self.x, positions = actuated_step(self.vehicle, self.x, phi, targets, positions, dt,
-                                          self.h_max, omega, rate,
-                                          (self._held_step, self.coefficients))
+                                          self.h_max, omega, rate, self.kernel)
         return positions
 
     def load_kernels(self) -> None:
@@ -141,8 +134,7 @@ class VehicleSystem:
         Python ones, after one warning line; hypersonic.compiled)."""
         self._warmup = False
         compiled.load(plant_kernel)
-        self._held_step = plant_kernel.held_step
-        self.coefficients = coefficients(self.vehicle, self._held_step)
+        self.kernel = _current(self.vehicle)
         self.phi_ch = spline_functions(self.engine)[0]
 
     def choking_limit(self) -> float:
