@@ -334,3 +334,107 @@ def test_a_guidance_made_after_the_kernels_loaded_uses_them_at_once():
     assert guid._warmup is False and guid._ch is not spline.phi_ch_with_gradient
     assert guid._ch(0.03, 1800.0, 9000.0) == spline.phi_ch_with_gradient(0.03, 1800.0, 9000.0)
     assert hasattr(guidance_kernel.kappa_root, "py_func")
+
+
+# --- the guidance's step (guidance_kernel.advance against AdaptiveGuidance's Python) ----
+def floats(value):
+    """Every float in a (nested) result, as its bits (NaN == NaN, -0.0 != 0.0)."""
+    if isinstance(value, (tuple, list)):
+        return tuple(b for v in value for b in floats(v))
+    return (np.float64(value).tobytes(),) if isinstance(value, float) else (value,)
+
+
+def test_the_guidance_kernels_constants_are_the_readable_ones():
+    from hypersonic import params
+    from hypersonic.laws import guidance
+
+    assert guidance_kernel.RHO_LOG_STEP_MIN == guidance.RHO_LOG_STEP_MIN
+    assert guidance_kernel.V1_SCALE_HALVINGS == params.V1_SCALE_HALVINGS
+
+
+def guidance_for(drag: bool):
+    from hypersonic.closed_loop import Parts
+    from hypersonic.laws import controller as law, guidance as g
+
+    P = Parts()
+    guid = g.AdaptiveGuidance(g.GuidanceParams(), P.ref, P.loop.gains.k_V, P.loop.gamma[0],
+                              P.loop.gamma[1], P.loop.boxes[0], P.ref_substep,
+                              law.NOMINAL_DEFLECTION_DRAG if drag else None)
+    return P, guid
+
+
+@needs_numba
+@pytest.mark.parametrize("drag", [False, True])
+def test_compiled_guidance_step_is_the_readable_one_bit_for_bit_on_random_draws(drag):
+    """Random held inputs about the climb: estimates anywhere in Theta_1 and
+    Theta_2, V_ref between the set-points, kappa and rho over their ranges,
+    states near both barriers (v1's step rule binds, Phi leaves the domain)."""
+    from hypersonic.laws.controller import box_bounds
+    from hypersonic.params import PHI_0
+
+    P, guid = guidance_for(drag)
+    guid.load_kernels()
+    assert guid._kernel is not None
+    rng = np.random.default_rng(29)
+    lo1, hi1 = box_bounds(P.loop.boxes[0])
+    lo2, hi2 = box_bounds(P.loop.boxes[1])
+    seen = {"scaled": 0, "outside": 0, "refused": 0}
+    s0, _, _ = guid.initial_state(P.x0[3] - P.x0[2])
+    for _ in range(3000):
+        x = tuple(float(v) for v in np.array(P.x0[:5]) + rng.normal(0, 1, 5)
+                  * [rng.choice([1.0, 30.0]), 200.0, 0.005, 0.01, 0.01])
+        th1 = tuple(float(v) for v in rng.uniform(lo1, hi1))
+        th2 = tuple(float(v) for v in rng.uniform(lo2, hi2))
+        delta = (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.2, 0.2)))
+        s = (float(rng.uniform(7800.0, 9100.0)),) + tuple(s0[1:])
+        kappa = float(rng.choice([0.0, rng.uniform(0.0, 150.0), 750.0]))
+        rho = float(rng.choice([1e-300, rng.uniform(0.0, 2.0), 50.0]))
+        dt = float(rng.choice([0.005, 0.02, 0.04]))
+        fast = guid._advance_compiled(s, kappa, rho, x, th1, th2, delta, dt)
+        try:
+            slow = guid.advance_readable(s, kappa, rho, x, th1, th2, delta, dt)
+        except ValueError:
+            assert fast is None
+            seen["refused"] += 1
+            continue
+        assert fast is not None
+        assert floats(fast) == floats(slow)
+        seen["scaled"] += slow[3].v1_scale < 1.0
+        seen["outside"] += not slow[3].inside
+    # the two refusals: theta1_hat^T B1 = 0 and Phi_ch at Phi_0 (an empty domain)
+    x, th2 = tuple(P.x0[:5]), tuple(P.theta0[1])
+    for th1, ch in (((0.0,) * 12, guid._ch),
+                    (tuple(P.theta0[0]), lambda *a: (PHI_0, 0.0, 0.0, 0.0))):
+        guid._ch = ch
+        assert guid._advance_compiled(s0, 0.1, 1.0, x, th1, th2, (0.0, 0.0), 0.02) is None
+        with pytest.raises(ValueError, match="must be positive|barrier domain empty"):
+            guid.advance_readable(s0, 0.1, 1.0, x, th1, th2, (0.0, 0.0), 0.02)
+        seen["refused"] += 1
+    assert min(seen.values()) > 0, seen   # every branch was taken
+
+
+@needs_numba
+@pytest.mark.parametrize("jacobi", [False, True])
+def test_a_guided_climb_steps_its_guidance_the_same_compiled_and_readable(jacobi, monkeypatch):
+    """Every step of 60 s of the seed's guided climb on a perturbed vehicle: the
+    compiled step gives what the readable one gives, to the bit."""
+    from hypersonic.closed_loop import SampledLoop
+    from hypersonic.laws import guidance as g
+    from studies.climb import guided_parameters
+
+    compiled_step = g.AdaptiveGuidance._advance_compiled
+    steps = []
+
+    def both(self, s, kappa, rho, x, th1, th2, delta, dt):
+        fast = compiled_step(self, s, kappa, rho, x, th1, th2, delta, dt)
+        assert floats(fast) == floats(self.advance_readable(s, kappa, rho, x, th1, th2,
+                                                            delta, dt))
+        steps.append(fast[3].v1_scale)
+        return fast
+
+    monkeypatch.setattr(g.AdaptiveGuidance, "_advance_compiled", both)
+    monkeypatch.setattr(compiled, "_left", 0)   # the kernels at the first step
+    values = guided_parameters(9000.0, 10500.0, 1800.0, 2.0 * DEG, True,
+                               {"thrust": 0.9, "drag": 1.1, "lift": 0.95})
+    SampledLoop(values).run(60.0, 0.02, jacobi=jacobi)
+    assert len(steps) == 3000

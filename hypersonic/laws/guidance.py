@@ -54,8 +54,10 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from .. import compiled
-from ..vehicle.atmosphere import altitude, dqbar_dh, dqbar_dV
+from ..vehicle.atmosphere import altitude, dqbar_dh, dqbar_dV, qbar as dynamic_pressure
 from . import guidance_kernel
 from .controller import DEFAULT_GAMMA_SCALES, adaptation_rate, fraction_bounds, largest_share
 from .design_model import deflection_drag_rate, dot, regressor_parts, regressors, with_phi
@@ -582,7 +584,7 @@ class AdaptiveGuidance:
     """
 
     __slots__ = ("p", "ref", "k_V", "gamma1", "gamma2", "theta1_set", "ref_substep", "_ch",
-                 "drag", "_bounds_cache", "_warmup")
+                 "drag", "_bounds_cache", "_warmup", "_kernel")
 
     def __init__(self, p: GuidanceParams, ref, k_V: float, gamma1, gamma2, theta1_set,
                  ref_substep: float, drag=None):
@@ -595,16 +597,37 @@ class AdaptiveGuidance:
         # long enough (hypersonic.compiled.due), then the compiled ones (the same numbers)
         self._ch = spline_functions(p.engine, compiled=False)[1]
         self._warmup = True
-        if compiled.loaded(guidance_kernel) or compiled.ready():
-            self.load_kernels()
+        self._kernel = None   # (constants, results) of guidance_kernel.advance, once compiled
         self.drag = drag   # the controller's design-model deflection drag (InnerLoop.drag)
         self._bounds_cache = None   # Theta_1's faces (_theta1_bounds)
+        if compiled.loaded(guidance_kernel) or compiled.ready():
+            self.load_kernels()
 
     def load_kernels(self) -> None:
         """Evaluate with the compiled kernels from now on (where they compile)."""
         self._warmup = False
         self._ch = spline_functions(self.p.engine)[1]
-        compiled.load(guidance_kernel)
+        if compiled.load(guidance_kernel):
+            self._kernel = (self.kernel_constants(), np.empty(guidance_kernel.N_RESULTS))
+
+    def kernel_constants(self):
+        """The constants of guidance_kernel.advance, in its layout (N_CONSTANTS)."""
+        k, p = guidance_kernel, self.p
+        c = np.zeros(k.N_CONSTANTS)
+        c[[k.K_V, k.VINF, k.B0, k.PHI0, k.EPS1, k.EPS2, k.KAPPA_STAR, k.KAPPA_MAX, k.SIGMA1,
+           k.SIGMA2, k.FRACTION, k.BOX_EPS]] = (self.k_V, p.Vinf_star, p.b0, p.phi_0, p.eps1,
+                                                p.eps2, p.kappa_star, p.kappa_max, p.sigma1,
+                                                p.sigma2, p.v1_fraction, self.theta1_set.eps)
+        if self.drag is not None:
+            c[k.HAS_DRAG] = 1.0
+            c[k.DRAG:k.DRAG + 4] = self.drag
+        lower, upper = self._theta1_bounds
+        for at, values in ((k.GAMMA1, self.gamma1), (k.GAMMA2, self.gamma2),
+                           (k.CENTER1, self.theta1_set.center),
+                           (k.HALF1, self.theta1_set.half_width), (k.LOWER1, lower),
+                           (k.UPPER1, upper)):
+            c[at:at + len(values)] = values
+        return c
 
     def initial_state(self, alpha0: float):
         return self.ref.initial_state(self.p.V0_star, alpha0), self.p.kappa0, self.p.rho0
@@ -773,12 +796,43 @@ class AdaptiveGuidance:
         (plant, guidance, controller) the held inputs are the plant's values at
         the end of the step, and substeps with them held are less accurate
         than one step (docs/guidance.md, section 4)."""
-        p = self.p
         if self._warmup and compiled.due():
             self.load_kernels()
         if age > 0.0:
             x = predict_measured(x, theta1_hat, theta2_hat, u, age)
-        s = self.ref.advance(s, kappa, dt, self.ref_substep, omega_h)
+        s_new = self.ref.advance(s, kappa, dt, self.ref_substep, omega_h)
+        if self._kernel is not None:
+            done = self._advance_compiled(s_new, kappa, rho, x, theta1_hat, theta2_hat, delta,
+                                          dt)
+            if done is not None:
+                return done
+        return self.advance_readable(s_new, kappa, rho, x, theta1_hat, theta2_hat, delta, dt)
+
+    def _advance_compiled(self, s, kappa, rho, x, theta1_hat, theta2_hat, delta, dt):
+        """advance's steps 2-3 and its evaluation by guidance_kernel.advance (the same
+        numbers as advance_readable); None where it cannot take the step (the readable
+        path then raises the error that says why)."""
+        constants, r = self._kernel
+        V, h, gamma, theta = x[0], x[1], x[2], x[3]
+        q = dynamic_pressure(h, V)
+        ch, ch_a, ch_q, ch_V = self._ch(theta - gamma, q, V)
+        if guidance_kernel.advance(V, h, gamma, theta, x[4], tuple(theta1_hat),
+                                   tuple(theta2_hat), delta[0], delta[1], q, dqbar_dV(h, V),
+                                   dqbar_dh(h, V), ch, ch_a, ch_q, ch_V, s[0], kappa, rho, dt,
+                                   constants, r):
+            return None
+        k = guidance_kernel
+        r = r.tolist()
+        return s, r[k.KAPPA], r[k.RHO], Evaluation(*r[k.PHI:k.INSIDE], tuple(r[k.V1:k.V2]),
+                                                   tuple(r[k.V2:k.L1]), tuple(r[k.L1:k.L2]),
+                                                   tuple(r[k.L2:k.N_RESULTS]),
+                                                   r[k.INSIDE] != 0.0, r[k.V1_SCALE])
+
+    def advance_readable(self, s, kappa: float, rho: float, x, theta1_hat, theta2_hat, delta,
+                         dt: float):
+        """advance's steps 2-3 and its evaluation, in the readable Python (s: the
+        reference's state after step 1; x at the step's end)."""
+        p = self.p
         pt = held_point(x, theta1_hat, delta, self._ch, self.drag)
         sens = self.sensitivity(s, kappa, x, theta1_hat, delta, pt)
         if sens.inside:
