@@ -438,3 +438,80 @@ def test_a_guided_climb_steps_its_guidance_the_same_compiled_and_readable(jacobi
                                {"thrust": 0.9, "drag": 1.1, "lift": 0.95})
     SampledLoop(values).run(60.0, 0.02, jacobi=jacobi)
     assert len(steps) == 3000
+
+
+# --- the inner loop's law (3) and update (4) (controller_kernel) ------------------------
+def test_the_controller_kernels_constants_are_the_readable_ones():
+    from hypersonic.laws import controller as law, controller_kernel as k, design_model as dm
+
+    assert (k.B2C_AT, k.B2E_AT, k.B3C_AT, k.B3E_AT) == (dm.B2C_AT, dm.B2E_AT, dm.B3C_AT,
+                                                        dm.B3E_AT)
+    assert k.SIZES == (dm.P1, dm.P2, dm.P3) and k.N_THETA == sum(k.SIZES)
+    assert (k.DRAG_PASSES, k.DRAG_TOL) == (law.InnerLoop.DRAG_PASSES, law.InnerLoop.DRAG_TOL)
+
+
+@needs_numba
+@pytest.mark.parametrize("saturate,drag", [(False, False), (True, False), (True, True)])
+def test_compiled_inner_loop_is_the_readable_one_bit_for_bit(saturate, drag):
+    """Law (3) with and without regressors and applied inputs, and update (4) with
+    and without tuning inputs, at random states, references and estimates
+    anywhere in Theta_i (the projection and the clip both act)."""
+    from hypersonic.closed_loop import Parts
+    from hypersonic.laws import controller as law
+
+    P = Parts()
+    loop = law.make_inner_loop(saturate=saturate, deflection_drag=drag)
+    loop.load_kernels()
+    assert loop._kernel is not None
+    rng = np.random.default_rng(31)
+    bounds = [law.box_bounds(b) for b in loop.boxes]
+    clipped = saturated = 0
+    for _ in range(2000):
+        x = tuple(float(v) for v in np.array(P.x0[:5]) + rng.normal(0, 1, 5)
+                  * [30.0, 300.0, 0.01, 0.02, 0.02])
+        ref = tuple(float(v) for v in np.array(P.ref.signals(P.s0, 0.01))
+                    + rng.normal(0, 1, 10) * [30, 5, 1, 300, 10, 1, 0.1, 0.01, 0.01, 0.01])
+        theta = tuple(tuple(float(v) for v in rng.uniform(lo, hi)) for lo, hi in bounds)
+        applied = None if rng.random() < 0.5 else (float(rng.uniform(0.05, 1.5)),
+                                                   float(rng.uniform(-0.3, 0.3)),
+                                                   float(rng.uniform(-0.3, 0.3)))
+        for regressors in (False, True):   # the second, with regressors, is updated from
+            fast = loop.evaluate(x, ref, theta, regressors, applied)
+            assert floats(fast) == floats(loop.evaluate_readable(x, ref, theta, regressors,
+                                                                 applied))
+        saturated += fast.Phi != fast.Phi_cmd
+        v1 = tuple(float(v) for v in rng.normal(0, 1e-4, 12))
+        v2 = tuple(float(v) for v in rng.normal(0, 1e-4, 13))
+        dt = float(rng.choice([0.005, 0.02, 0.04, 5.0]))
+        for v in ((None, None), (v1, v2), (v1, None)):
+            new = loop.advance(theta, fast, dt, *v)
+            assert floats(new) == floats(loop.advance_readable(theta, fast, dt, *v))
+        clipped += any(t in (lo, hi) for t, lo, hi in zip(new[0], *bounds[0]))
+    assert clipped > 0 and (saturated > 0 or not saturate)
+
+
+@needs_numba
+@pytest.mark.parametrize("jacobi", [False, True])
+def test_a_guided_climb_is_the_same_on_the_compiled_kernels_and_the_readable_code(
+        jacobi, monkeypatch):
+    """60 s of the seed's guided climb (a perturbed vehicle, the deflection drag in
+    the design model): every recorded column, step by step, the same to the bit
+    with all the compiled kernels and with the readable Python throughout."""
+    from hypersonic.closed_loop import SampledLoop
+    from studies.climb import guided_parameters
+
+    values = guided_parameters(9000.0, 10500.0, 1800.0, 2.0 * DEG, True,
+                               {"thrust": 0.9, "drag": 1.1, "lift": 0.95})
+    values.update({"controller.deflection_drag": True})
+    with monkeypatch.context() as m:
+        m.setattr(compiled, "_left", 0)   # every component loads at its start
+        fast = SampledLoop(values).run(60.0, 0.02, jacobi=jacobi)
+    with monkeypatch.context() as m:   # nothing loads: the readable code runs
+        m.setattr(compiled, "_LOADED", {})
+        m.setattr(compiled, "load", lambda module: False)
+        m.setattr(compiled, "_left", 10 ** 9)
+        slow = SampledLoop(values).run(60.0, 0.02, jacobi=jacobi)
+    assert list(fast.columns) == list(slow.columns) and len(fast) == 3001
+    for column in fast.columns:
+        a, b = fast[column].to_numpy(), slow[column].to_numpy()
+        assert a.tobytes() == b.tobytes(), column

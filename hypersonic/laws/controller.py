@@ -41,10 +41,17 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .design_model import (B2C_AT, B2E_AT, B3C_AT, B3E_AT, deflection_drag_coefficients,
+import numpy as np
+
+from .. import compiled
+from . import controller_kernel
+from .design_model import (B2C_AT, B2E_AT, B3C_AT, B3E_AT, P1, P2, deflection_drag_coefficients,
                            deflection_drag_rate, dot, regressor_parts, regressors, theta_true,
                            with_phi)
 from ..params import ENVELOPE, PHI_0, PHI_1, perturbed
+from ..vehicle.atmosphere import qbar as dynamic_pressure
+
+_NO_V1, _NO_V2 = (0.0,) * P1, (0.0,) * P2   # the kernel's placeholders for v = None
 
 
 class Box(NamedTuple):
@@ -244,7 +251,8 @@ class InnerLoop:
     static saturation, or None for none.
     """
 
-    __slots__ = ("gains", "gamma", "boxes", "limits", "bounds", "_memo", "drag")
+    __slots__ = ("gains", "gamma", "boxes", "limits", "bounds", "_memo", "drag", "_kernel",
+                 "_warmup")
 
     # Fixed-point passes Phi -> delta -> deflection drag -> Phi when the design model
     # has the deflection drag (the term depends on delta, which law (3) computes
@@ -265,6 +273,42 @@ class InnerLoop:
         self.limits = limits
         self.bounds = tuple(box_bounds(b) for b in self.boxes)
         self._memo = ((), (), None)
+        # law (3) and update (4) by the readable methods until the process has run
+        # long enough (hypersonic.compiled.due), then by controller_kernel's
+        self._kernel = None   # (constants, law 3's results, the estimates' results)
+        self._warmup = True
+        if compiled.loaded(controller_kernel) or compiled.ready():
+            self.load_kernels()
+
+    def load_kernels(self) -> None:
+        """Evaluate law (3) and update (4) with the compiled kernels from now on (where
+        they compile: hypersonic.compiled); the same numbers as the readable methods."""
+        self._warmup = False
+        if compiled.load(controller_kernel):
+            self._kernel = (self.kernel_constants(), np.zeros(controller_kernel.N_RESULTS),
+                            np.zeros(controller_kernel.N_THETA))
+
+    def kernel_constants(self):
+        """The constants of controller_kernel's functions, in its layout."""
+        k = controller_kernel
+        c = np.zeros(k.N_CONSTANTS)
+        c[k.K_V:k.K_Q + 1] = self.gains
+        if self.limits is not None:
+            c[k.HAS_LIMITS] = 1.0
+            c[k.LIMITS:k.LIMITS + 6] = [v for pair in self.limits for v in pair]
+        if self.drag is not None:
+            c[k.HAS_DRAG] = 1.0
+            c[k.DRAG:k.DRAG + 4] = self.drag
+        for i, (start, size) in enumerate(zip(k.STARTS, k.SIZES)):
+            if len(self.gamma[i]) != size:
+                raise ValueError(f"Gamma{i + 1} has {len(self.gamma[i])} entries, not {size}")
+            at = slice(start, start + size)
+            box, (lower, upper) = self.boxes[i], self.bounds[i]
+            c[k.GAMMA:][at], c[k.CENTER:][at], c[k.HALF:][at] = \
+                self.gamma[i], box.center, box.half_width
+            c[k.LOWER:][at], c[k.UPPER:][at] = lower, upper
+            c[k.EPS + i] = box.eps
+        return c
 
     def _prepared(self, x, ref):
         """(regressor parts, commands) at (x, ref): what evaluate() computes without
@@ -278,6 +322,26 @@ class InnerLoop:
         return prep
 
     def evaluate(self, x, ref, theta, regressors: bool = True, applied=None) -> Evaluation:
+        """Law (3) at plant state x, reference signals ref, estimates theta (the
+        compiled kernel once loaded, else evaluate_readable: the same numbers)."""
+        if self._kernel is None:
+            return self.evaluate_readable(x, ref, theta, regressors, applied)
+        c, out, _ = self._kernel
+        V, h = x[0], x[1]
+        with_applied = applied is not None
+        pa, dca, dea = applied if with_applied else (0.0, 0.0, 0.0)
+        controller_kernel.evaluate(V, h, x[2], x[3], x[4], tuple(ref), tuple(theta[0]),
+                                   tuple(theta[1]), tuple(theta[2]), dynamic_pressure(h, V),
+                                   with_applied, pa, dca, dea, bool(regressors), c, out)
+        r = out.tolist()
+        k = controller_kernel
+        if not regressors:
+            return Evaluation(*r[:k.N_SCALARS], None, None, None)
+        return Evaluation(*r[:k.N_SCALARS], tuple(r[k.REG1:k.REG2]), tuple(r[k.REG2:k.REG3]),
+                          tuple(r[k.REG3:k.N_RESULTS]))
+
+    def evaluate_readable(self, x, ref, theta, regressors: bool = True,
+                          applied=None) -> Evaluation:
         """Law (3) at plant state x, reference signals ref, estimates theta.
 
         regressors=False leaves reg1..reg3 (what the update laws need) as None: an
@@ -331,6 +395,22 @@ class InnerLoop:
                 adaptation_rate(theta[2], ev.reg3, ev.Q_tilde, g3, None, b3))
 
     def advance(self, theta, ev: Evaluation, dt: float, v1=None, v2=None):
+        """Estimates after dt with the plant's signals held (the compiled kernel once
+        loaded, else advance_readable: the same numbers)."""
+        if self._warmup and compiled.due():
+            self.load_kernels()
+        if self._kernel is None:
+            return self.advance_readable(theta, ev, dt, v1, v2)
+        c, _, out = self._kernel
+        controller_kernel.advance(tuple(theta[0]), tuple(theta[1]), tuple(theta[2]), ev.reg1,
+                                  ev.reg2, ev.reg3, ev.V_tilde, ev.gamma_tilde, ev.Q_tilde, dt,
+                                  _NO_V1 if v1 is None else tuple(v1),
+                                  _NO_V2 if v2 is None else tuple(v2),
+                                  v1 is not None, v2 is not None, c, out)
+        r = out.tolist()
+        return tuple(r[:P1]), tuple(r[P1:P1 + P2]), tuple(r[P1 + P2:])
+
+    def advance_readable(self, theta, ev: Evaluation, dt: float, v1=None, v2=None):
         """Estimates after dt with the plant's signals held (sampled-data update:
         forward Euler, then clipped into Theta_i so a finite step cannot leave it)."""
         return tuple([tuple([lo if (v := a + dt * b) < lo else hi if v > hi else v
