@@ -199,6 +199,21 @@ def test_nan_input_gives_error_status_naming_variable_and_instance_can_be_freed(
     inst.close()  # terminate + free still work
 
 
+def test_a_step_after_a_refused_input_checks_the_inputs_again(toy_integrator_fmu, tmp_path):
+    """The finite check runs at a doStep after a set with a value that is not
+    finite: a refused input put right steps again, a later bad one is refused."""
+    with instance(toy_integrator_fmu, tmp_path) as inst:
+        inst.init()
+        run(inst, 0.0, 2, 0.01)
+        inst.set(u=math.nan)
+        inst.set(u=1.0)   # put right before the step: nothing to refuse
+        inst.slave.doStep(currentCommunicationPoint=0.02, communicationStepSize=0.01)
+        inst.set(u=math.inf)
+        with pytest.raises(FMICallException):
+            inst.slave.doStep(currentCommunicationPoint=0.03, communicationStepSize=0.01)
+        assert "input u = inf is not finite" in inst.log_text()
+
+
 def test_infinite_input_rejected(toy_gain_fmu, tmp_path):
     with instance(toy_gain_fmu, tmp_path) as inst:
         inst.init()

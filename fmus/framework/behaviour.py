@@ -128,6 +128,8 @@ def make_getter(type_name: str, convert):
 
 
 def make_setter(type_name: str):
+    reals = type_name == "Real"   # what a doStep checks for finite values (see below)
+
     def set_(self, vrs, values):
         try:
             last = self._last_store[type_name]
@@ -143,6 +145,10 @@ def make_setter(type_name: str):
                     ) from None
                 self._last_store[type_name] = (list(vrs), fields)
             self.__dict__.update(zip(fields, values))
+            # one C-level pass: a sum with a NaN or an infinity in it is not finite (a
+            # finite sum proves every value finite; an overflow only costs a check)
+            if reals and not math.isfinite(sum(values)):
+                self._inputs_unchecked = True
             self._dirty = self._refresh_on_set
             if self._read_held is not None:   # see PortBehaviour._read_held
                 self.held = self.last_read
@@ -210,6 +216,10 @@ class PortBehaviour:
         self._last_store = {t: None for t in PORT_TYPES}  # the last list set, per type
         self._setters = {t: self._vr_names(t, settable=True) for t in PORT_TYPES}
         self._real_inputs = tuple(p.name for p in inputs(self.PORTS) if p.type == "Real")
+        # Whether an input may not be finite: the next doStep then checks each one
+        # (check_inputs). Set at the start, by a Real set whose values are not all
+        # finite, and by a restored FMU state; a passed check clears it.
+        self._inputs_unchecked = True
         self._port_names = tuple(p.name for p in self.PORTS)
         if self.held_by_consumers:
             self._read_held = operator.itemgetter(*self.held_by_consumers)
@@ -291,18 +301,13 @@ class PortBehaviour:
     def _advance(self, current_time: float, step_size: float):
         """One step of the spec, after the input check and, with feedthrough, from
         outputs consistent with the inputs; the spec's step() result."""
-        if self._real_inputs and not self._inputs_finite():
+        if self._inputs_unchecked:
             self.check_inputs()
+            self._inputs_unchecked = False
         if self._dirty:
             self.prepare_step()
         self._dirty = False
         return self.step(current_time, step_size)
-
-    def _inputs_finite(self) -> bool:
-        """One C-level pass: a sum with a NaN or an infinity in it is not finite. A
-        finite sum proves every term finite; an overflow only sends the caller to
-        check_inputs, which looks at each input."""
-        return math.isfinite(sum(map(self.__dict__.__getitem__, self._real_inputs)))
 
     def check_inputs(self) -> None:
         # Component.check_inputs over the Real inputs listed once (hot path)
@@ -360,6 +365,7 @@ class PortBehaviour:
                 self._remember_shapes()
             raise FmuError(f"FMU state refused: {e}") from None
         d.update(ports)
+        self._inputs_unchecked = True   # the state's inputs: checked at the next doStep
         for name, value in values.items():
             self._set_state_value(name, value)
 

@@ -141,8 +141,9 @@ class PortSlave(PortBehaviour, Fmi2Slave, Component):
     def do_step(self, current_time: float, step_size: float) -> bool:
         # PortBehaviour._advance written out: the hot path of a run
         try:
-            if self._real_inputs and not self._inputs_finite():
+            if self._inputs_unchecked:
                 self.check_inputs()
+                self._inputs_unchecked = False
             if self._dirty:  # feedthrough: step from outputs consistent with the inputs
                 self.prepare_step()
             self._dirty = False
