@@ -251,8 +251,13 @@ class Slave:
                                function=fmi.instantiate) from None
         self.instance = self.fmu.component
         dll = self.fmu.dll
-        self.get = {t: getattr(dll, fmi.function_name("Get", t)) for t in NP_TYPES}
-        self.set = {t: getattr(dll, fmi.function_name("Set", t)) for t in NP_TYPES}
+        # The per-step get/set calls go through function objects of their own, without
+        # fmpy's argtypes: ctypes then converts no argument (about 0.9 us a call
+        # measured, a tenth of a climb's step), so bind() passes each one as the C
+        # type itself (c_void_p, c_size_t, the arrays). Same library, same handle.
+        bare = ctypes.CDLL(dll._name, handle=dll._handle)
+        self.get = {t: getattr(bare, fmi.function_name("Get", t)) for t in NP_TYPES}
+        self.set = {t: getattr(bare, fmi.function_name("Set", t)) for t in NP_TYPES}
         self.do_step = fmi.do_step(self, dll)
         self.step_function = f"{fmi.prefix}DoStep"  # named in a failed step's error
         self.outputs: list[Transfer] = []
@@ -341,7 +346,8 @@ class Slave:
         pulls: (get, instance, vrs, n, pointer, name)
         pushes: (source array, sources, view, factor, offset, set, instance,
                  vrs, n, pointer, name)
-        get, set: called as f(instance, vrs, n, pointer), the raw fmi2Get/SetXXX
+        get, set: called as f(instance, vrs, n, pointer) with instance a c_void_p and
+        n a c_size_t (the functions have no argtypes), the raw fmi2Get/SetXXX
         itself (FMI 2.0) or what the version's table makes of fmi3Get/SetXXX
         (FmiCalls.transfer); name: the C function, named in an error.
         """
@@ -350,11 +356,14 @@ class Slave:
         for t in self.inputs:
             t.function = self.set[t.type]
         fmi = self.fmi
-        self.pulls = tuple((fmi.transfer(t.function, t, True), self.instance, t.vrs, t.n,
-                            t.pointer, fmi.function_name("Get", t.type)) for t in self.outputs)
+        instance = ctypes.c_void_p(self.instance)   # the functions have no argtypes
+        self.pulls = tuple((fmi.transfer(t.function, t, True), instance, t.vrs,
+                            ctypes.c_size_t(t.n), t.pointer, fmi.function_name("Get", t.type))
+                           for t in self.outputs)
         self.pushes = tuple((arrays[t.type], t.sources, t.view, t.factor, t.offset,
-                             fmi.transfer(t.function, t, False), self.instance, t.vrs, t.n,
-                             t.pointer, fmi.function_name("Set", t.type)) for t in self.inputs)
+                             fmi.transfer(t.function, t, False), instance, t.vrs,
+                             ctypes.c_size_t(t.n), t.pointer, fmi.function_name("Set", t.type))
+                            for t in self.inputs)
 
     def pull(self, time: float | None) -> None:
         """Read all outputs into the master's arrays."""
