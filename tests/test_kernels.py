@@ -17,12 +17,13 @@ import numpy as np
 import pytest
 
 from hypersonic import compiled
-from hypersonic.laws import guidance_kernel
+from hypersonic.laws import controller_kernel, guidance_kernel, reference_kernel
 from hypersonic.vehicle import plant_kernel, spline_kernel
 from hypersonic.vehicle.plant import VehicleSystem, coefficients, modal_propagator
 
 DEG = np.pi / 180.0
-KERNEL_MODULES = (plant_kernel, spline_kernel, guidance_kernel)
+KERNEL_MODULES = (plant_kernel, spline_kernel, guidance_kernel, controller_kernel,
+                  reference_kernel)
 HERE = all([compiled.load(m) for m in KERNEL_MODULES])   # this process compiles them
 needs_numba = pytest.mark.skipif(not HERE, reason="numba is not available here: only the "
                                                   "Python runs")
@@ -510,8 +511,50 @@ def test_a_guided_climb_is_the_same_on_the_compiled_kernels_and_the_readable_cod
         m.setattr(compiled, "_LOADED", {})
         m.setattr(compiled, "load", lambda module: False)
         m.setattr(compiled, "_left", 10 ** 9)
+        for module in KERNEL_MODULES:   # and kernels loaded earlier in this process
+            for name, _, _ in compiled._KERNELS.get(module.__name__, []):
+                m.setattr(module, name, python_twin(getattr(module, name)))
         slow = SampledLoop(values).run(60.0, 0.02, jacobi=jacobi)
     assert list(fast.columns) == list(slow.columns) and len(fast) == 3001
     for column in fast.columns:
         a, b = fast[column].to_numpy(), slow[column].to_numpy()
         assert a.tobytes() == b.tobytes(), column
+
+
+# --- the reference filters (reference_kernel) -----------------------------------------
+def test_the_reference_kernels_altitude_is_the_atmospheres():
+    from hypersonic.laws import reference_kernel
+    from hypersonic.vehicle import atmosphere
+
+    rng = np.random.default_rng(37)
+    for qbar, V in zip(rng.uniform(500, 3000, 500), rng.uniform(6000, 12000, 500)):
+        want = atmosphere.altitude(float(qbar), float(V))
+        assert python_twin(reference_kernel.altitude)(float(qbar), float(V)) == want
+        if HERE:
+            assert reference_kernel.altitude(float(qbar), float(V)) == want
+
+
+@needs_numba
+def test_compiled_reference_filters_are_their_python_source_bit_for_bit(monkeypatch):
+    """Reference.advance through the compiled filters and through their Python source
+    (the kernels it calls included), from random states, gains and steps (many
+    substeps where kappa is large far from V_inf)."""
+    from hypersonic.closed_loop import Parts
+    from hypersonic.laws import reference_kernel
+
+    compiled.load(reference_kernel)
+    ref = Parts().ref
+    rng = np.random.default_rng(41)
+    cases = []
+    for _ in range(1500):
+        s = (float(rng.uniform(8000, 10600)), float(rng.uniform(85000, 100000)),
+             float(rng.normal(0, 30)), float(rng.normal(0, 3)), float(rng.normal(0.03, 0.01)),
+             float(rng.normal(0, 0.01)))
+        cases.append((s, float(rng.choice([0.0, rng.uniform(0, 1), 75.0, 750.0])),
+                      float(rng.choice([0.005, 0.02, 0.04])), float(rng.choice([0.01, 0.02])),
+                      None if rng.random() < 0.5 else float(rng.uniform(0.05, 1.0))))
+    fast = [ref.advance(*case) for case in cases]
+    for name in ("filters", "altitude", "_jerk", "_accel"):
+        monkeypatch.setattr(reference_kernel, name, python_twin(getattr(reference_kernel, name)))
+    slow = [ref.advance(*case) for case in cases]
+    assert floats(fast) == floats(slow)

@@ -607,6 +607,7 @@ class AdaptiveGuidance:
         """Evaluate with the compiled kernels from now on (where they compile)."""
         self._warmup = False
         self._ch = spline_functions(self.p.engine)[1]
+        self.ref.load_kernels()
         if compiled.load(guidance_kernel):
             self._kernel = (self.kernel_constants(), np.empty(guidance_kernel.N_RESULTS))
 

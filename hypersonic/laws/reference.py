@@ -34,8 +34,11 @@ from __future__ import annotations
 
 import math
 
+from .. import compiled
 from ..vehicle.atmosphere import altitude
 from ..integrate import substeps
+from . import reference_kernel
+from .reference_kernel import _accel, _jerk  # noqa: F401 - the filters' laws (hedging)
 
 STATE = ("V_ref", "h_ref", "h_ref_dot", "h_ref_ddot", "alpha_ref", "alpha_ref_dot")
 SIGNALS = ("V_ref", "V_ref_dot", "V_ref_ddot", "h_ref", "h_ref_dot", "h_ref_ddot",
@@ -56,18 +59,6 @@ N_STATE = len(STATE)
 H_DDOT_TOL = 1e-9  # ft/s^2
 
 
-def _jerk(w3: float, w2_3: float, w_3: float, h_c: float, h: float, h1: float,
-          h2: float) -> float:
-    """d3 h_ref/dt3 = omega_h^3 (h_c - h_ref) - 3 omega_h^2 h_ref' - 3 omega_h h_ref''
-    (w3, w2_3, w_3 = omega_h^3, 3 omega_h^2, 3 omega_h)."""
-    return w3 * (h_c - h) - w2_3 * h1 - w_3 * h2
-
-
-def _accel(wa2: float, wa_2z: float, a_star: float, a: float, a1: float) -> float:
-    """d2 alpha_ref/dt2 = omega_a^2 (alpha* - alpha_ref) - 2 zeta_a omega_a alpha_ref'."""
-    return wa2 * (a_star - a) - wa_2z * a1
-
-
 class Reference:
     """Reference generator with fixed filter parameters (see the module doc).
 
@@ -83,6 +74,12 @@ class Reference:
             raise ValueError("V_inf, qbar_star, omega_h, omega_a, zeta_a must be positive")
         self.V_inf, self.qbar_star, self.alpha_star = float(V_inf), float(qbar_star), float(alpha_star)
         self.omega_h, self.omega_a, self.zeta_a = float(omega_h), float(omega_a), float(zeta_a)
+
+    @staticmethod
+    def load_kernels() -> bool:
+        """Step the filters with the compiled kernel from now on, in every Reference
+        of the process (hypersonic.compiled; the same numbers)."""
+        return compiled.load(reference_kernel)
 
     def h_command(self, V_ref: float) -> float:
         """The seed's h_ref law: altitude of qbar_star at V_ref [ft]."""
@@ -126,8 +123,8 @@ class Reference:
         V_ref is the exact solution of (6), V_inf + (V_ref - V_inf) exp(-kappa t).
         The h_ref and alpha_ref filters take equal RK4 substeps of at most h_max
         (more if H_DDOT_TOL asks), with h_c(V_ref(t)) evaluated at the exact
-        V_ref of each stage time (RK4 for a time-varying input). The stages are
-        written out: this runs every communication step.
+        V_ref of each stage time (RK4 for a time-varying input): the substeps are
+        reference_kernel.filters, which runs every communication step.
         """
         V_inf, qbar_star = self.V_inf, self.qbar_star
         w = self.omega_h if omega_h is None else omega_h
@@ -142,37 +139,8 @@ class Reference:
             bound = w3 * dt * kd2 * kd2 * D / 2880.0    # the Simpson bound with one substep
             if bound > H_DDOT_TOL:
                 n = max(n, math.ceil((bound / H_DDOT_TOL) ** 0.2))
-        h = dt / n
-        hh, h6 = 0.5 * h, h / 6.0
-        half = math.exp(-kappa * hh)           # V_ref - V_inf shrinks by this per half step
-        e = e0
-        hr, hr1, hr2, ar, ar1 = s[1], s[2], s[3], s[4], s[5]
-        hc_a = altitude(qbar_star, V_inf + e)
-        for _ in range(n):
-            e_mid = e * half
-            e = e_mid * half
-            hc_m = altitude(qbar_star, V_inf + e_mid)
-            hc_b = altitude(qbar_star, V_inf + e)
-            # h_ref filter (states hr, hr1, hr2)
-            k1 = (hr1, hr2, _jerk(w3, w2_3, w_3, hc_a, hr, hr1, hr2))
-            y = (hr + hh * k1[0], hr1 + hh * k1[1], hr2 + hh * k1[2])
-            k2 = (y[1], y[2], _jerk(w3, w2_3, w_3, hc_m, *y))
-            y = (hr + hh * k2[0], hr1 + hh * k2[1], hr2 + hh * k2[2])
-            k3 = (y[1], y[2], _jerk(w3, w2_3, w_3, hc_m, *y))
-            y = (hr + h * k3[0], hr1 + h * k3[1], hr2 + h * k3[2])
-            k4 = (y[1], y[2], _jerk(w3, w2_3, w_3, hc_b, *y))
-            hr = hr + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            hr1 = hr1 + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            hr2 = hr2 + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            # alpha_ref filter (linear, time-invariant)
-            j1 = _accel(wa2, wa_2z, a_star, ar, ar1)
-            a2, b2 = ar + hh * ar1, ar1 + hh * j1
-            j2 = _accel(wa2, wa_2z, a_star, a2, b2)
-            a3, b3 = ar + hh * b2, ar1 + hh * j2
-            j3 = _accel(wa2, wa_2z, a_star, a3, b3)
-            a4, b4 = ar + h * b3, ar1 + h * j3
-            j4 = _accel(wa2, wa_2z, a_star, a4, b4)
-            ar = ar + h6 * (ar1 + 2.0 * (b2 + b3) + b4)
-            ar1 = ar1 + h6 * (j1 + 2.0 * (j2 + j3) + j4)
-            hc_a = hc_b
+        # the substeps: reference_kernel.filters, compiled once loaded (load_kernels)
+        hr, hr1, hr2, ar, ar1 = reference_kernel.filters(e0, s[1], s[2], s[3], s[4], s[5],
+                                                         kappa, dt, n, V_inf, qbar_star, w3,
+                                                         w2_3, w_3, wa2, wa_2z, a_star)
         return (V_inf + e0 * math.exp(-kappa * dt), hr, hr1, hr2, ar, ar1)
