@@ -17,15 +17,16 @@ dispatcher's `py_func` is the readable Python of the same source:
 tests/test_kernels.py holds the two to each other bit for bit (same
 operations, same libm).
 
-Who loads, and when. Importing numba and loading the kernels costs about
-0.6-1.0 s per process; the compiled plant step saves about 25 us and the
-guidance's spline and kappa root about 20 us per component step. So the
-plant and the guidance step on the Python kernels until the process has run
-WARMUP_STEPS component steps (due(): the break-even, a guided climb of about
-450 s at the seed's step), then load the compiled ones: a test, a quick look
-or the seed's 300 s climb never imports numba and loses nothing, and a longer
-run pays the load once, when it has run long enough to have earned it back
-(at most twice the best choice made knowing the run's length in advance).
+Who loads, and when. Importing numba and loading the kernels from the cache
+costs about 0.6 s per process; the compiled plant, guidance, controller and
+reference filters save about 50 us per component step (a co-simulated
+climb's step: about 250 us on the Python kernels, 95 us compiled). So the
+components step on the Python kernels until the process has run
+WARMUP_STEPS component steps (due(): the break-even, about 80 s of a
+co-simulated climb at the seed's step), then load the compiled ones: a test
+or a quick look never imports numba and loses nothing, and a longer run pays
+the load once, when it has run long enough to have earned it back (at most
+twice the best choice made knowing the run's length in advance).
 A caller that knows the process will run long (a campaign's worker:
 studies.sweep) calls now(), and HYPERSONIC_COMPILED=1 does the same for a
 whole process (a benchmark of the compiled speed).
@@ -117,10 +118,10 @@ def _locator_class(caching):
 
 
 # Component steps a process runs on the Python kernels before it loads the
-# compiled ones (chosen: the break-even of the module docstring, 1 s of load
-# over about 22 us saved per component step, measured on this 2-core machine:
+# compiled ones (chosen: the break-even of the module docstring, 0.6 s of load
+# over about 50 us saved per component step, measured on this 2-core machine:
 # docs/performance.md, "Compiled kernels").
-WARMUP_STEPS = 45_000
+WARMUP_STEPS = 12_000
 _left = 0 if os.environ.get(SWITCH) == "1" else WARMUP_STEPS
 
 
