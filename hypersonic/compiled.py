@@ -27,9 +27,11 @@ co-simulated climb at the seed's step), then load the compiled ones: a test
 or a quick look never imports numba and loses nothing, and a longer run pays
 the load once, when it has run long enough to have earned it back (at most
 twice the best choice made knowing the run's length in advance).
-A caller that knows the process will run long (a campaign's worker:
-studies.sweep) calls now(), and HYPERSONIC_COMPILED=1 does the same for a
-whole process (a benchmark of the compiled speed).
+A caller that knows the process will run long calls now() (a campaign's
+worker: studies.sweep) or expect(n) with the component steps it is about to
+run (the climb command: its 300 s climb loads at once instead of at 80 s),
+and HYPERSONIC_COMPILED=1 does the same for a whole process (a benchmark of
+the compiled speed).
 
 When numba is missing or cannot compile, or HYPERSONIC_COMPILED=0 is set,
 load() leaves the Python functions in place, after one warning line on stderr
@@ -142,6 +144,14 @@ def now() -> None:
     """Load the compiled kernels at the next step: this process will run long."""
     global _left
     _left = 0
+
+
+def expect(component_steps: int) -> None:
+    """A caller that knows how many component steps it is about to run (a climb of
+    n communication steps of three components: 3 n): load at once if they reach
+    the break-even, WARMUP_STEPS, since loading first then costs least."""
+    if component_steps >= WARMUP_STEPS:
+        now()
 
 
 _KERNELS: dict[str, list[tuple[str, str, object]]] = {}  # module -> [(name, signature, fn)]

@@ -558,3 +558,11 @@ def test_compiled_reference_filters_are_their_python_source_bit_for_bit(monkeypa
         monkeypatch.setattr(reference_kernel, name, python_twin(getattr(reference_kernel, name)))
     slow = [ref.advance(*case) for case in cases]
     assert floats(fast) == floats(slow)
+
+
+def test_a_caller_expecting_a_long_run_loads_at_once(monkeypatch):
+    monkeypatch.setattr(compiled, "_left", compiled.WARMUP_STEPS)
+    compiled.expect(compiled.WARMUP_STEPS - 1)   # short of the break-even: the warm-up
+    assert not compiled.ready()
+    compiled.expect(compiled.WARMUP_STEPS)
+    assert compiled.ready()

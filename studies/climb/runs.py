@@ -7,6 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+from hypersonic import compiled
 from hypersonic.laws.controller import DEFAULT_WIDTH
 from hypersonic.params import DEG
 from hypersonic.scenario import SEED, Scenario
@@ -107,6 +108,8 @@ def simulate_climb(ssp: Path, csv: Path, stop, step, keep_going, quiet, record_e
                    record: str = "figures"):
     """simulate() one climb run and write its frame to csv (records.simulate_record
     with CSV_COLUMNS): (frame, error text or None)."""
+    # the three components' steps: a climb past the break-even loads the kernels first
+    compiled.expect(3 * round(stop / step))
     return simulate_record(ssp, csv, CSV_COLUMNS, stop, step, keep_going, quiet,
                            record_every, record)
 
