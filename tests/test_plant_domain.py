@@ -97,3 +97,28 @@ def test_the_unguided_set_without_the_choke_stop_ends_at_the_plant(project_fmus,
     assert 0.0 < e.value.time < 60.0
     frame = e.value.results
     assert frame["plant.V"].iloc[-1] > 0 and frame["time"].iloc[-1] == pytest.approx(e.value.time)
+
+
+def test_measured_is_measure_in_the_plant_ports_order():
+    """VehicleSystem.measured (the plant's hot path, a tuple) against measure()
+    (a dict) at random states and inputs, inside and outside Table I."""
+    import numpy as np
+
+    from hypersonic.components.plant import Plant
+    from hypersonic.vehicle import envelope
+    from hypersonic.vehicle.plant import VehicleSystem
+
+    assert envelope.ORDER == ("V", "h", "gamma", "theta", "Q", "Phi", "delta_c", "delta_e",
+                              "alpha", "qbar", "Mach")   # the order measured() passes
+    system, trim = VehicleSystem.trimmed(9000.0, 1800.0, 0.035)
+    rng = np.random.default_rng(43)
+    outside = 0
+    for _ in range(300):
+        system.x = tuple(float(v) for v in np.array(trim.x) + rng.normal(0, 1, 11)
+                         * [800, 8000, 0.05, 0.2, 0.1, 0.1, 1, 0.1, 1, 0.1, 1])
+        u = (float(rng.uniform(0.0, 1.6)), float(rng.uniform(-0.4, 0.4)),
+             float(rng.uniform(-0.4, 0.4)))
+        values = system.measure(u)
+        assert system.measured(u) == tuple(values[n] for n in Plant.MEASURED_PORTS)
+        outside += not values["in_envelope"]
+    assert 0 < outside < 300

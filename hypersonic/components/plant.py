@@ -28,8 +28,6 @@ then every result is the seed's plant's, bit for bit:
 The outputs Phi_applied, delta_c_applied, delta_e_applied say what the vehicle
 receives (the inputs when the options are off).
 """
-from operator import itemgetter
-
 from hypersonic.vehicle.actuator import fuel_limit, position_limit
 from hypersonic.params import (ACTUATOR_BANDWIDTH, COEFFICIENTS, DEFAULT_MULTIPLIERS,
                                DELTA_MAX, DELTA_RATE_MAX, ENGINE_NAMES, ENVELOPE, GROUPS)
@@ -235,15 +233,14 @@ class Plant(Component):
                 "the actuators cannot start there")
         self._plain = not (self.actuators or self.fuel_limiter)
         self.t_x = self.start_time
-        self._read_measured = itemgetter(*self.MEASURED_PORTS)
         self._outputs = self.MEASURED_PORTS
 
     def compute_outputs(self):
         if self._plain:   # the seed's plant
             self.Phi_applied, self.delta_c_applied, self.delta_e_applied = \
                 self.Phi, self.delta_c, self.delta_e
-            values = self.system.measure((self.Phi, self.delta_c, self.delta_e))
-            self.__dict__.update(zip(self._outputs, self._read_measured(values)))
+            self.__dict__.update(zip(self._outputs, self.system.measured(
+                (self.Phi, self.delta_c, self.delta_e))))
             return
         self.Phi_applied = self._applied_phi()
         self._measure_applied()
@@ -261,9 +258,8 @@ class Plant(Component):
             self.delta_c_applied, self.delta_e_applied = self.actuator
         else:
             self.delta_c_applied, self.delta_e_applied = self.delta_c, self.delta_e
-        values = self.system.measure((self.Phi_applied, self.delta_c_applied,
-                                      self.delta_e_applied))
-        self.__dict__.update(zip(self._outputs, self._read_measured(values)))
+        self.__dict__.update(zip(self._outputs, self.system.measured(
+            (self.Phi_applied, self.delta_c_applied, self.delta_e_applied))))
 
     def step(self, t, dt):
         try:

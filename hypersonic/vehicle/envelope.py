@@ -19,6 +19,19 @@ def violations(values: dict[str, float]) -> list[str]:
     return out
 
 
+# The order inside_ordered takes its values in (that of Table I in hypersonic.params)
+ORDER = tuple(name for name, _, _ in _RANGES)
+_BOUNDS = tuple((lo, hi) for _, lo, hi in _RANGES)
+
+
+def inside_ordered(values) -> bool:
+    """inside() of the values of every Table I quantity, in ORDER."""
+    for v, (lo, hi) in zip(values, _BOUNDS):
+        if not lo <= v <= hi:
+            return False
+    return True
+
+
 def inside(values: dict[str, float]) -> bool:
     """True when every Table I quantity present in `values` is in its range."""
     for name, lo, hi in _RANGES:

@@ -34,7 +34,7 @@ import math
 from .actuator import advance as actuator_advance
 from .atmosphere import mach
 from .atmosphere import qbar as dynamic_pressure
-from .envelope import inside
+from .envelope import inside, inside_ordered
 from ..integrate import advance, substeps
 from .. import compiled
 from . import atmosphere, plant_kernel
@@ -148,20 +148,25 @@ class VehicleSystem:
         self.x = advance(lambda x: f(x, u), self.x, dt, self.h_max)
 
     def measure(self, u) -> dict[str, float | bool]:
-        """Outputs at the current state with inputs u held (see module doc)."""
+        """Outputs at the current state with inputs u held (see module doc): MEASURED,
+        the held inputs, choked and in_envelope by name."""
+        values = dict(zip(MEASURED, self.measured(u)))
+        values.update(Phi=u[0], delta_c=u[1], delta_e=u[2])
+        values["choked"] = u[0] >= values["Phi_ch"]
+        values["in_envelope"] = inside(values)
+        return values
+
+    def measured(self, u) -> tuple:
+        """MEASURED at the current state, then (choked, in_envelope), with inputs u held:
+        measure()'s values as a tuple (the plant's hot path builds no dict)."""
         x = self.x
         V, h, gamma, theta = x[0], x[1], x[2], x[3]
         qbar, alpha = dynamic_pressure(h, V), theta - gamma  # as Vehicle.forces computes them
         m = mach(V, h)
         limit = self.phi_ch(alpha, qbar, V)
-        values = {"V": V, "h": h, "gamma": gamma, "theta": theta, "alpha": alpha,
-                  "Q": x[4], "qbar": qbar, "Mach": m,
-                  "eta1": x[5], "eta2": x[7], "eta3": x[9],
-                  "eta1_dot": x[6], "eta2_dot": x[8], "eta3_dot": x[10],
-                  "Phi_ch": limit, "Phi": u[0], "delta_c": u[1], "delta_e": u[2]}
-        values["choked"] = u[0] >= limit
-        values["in_envelope"] = inside(values)
-        return values
+        return (V, h, gamma, theta, alpha, x[4], qbar, m, x[5], x[7], x[9], x[6], x[8], x[10],
+                limit, u[0] >= limit,
+                inside_ordered((V, h, gamma, theta, x[4], u[0], u[1], u[2], alpha, qbar, m)))
 
 
 def held_input_step(v: Vehicle, x, u, dt: float, h_max: float,
