@@ -284,7 +284,10 @@ class InnerLoop:
         """Evaluate law (3) and update (4) with the compiled kernels from now on (where
         they compile: hypersonic.compiled); the same numbers as the readable methods."""
         self._warmup = False
-        if compiled.load(controller_kernel):
+        sizes = tuple(len(g) for g in self.gamma)
+        # the kernels are for the design model's theta1..3 (design_model.P1..P3); a loop
+        # of other sizes (a test's toy) keeps the readable methods
+        if sizes == controller_kernel.SIZES and compiled.load(controller_kernel):
             self._kernel = (self.kernel_constants(), np.zeros(controller_kernel.N_RESULTS),
                             np.zeros(controller_kernel.N_THETA))
 
@@ -300,8 +303,6 @@ class InnerLoop:
             c[k.HAS_DRAG] = 1.0
             c[k.DRAG:k.DRAG + 4] = self.drag
         for i, (start, size) in enumerate(zip(k.STARTS, k.SIZES)):
-            if len(self.gamma[i]) != size:
-                raise ValueError(f"Gamma{i + 1} has {len(self.gamma[i])} entries, not {size}")
             at = slice(start, start + size)
             box, (lower, upper) = self.boxes[i], self.bounds[i]
             c[k.GAMMA:][at], c[k.CENTER:][at], c[k.HALF:][at] = \
