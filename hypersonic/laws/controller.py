@@ -254,13 +254,9 @@ class InnerLoop:
     __slots__ = ("gains", "gamma", "boxes", "limits", "bounds", "_memo", "drag", "_kernel",
                  "_warmup")
 
-    # Fixed-point passes Phi -> delta -> deflection drag -> Phi when the design model
-    # has the deflection drag (the term depends on delta, which law (3) computes
-    # after Phi): until Phi changes by at most DRAG_TOL (relative), at most
-    # DRAG_PASSES. Chosen: the map contracts by ~0.2 per pass at the seed's
-    # set-points (d Phi/d delta_e ~ 2 through the drag, d delta_e/d Phi ~ 0.1 through
-    # the thrust moment), so ~20 passes reach rounding.
-    DRAG_PASSES, DRAG_TOL = 60, 1e-14
+    # Fixed-point passes Phi -> delta -> deflection drag -> Phi with the deflection
+    # drag in the design model (chosen; the reason: controller_kernel.DRAG_PASSES)
+    DRAG_PASSES, DRAG_TOL = controller_kernel.DRAG_PASSES, controller_kernel.DRAG_TOL
 
     def __init__(self, gains: Gains, gamma, boxes, limits=None, deflection_drag=None):
         """deflection_drag: None (the seed's design model, D = qbar S C_D(alpha)) or

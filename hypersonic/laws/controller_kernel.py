@@ -12,15 +12,16 @@ from __future__ import annotations
 import math
 
 from ..compiled import kernel
+from .design_model import B2C_AT, B2E_AT, B3C_AT, B3E_AT, P1, P2, P3
 
 # --- the constants' layout --------------------------------------------------------
 K_V, K_H, K_GAMMA, K_THETA, K_Q, HAS_LIMITS = range(6)
 LIMITS = 6                  # Phi_min, Phi_max, dc_min, dc_max, de_min, de_max
 HAS_DRAG = LIMITS + 6
 DRAG = HAS_DRAG + 1         # design_model.deflection_drag_coefficients (4)
-SIZES = (12, 13, 13)        # design_model.P1, P2, P3
-STARTS = (0, 12, 25)        # where each estimate starts in a block of the three
-N_THETA = 38
+SIZES = (P1, P2, P3)
+STARTS = (0, P1, P1 + P2)   # where each estimate starts in a block of the three
+N_THETA = P1 + P2 + P3
 GAMMA = DRAG + 4            # the diagonal Gamma_1, Gamma_2, Gamma_3
 CENTER = GAMMA + N_THETA    # Theta_i's centres, half widths, eps, faces
 HALF = CENTER + N_THETA
@@ -31,19 +32,22 @@ N_CONSTANTS = UPPER + N_THETA
 # --- evaluate's results: controller.Evaluation's fields ------------------------------
 N_SCALARS = 13              # Phi .. Q_cmd
 REG1 = N_SCALARS
-REG2 = REG1 + 12
-REG3 = REG2 + 13
-N_RESULTS = REG3 + 13
-# InnerLoop.DRAG_PASSES, DRAG_TOL (tests/test_kernels.py: equal)
+REG2 = REG1 + P1
+REG3 = REG2 + P2
+N_RESULTS = REG3 + P3
+# Fixed-point passes Phi -> delta -> deflection drag -> Phi when the design model
+# has the deflection drag (the term depends on delta, which law (3) computes
+# after Phi): until Phi changes by at most DRAG_TOL (relative), at most
+# DRAG_PASSES. Chosen: the map contracts by ~0.2 per pass at the seed's
+# set-points (d Phi/d delta_e ~ 2 through the drag, d delta_e/d Phi ~ 0.1 through
+# the thrust moment), so ~20 passes reach rounding. (InnerLoop's too.)
 DRAG_PASSES, DRAG_TOL = 60, 1e-14
-# design_model.B2C_AT, B2E_AT, B3C_AT, B3E_AT (tests/test_kernels.py: equal)
-B2C_AT, B2E_AT, B3C_AT, B3E_AT = 2, 3, 11, 12
 
 
-@kernel("UniTuple(float64, 4)(float64, float64, float64, float64, float64, float64,"
+@kernel("UniTuple(float64, 2)(float64, float64, float64, float64, float64, float64,"
         " UniTuple(float64, 13), UniTuple(float64, 13), float64, float64)")
 def surface_law(phi, q, qv, qvs, a, g_tail, th2, th3, rhs2, rhs3):
-    """(delta_c, delta_e, th2^T Psi2, th3^T Psi3): controller.delta_from_parts at
+    """(delta_c, delta_e): controller.delta_from_parts at
     Phi = phi, with design_model.with_phi's Psi2, Psi3 (a = alpha, qv = q / V,
     qvs = qv sin(alpha), g_tail = -cos(gamma) / V: Psi2's gravity entry)."""
     aa = a * a
@@ -65,7 +69,7 @@ def surface_law(phi, q, qv, qvs, a, g_tail, th2, th3, rhs2, rhs3):
     c2 = rhs2 - s2
     c3 = rhs3 - s3
     det = a11 * a22 - a12 * a21
-    return (a22 * c2 - a12 * c3) / det, (a11 * c3 - a21 * c2) / det, s2, s3
+    return (a22 * c2 - a12 * c3) / det, (a11 * c3 - a21 * c2) / det
 
 
 @kernel("void(float64, float64, float64, float64, float64, UniTuple(float64, 10),"
@@ -122,7 +126,7 @@ def evaluate(V, h, gamma, theta, Q, ref, th1, th2, th3, q, applied, phi_a, dc_a,
         phi = lo if phi_c < lo else hi if phi_c > hi else phi_c
     e_g, e_q = gamma - g_cmd, Q - q_cmd
     rhs2, rhs3 = -k_gamma * e_g + g_cmd1, -k_Q * e_q + q_cmd1
-    dc_c, de_c, _, _ = surface_law(phi_a if applied else phi, q, qv, qvs, a, g_tail, th2, th3,
+    dc_c, de_c = surface_law(phi_a if applied else phi, q, qv, qvs, a, g_tail, th2, th3,
                                    rhs2, rhs3)
     if c[HAS_DRAG] != 0.0:   # Phi with the deflection drag of the delta it gives
         for _ in range(DRAG_PASSES):
@@ -134,7 +138,7 @@ def evaluate(V, h, gamma, theta, Q, ref, th1, th2, th3, q, applied, phi_a, dc_a,
             if limits:
                 lo, hi = c[LIMITS], c[LIMITS + 1]
                 phi = lo if phi_c < lo else hi if phi_c > hi else phi_c
-            dc_c, de_c, _, _ = surface_law(phi_a if applied else phi, q, qv, qvs, a, g_tail,
+            dc_c, de_c = surface_law(phi_a if applied else phi, q, qv, qvs, a, g_tail,
                                            th2, th3, rhs2, rhs3)
             scale = abs(phi_c)
             if not scale > 1.0:

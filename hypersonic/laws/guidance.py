@@ -126,12 +126,9 @@ KAPPA_MAX_FACTOR = 10.0
 # same rule to the step it actually takes (hypersonic.components.controller).
 
 
-# Floor of ln(rho_new / rho) per step (chosen): next to a barrier l_0 + l^T theta
-# grows like 1 / distance and the exponential step of the rho law can underflow
-# to rho = 0, an equilibrium the law never leaves (and without rho > 0 kappa's
-# backward-Euler step no longer keeps Phi inside). exp(-700) = 1e-304 keeps rho
-# positive and normal; the law then regrows it as soon as its rate turns positive.
-RHO_LOG_STEP_MIN = -700.0
+# Floor of ln(rho_new / rho) per step (chosen): guidance_kernel.RHO_LOG_STEP_MIN,
+# where the reason is written (the compiled step reads it there).
+RHO_LOG_STEP_MIN = guidance_kernel.RHO_LOG_STEP_MIN
 
 
 def b0_bar(b0: float = B0, phi_max: float = PHI_1, phi_0: float = PHI_0) -> float:

@@ -1,10 +1,11 @@
-"""The guidance's backward-Euler root for kappa as a compiled kernel (hypersonic.compiled).
+"""The guidance's kappa root and its whole step as compiled kernels (hypersonic.compiled).
 
 `kappa_root` is the safeguarded Newton iteration of guidance.kappa_backward_euler
 (whose docstring says what it solves), on floats only: Phi's value phi_n and
 slope d in kappa, Phi_ch, and the law's constants. Its Python source runs
 where numba does not, with the same results bit for bit (tests/test_kernels.py).
-An empty barrier domain returns NaN; the caller names the error.
+An empty barrier domain returns NaN; the caller names the error. `advance`,
+below, is AdaptiveGuidance.advance after the reference's step (its docstring).
 """
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import math
 import numpy as np
 
 from ..compiled import kernel
+from ..params import V1_SCALE_HALVINGS
 
 
 @kernel("float64(float64, float64, float64, float64, float64, float64, float64, float64,"
@@ -77,8 +79,12 @@ L2 = L1 + 12
 N_RESULTS = L2 + 13
 # What a step that cannot be taken returns (the readable path then names the error)
 OK, NOT_POSITIVE_DENOMINATOR, EMPTY_DOMAIN = 0, 1, 2
-RHO_LOG_STEP_MIN = -700.0     # guidance.RHO_LOG_STEP_MIN (tests/test_kernels.py: equal)
-V1_SCALE_HALVINGS = 40        # params.V1_SCALE_HALVINGS (tests/test_kernels.py: equal)
+# Floor of ln(rho_new / rho) per step (chosen): next to a barrier l_0 + l^T theta
+# grows like 1 / distance and the exponential step of the rho law can underflow
+# to rho = 0, an equilibrium the law never leaves (and without rho > 0 kappa's
+# backward-Euler step no longer keeps Phi inside). exp(-700) = 1e-304 keeps rho
+# positive and normal; the law then regrows it as soon as its rate turns positive.
+RHO_LOG_STEP_MIN = -700.0
 
 
 @kernel("int64(float64, float64, float64, float64, float64, UniTuple(float64, 12),"
@@ -125,7 +131,6 @@ def advance(V, h, gamma, theta, Q, th1, th2, dc, de, q, dq_dV, dq_dh, ch, ch_a, 
     for j in range(12):
         th_b1 += th1[j] * b1[j]
     if not th_b1 > 0.0:
-        out[0] = th_b1
         return NOT_POSITIVE_DENOMINATOR
     for j in range(12):
         th_psi1 += th1[j] * psi1[j]
@@ -284,7 +289,6 @@ def advance(V, h, gamma, theta, Q, th1, th2, dc, de, q, dq_dV, dq_dh, ch, ch_a, 
     # 3. kappa by backward Euler (guidance.kappa_backward_euler)
     k = kappa_root(kappa, dt, rho, dphi_dkappa, ch, phi, eps1, kappa_star, phi_0, 1e-13, 100)
     if k != k and rho > 0.0 and abs(dphi_dkappa) >= 1e-300:
-        out[PHI_CH] = ch
         return EMPTY_DOMAIN
     kappa = -kappa_max if k < -kappa_max else kappa_max if k > kappa_max else k
     # the evaluation at the end state (AdaptiveGuidance.evaluate)
