@@ -566,3 +566,21 @@ def test_a_caller_expecting_a_long_run_loads_at_once(monkeypatch):
     assert not compiled.ready()
     compiled.expect(compiled.WARMUP_STEPS)
     assert compiled.ready()
+
+
+@needs_numba
+def test_the_compiled_guidance_follows_parameters_set_after_it_loaded():
+    """AdaptiveGuidance.p replaced after load_kernels: the compiled step packs the new
+    parameters, and still gives what the readable step gives."""
+    import dataclasses
+
+    P, guid = guidance_for(False)
+    guid.load_kernels()
+    s, kappa, rho = guid.initial_state(P.x0[3] - P.x0[2])
+    args = (kappa, rho, tuple(P.x0[:5]), tuple(P.theta0[0]), tuple(P.theta0[1]), (0.0, 0.0),
+            0.02)
+    before = guid._advance_compiled(s, *args)
+    guid.p = dataclasses.replace(guid.p, eps2=10.0 * guid.p.eps2)
+    after = guid._advance_compiled(s, *args)
+    assert floats(after) == floats(guid.advance_readable(s, *args))
+    assert after[3].rho_dot != before[3].rho_dot

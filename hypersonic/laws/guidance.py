@@ -594,7 +594,9 @@ class AdaptiveGuidance:
         # long enough (hypersonic.compiled.due), then the compiled ones (the same numbers)
         self._ch = spline_functions(p.engine, compiled=False)[1]
         self._warmup = True
-        self._kernel = None   # (constants, results) of guidance_kernel.advance, once compiled
+        # guidance_kernel.advance's (constants, results) and the p, Theta_1 they were
+        # packed from, once compiled
+        self._kernel = None
         self.drag = drag   # the controller's design-model deflection drag (InnerLoop.drag)
         self._bounds_cache = None   # Theta_1's faces (_theta1_bounds)
         if compiled.loaded(guidance_kernel) or compiled.ready():
@@ -606,7 +608,8 @@ class AdaptiveGuidance:
         self._ch = spline_functions(self.p.engine)[1]
         self.ref.load_kernels()
         if compiled.load(guidance_kernel):
-            self._kernel = (self.kernel_constants(), np.empty(guidance_kernel.N_RESULTS))
+            self._kernel = (self.kernel_constants(), np.empty(guidance_kernel.N_RESULTS),
+                            self.p, self.theta1_set)
 
     def kernel_constants(self):
         """The constants of guidance_kernel.advance, in its layout (N_CONSTANTS)."""
@@ -810,7 +813,10 @@ class AdaptiveGuidance:
         """advance's steps 2-3 and its evaluation by guidance_kernel.advance (the same
         numbers as advance_readable); None where it cannot take the step (the readable
         path then raises the error that says why)."""
-        constants, r = self._kernel
+        constants, r, p, box = self._kernel
+        if p is not self.p or box is not self.theta1_set:   # parameters set since: repack
+            constants = self.kernel_constants()
+            self._kernel = (constants, r, self.p, self.theta1_set)
         V, h, gamma, theta = x[0], x[1], x[2], x[3]
         q = dynamic_pressure(h, V)
         ch, ch_a, ch_q, ch_V = self._ch(theta - gamma, q, V)
