@@ -324,15 +324,18 @@ def test_a_climb_ended_by_sighup_keeps_its_finished_run(project_fmus, tmp_path):
 def test_sigterm_during_the_guided_climb(project_fmus, tmp_path):
     out, tmp = tmp_path / "climb", tmp_path / "tmp"
     tmp.mkdir()
+    # a 3000 s climb (150,000 steps): with the compiled kernels the seed's 300 s run
+    # can end within the 2 s below, and this test is about a run cut short
     p = subprocess.Popen([sys.executable, "-m", "orchestrator", "climb", "--out", out,
-                          "--build", project_fmus["plant"].parent, "--no-figures", "--quiet"],
+                          "--build", project_fmus["plant"].parent, "--no-figures", "--quiet",
+                          "--stop", "3000"],
                          env={**env(), "TMPDIR": str(tmp)}, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     for _ in range(600):
         if (out / "guided.ssp").is_file() or p.poll() is not None:
             break
         time.sleep(0.05)
-    time.sleep(2.0)  # stepping the 300 s guided run
+    time.sleep(2.0)  # stepping the guided run
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 143, err
@@ -340,7 +343,7 @@ def test_sigterm_during_the_guided_climb(project_fmus, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"]["run"] == "guided"
     guided = pd.read_csv(out / "guided.csv")
-    assert 1 < len(guided) < 15001
+    assert 1 < len(guided) < 150001
     assert leftovers(out) == [] and list(tmp.iterdir()) == []
 
 
