@@ -71,8 +71,9 @@ def last_message(instance: str) -> str | None:
     return None
 
 
-def check_pythonfmu_script(unzip: Path, component: str, fmu_name: str) -> None:
-    """Refuse a pythonfmu script that differs from one of the same name already loaded.
+def check_pythonfmu_script(unzip: Path, component: str, fmu_name: str) -> bool:
+    """Refuse a pythonfmu script that differs from one of the same name already loaded;
+    True for a pythonfmu FMU (it has resources/slavemodule.txt, pythonfmu's marker).
 
     All pythonfmu FMUs of a process share one interpreter and sys.modules: a
     second, different script of the same module name would silently run the
@@ -80,14 +81,14 @@ def check_pythonfmu_script(unzip: Path, component: str, fmu_name: str) -> None:
     """
     marker = Path(unzip) / "resources" / "slavemodule.txt"
     if not marker.is_file():
-        return
+        return False
     module = marker.read_text(errors="replace").strip()
     if not module.isidentifier():
         raise SystemFileError(f"resources/slavemodule.txt of {fmu_name} names {module[:80]!r}, "
                               "not a Python module name", component)
     script = marker.parent / f"{module}.py"
     if not script.is_file():
-        return
+        return True
     digest = hashlib.sha256(script.read_bytes()).hexdigest()
     known = SCRIPTS.setdefault(module, (digest, f"{component} ({fmu_name})"))
     if known[0] != digest:
@@ -95,6 +96,33 @@ def check_pythonfmu_script(unzip: Path, component: str, fmu_name: str) -> None:
             f"its pythonfmu script {module}.py differs from the {module}.py already loaded "
             f"in this process by {known[1]}: pythonfmu FMUs share one interpreter, so run it "
             "in a new process (or rename the script)", component)
+    return True
+
+
+def per_step_library(dll, embeds_python: bool):
+    """The FMU's library again (same handle), for the calls the master makes every step.
+
+    Its function objects are not fmpy's: the get/set ones carry no argtypes, so
+    ctypes converts no argument (about 0.9 us a call measured); bind() passes
+    each one as the C type itself (c_void_p, c_size_t, the arrays).
+
+    A pythonfmu FMU's functions are called through ctypes.PyDLL, which keeps the
+    GIL: such a function takes the GIL at once (PyGILState_Ensure) to run the
+    FMU's Python code in this thread, and CDLL's release and retake cost about
+    2 us a call measured (half of the FMI layer's time in the guided climb).
+    Another FMU keeps CDLL, which releases the GIL: its native code may wait for
+    threads of its own that call back into Python (the logger).
+    """
+    kind = ctypes.PyDLL if embeds_python else ctypes.CDLL
+    return kind(dll._name, handle=dll._handle)
+
+
+def bare_like(bare, dll, name: str):
+    """bare's function `name`, with the argument and result types fmpy gave it."""
+    function = getattr(bare, name)
+    template = getattr(dll, name)
+    function.argtypes, function.restype = template.argtypes, template.restype
+    return function
 
 
 class Transfer:
@@ -125,8 +153,9 @@ class FmiCalls:
     the name fmpy and the C functions give it (fmi2GetReal / fmi3GetFloat64,
     fmpy setReal / setFloat64); renamed: fmpy's FMI 2.0 method names -> this
     version's; instantiate: the C function named when loading fails;
-    open(slave, unzip): the instantiated fmpy FMU; do_step(slave, dll): the
-    function the master calls as do_step(instance, t, dt, noSetPrior);
+    open(slave, unzip): the instantiated fmpy FMU; do_step(slave, raw): the
+    function the master calls as do_step(instance, t, dt, noSetPrior), made
+    of the raw fmi2DoStep or fmi3DoStep;
     transfer(raw, t, get): the function the master calls as f(instance, vrs,
     n, pointer) for the Transfer t (get: an output); setup_experiment: the
     start and stop time go to setupExperiment (FMI 2.0) or else to
@@ -167,7 +196,7 @@ def _open_fmi3(slave: Slave, unzip: Path):
     return fmu
 
 
-def _do_step_fmi3(slave: Slave, dll):
+def _do_step_fmi3(slave: Slave, raw_step):
     """fmi3DoStep with its four out-arguments prepared once; terminateSimulation
     turns the step into a failure (status discard)."""
     from fmpy.fmi3 import fmi3Boolean, fmi3Float64
@@ -176,7 +205,6 @@ def _do_step_fmi3(slave: Slave, dll):
     event, terminate, early, last = fmi3Boolean(), fmi3Boolean(), fmi3Boolean(), fmi3Float64()
     slave._step_flags = (event, terminate, early, last)  # kept alive with the slave
     pointers = tuple(ctypes.byref(f) for f in slave._step_flags)
-    raw_step = dll.fmi3DoStep
 
     def do_step(instance, t, dt, no_set_prior):
         status = raw_step(instance, t, dt, no_set_prior, *pointers)
@@ -216,7 +244,7 @@ def _transfer_fmi3(raw, t: Transfer, get: bool):
 FMI2 = FmiCalls(
     "2.0", "fmi2",
     {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"},
-    {}, "fmi2Instantiate", _open_fmi2, lambda slave, dll: dll.fmi2DoStep,
+    {}, "fmi2Instantiate", _open_fmi2, lambda slave, raw: raw,
     lambda raw, t, get: raw, setup_experiment=True)
 FMI3 = FmiCalls(
     "3.0", "fmi3",
@@ -242,7 +270,7 @@ class Slave:
         self.step_multiple = 1
         unzip = unpacked(Path(fmu_path), name) \
             if Path(fmu_path).is_file() else Path(fmu_path)
-        check_pythonfmu_script(unzip, name, Path(fmu_path).name)
+        self.embeds_python = check_pythonfmu_script(unzip, name, Path(fmu_path).name)
         MESSAGES.pop(name, None)  # messages of an earlier instance of that name
         try:
             self.fmu = fmi.open(self, unzip)
@@ -251,14 +279,10 @@ class Slave:
                                function=fmi.instantiate) from None
         self.instance = self.fmu.component
         dll = self.fmu.dll
-        # The per-step get/set calls go through function objects of their own, without
-        # fmpy's argtypes: ctypes then converts no argument (about 0.9 us a call
-        # measured, a tenth of a climb's step), so bind() passes each one as the C
-        # type itself (c_void_p, c_size_t, the arrays). Same library, same handle.
-        bare = ctypes.CDLL(dll._name, handle=dll._handle)
+        bare = per_step_library(dll, self.embeds_python)
         self.get = {t: getattr(bare, fmi.function_name("Get", t)) for t in NP_TYPES}
         self.set = {t: getattr(bare, fmi.function_name("Set", t)) for t in NP_TYPES}
-        self.do_step = fmi.do_step(self, dll)
+        self.do_step = fmi.do_step(self, bare_like(bare, dll, f"{fmi.prefix}DoStep"))
         self.step_function = f"{fmi.prefix}DoStep"  # named in a failed step's error
         self.outputs: list[Transfer] = []
         self.inputs: list[Transfer] = []

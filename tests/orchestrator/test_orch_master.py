@@ -2,6 +2,7 @@
 one FMI call per type per FMU per step, events, and the causality rules."""
 from __future__ import annotations
 
+import ctypes
 import gc
 import tracemalloc
 
@@ -265,3 +266,29 @@ def test_one_frozen_options_value_runs_as_the_keywords_do(loop_ssp):
         options.stop = 2.0
     with pytest.raises(TypeError):
         orchestrator.simulate(loop_ssp, options=options, stpo=1.0)
+
+
+def test_a_pythonfmu_fmus_per_step_calls_keep_the_gil_and_others_release_it(loop_ssp, tmp_path):
+    """pythonfmu FMUs run their Python code in the calling thread: their per-step
+    calls go through ctypes.PyDLL (the GIL kept, about 2 us a call saved); an FMU
+    without pythonfmu's marker keeps CDLL, which releases the GIL for threads of
+    its own (orchestrator/slave.per_step_library)."""
+    from orchestrator.slave import per_step_library
+
+    keeps_gil = ctypes._FUNCFLAG_PYTHONAPI
+    plan = resolve(read_ssp(loop_ssp), tmp_path)
+    master = Master(plan, 0.01, tmp_path, stop=1.0)
+    try:
+        master.load()
+        master.initialize()
+        for slave in master.slaves.values():
+            assert slave.embeds_python
+            for function in (*slave.get.values(), *slave.set.values()):
+                assert function._flags_ & keeps_gil
+            master.step()
+        dll = next(iter(master.slaves.values())).fmu.dll
+        released = per_step_library(dll, embeds_python=False)
+        assert not released.fmi2GetReal._flags_ & keeps_gil
+        assert per_step_library(dll, embeds_python=True).fmi2GetReal._flags_ & keeps_gil
+    finally:
+        master.close()
