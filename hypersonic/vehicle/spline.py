@@ -8,8 +8,10 @@ is the cubic B-spline interpolant with not-a-knot ends along each axis.
 
 For speed the JSON (hypersonic/data/phi_ch_spline.json) stores each grid
 cell's spline piece in power form: 64 coefficients a[s1][s2][s3] of
-u^s1 v^s2 w^s3, with u, v, w the cell's local coordinates scaled to [0, 1].
-The evaluator is pure Python floats (no numpy per call); its gradient is the
+u^s1 v^s2 w^s3, with u, v, w the cell's local coordinates scaled to [0, 1],
+all cells' coefficients as one base64 text of little-endian float64 values
+(decode_cells: exact, and 27% smaller than decimal text once deflated, which
+each FMU and each climb's SSP carries). The evaluator is pure Python floats (no numpy per call); its gradient is the
 exact derivative of the spline (chain rule through ln qbar included).
 
 Outside the grid each coordinate uses its end cell's cubic piece, extended:
@@ -20,8 +22,11 @@ Regenerate with ``python -m hypersonic.vehicle.spline_fit fit``.
 """
 from __future__ import annotations
 
+import array
+import base64
 import json
 import math
+import sys
 from bisect import bisect_right
 from pathlib import Path
 
@@ -41,8 +46,34 @@ N_ALPHA, N_QBAR, N_V = 7, 17, 11
 
 
 # --- evaluator (pure Python) ----------------------------------------------------
+CELL_SIZE = 64  # coefficients per cell
+
+
+def encode_cells(cells) -> str:
+    """The cells' coefficients (64 floats each) as base64 of little-endian float64."""
+    values = array.array("d", (float(v) for cell in cells for v in cell))
+    if sys.byteorder == "big":
+        values.byteswap()
+    return base64.b64encode(values.tobytes()).decode("ascii")
+
+
+def decode_cells(text: str) -> list[list[float]]:
+    """encode_cells' inverse: a list of 64 floats per cell (the same bits)."""
+    values = array.array("d")
+    values.frombytes(base64.b64decode(text, validate=True))
+    if sys.byteorder == "big":
+        values.byteswap()
+    if len(values) % CELL_SIZE:
+        raise ValueError(f"spline cells: {len(values)} coefficients, not a multiple of "
+                         f"{CELL_SIZE}")
+    flat = values.tolist()
+    return [flat[i:i + CELL_SIZE] for i in range(0, len(flat), CELL_SIZE)]
+
+
 def _load(path: Path = DATA):
     d = json.loads(path.read_text())
+    if isinstance(d["cells"], str):
+        d["cells"] = decode_cells(d["cells"])
     breaks = [d["breaks"][k] for k in ("alpha", "lnqbar", "V")]
     cells = []
     for a in d["cells"]:  # a[s1*16 + s2*4 + s3], descending s1, s2 for Horner

@@ -78,7 +78,9 @@ def fit(n_alpha: int = N_ALPHA, n_qbar: int = N_QBAR, n_v: int = N_V,
                        "cubic spline (not-a-knot interpolant) in (alpha [rad], ln qbar "
                        "[ln psf], V [ft/s]) of hypersonic.vehicle.choking.phi_ch_exact. "
                        "cells[(i*NQ + j)*NV + k][16*s1 + 4*s2 + s3] multiplies "
-                       "u^s1 v^s2 w^s3, local coordinates scaled to [0, 1].",
+                       "u^s1 v^s2 w^s3, local coordinates scaled to [0, 1]; cells "
+                       "is the base64 text of all cells' 64 coefficients as "
+                       "little-endian float64 (hypersonic.vehicle.spline.decode_cells).",
         "generated_by": "python -m hypersonic.vehicle.spline_fit fit"
                         + ("" if engine == "seed" else f" --engine {engine}"),
         "nodes": {"alpha": axes[0].tolist(), "lnqbar": axes[1].tolist(), "V": axes[2].tolist()},
@@ -112,9 +114,11 @@ def _reload(engine: str, path: Path) -> None:
 
 
 def write_json(path: Path | None = None, engine: str = "seed") -> Path:
-    """Fit, write the JSON, reload it here, and record the fit's accuracy."""
+    """Fit, write the JSON (the cells encoded: spline.encode_cells), reload it here,
+    and record the fit's accuracy."""
     path = spline.data_path(engine) if path is None else path
     d = fit(engine=engine)
+    d["cells"] = spline.encode_cells(d["cells"])
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(d, separators=(",", ":")))
     _reload(engine, path)
