@@ -17,11 +17,16 @@ dispatcher's `py_func` is the readable Python of the same source:
 tests/test_kernels.py holds the two to each other bit for bit (same
 operations, same libm).
 
-Who loads, and when. Importing numba and loading the kernels from the cache
-costs about 0.6 s per process; the compiled plant, guidance, controller and
-reference filters save about 50 us per component step (a co-simulated
-climb's step: about 250 us on the Python kernels, 95 us compiled). So the
-components step on the Python kernels until the process has run
+Compiled ahead of time. Where hypersonic.ahead_build has built the kernel modules
+for this source (build_fmus.py does, once per machine), load() takes their
+functions from those extension modules: no numba import, 3 ms, and the
+components load them when they are made (ready()).
+
+Who loads, and when, without those builds. Importing numba and loading the
+kernels from its cache costs about 0.6-0.9 s per process; the compiled plant,
+guidance, controller and reference filters save about 50 us per component
+step (a co-simulated climb's step: about 250 us on the Python kernels, 95 us
+compiled). So the components step on the Python kernels until the process has run
 WARMUP_STEPS component steps (due(): the break-even, about 80 s of a
 co-simulated climb at the seed's step), then load the compiled ones: a test
 or a quick look never imports numba and loses nothing, and a longer run pays
@@ -36,14 +41,19 @@ the compiled speed).
 When numba is missing or cannot compile, or HYPERSONIC_COMPILED=0 is set,
 load() leaves the Python functions in place, after one warning line on stderr
 (none when the switch asks for it): the same results, only slower.
-`COMPILED` says whether this process has compiled kernels.
+HYPERSONIC_AHEAD=0 leaves the ahead-of-time builds unused (numba's JIT, as
+without them: to test that path). `COMPILED` says whether this process has compiled
+kernels; python(fn) is a kernel's readable Python, is_compiled(fn) whether
+fn is compiled (a JIT dispatcher or a function of an ahead-of-time build).
 
 Caching. numba keys its on-disk cache on the source file's folder, so an FMU
 unpacked into a fresh temporary folder would compile again (about 3 s) at
 every load. ContentCacheLocator keys the cache of our kernels on the source
-file's content instead, in one lasting per-user folder (cache_folder()):
-the first process on a machine compiles and later ones, whichever folder
-their copy of the package sits in, load.
+file's content instead, and on the constants the kernels read from other
+modules (compiled into the code: a changed constant must not load a stale
+kernel), in one lasting per-user folder (ahead.cache_folder()): the first
+process on a machine compiles and later ones, whichever folder their copy of
+the package sits in, load.
 """
 from __future__ import annotations
 
@@ -53,20 +63,14 @@ import os
 import sys
 from pathlib import Path
 
+from . import ahead
+
 SWITCH = "HYPERSONIC_COMPILED"  # "0": the Python kernels only; "1": compiled at once
+AHEAD_SWITCH = "HYPERSONIC_AHEAD"  # "0": never the ahead-of-time builds
 PACKAGE = __name__.partition(".")[0]  # kernels of this package use our locator
 
 COMPILED = False  # True once load() compiled a module's kernels (or loaded them from the cache)
 _warned = False
-
-
-def cache_folder() -> Path:
-    """Where compiled kernels are kept: $NUMBA_CACHE_DIR if set, else
-    $XDG_CACHE_HOME (or ~/.cache) / hypersonic-kernels."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return Path(os.environ["NUMBA_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "hypersonic-kernels"
 
 
 def _warn(reason: str) -> None:
@@ -79,7 +83,7 @@ def _warn(reason: str) -> None:
 
 def _numba():
     """The numba module with our cache locator installed, or None (warned)."""
-    if os.environ.get(SWITCH, "1") == "0":
+    if os.environ.get(SWITCH) == "0":
         return None
     try:
         import numba
@@ -104,8 +108,11 @@ def _locator_class(caching):
         def __init__(self, py_func, py_file):
             self._py_file = py_file
             self._lineno = py_func.__code__.co_firstlineno
-            digest = hashlib.sha256(Path(py_file).read_bytes()).hexdigest()[:20]
-            self._cache_path = str(cache_folder() / f"{Path(py_file).stem}_{digest}")
+            # the source and the constants it reads from other modules (compiled in)
+            module = sys.modules.get(py_func.__module__)
+            baked = repr(ahead.baked_constants(module)).encode() if module else b""
+            digest = hashlib.sha256(Path(py_file).read_bytes() + baked).hexdigest()[:20]
+            self._cache_path = str(ahead.cache_folder() / f"{Path(py_file).stem}_{digest}")
 
         def get_cache_path(self):
             return self._cache_path
@@ -125,6 +132,7 @@ def _locator_class(caching):
 # docs/performance.md, "Compiled kernels").
 WARMUP_STEPS = 12_000
 _left = 0 if os.environ.get(SWITCH) == "1" else WARMUP_STEPS
+_ahead_ready: dict[str, bool] = {}  # kernel module -> whether it has a build (ready)
 
 
 def due() -> bool:
@@ -135,9 +143,25 @@ def due() -> bool:
     return _left <= 0
 
 
-def ready() -> bool:
-    """Whether components made now should load the compiled kernels at once."""
-    return _left <= 0
+def _ahead_allowed() -> bool:
+    return os.environ.get(SWITCH) != "0" and os.environ.get(AHEAD_SWITCH) != "0"
+
+
+def ready(module=None) -> bool:
+    """Whether components made now should load the compiled kernels at once: after
+    the warm-up, or at once where `module` (their kernel module) has an
+    ahead-of-time build for its source."""
+    if _left <= 0:
+        return True
+    if module is None or not _ahead_allowed():
+        return False
+    name = module.__name__
+    if name not in _ahead_ready:
+        try:
+            _ahead_ready[name] = ahead.path(module).is_file()
+        except OSError:
+            _ahead_ready[name] = False
+    return _ahead_ready[name]
 
 
 def now() -> None:
@@ -156,6 +180,18 @@ def expect(component_steps: int) -> None:
 
 _KERNELS: dict[str, list[tuple[str, str, object]]] = {}  # module -> [(name, signature, fn)]
 _LOADED: dict[str, bool] = {}                    # module -> whether load() compiled it
+_READABLE: dict[object, object] = {}             # ahead-of-time function -> its Python
+
+
+def python(fn):
+    """The readable Python of a kernel (fn itself when it runs as Python)."""
+    readable = getattr(fn, "py_func", None)
+    return readable if readable is not None else _READABLE.get(fn, fn)
+
+
+def is_compiled(fn) -> bool:
+    """Whether fn is a compiled kernel (numba's dispatcher or an ahead-of-time build's)."""
+    return hasattr(fn, "py_func") or fn in _READABLE
 
 
 def kernel(signature: str, memo: bool = False):
@@ -185,10 +221,20 @@ def load(module) -> bool:
     if name in _LOADED:
         return _LOADED[name]
     _LOADED[name] = False
+    if os.environ.get(SWITCH) == "0":
+        return False
+    kernels = _KERNELS.get(name, [])
+    built = ahead.load(module) if _ahead_allowed() else None
+    if built is not None and all(hasattr(built, f) for f, _, _ in kernels):
+        for function, _, fn in kernels:
+            compiled = getattr(built, function)
+            _READABLE[compiled] = fn
+            setattr(module, function, compiled)
+        _LOADED[name] = COMPILED = True
+        return True
     numba = _numba()
     if numba is None:
         return False
-    kernels = _KERNELS.get(name, [])
     originals = {f: getattr(module, f) for f, _, _ in kernels}
     try:
         for function, signature, fn in kernels:
@@ -207,7 +253,7 @@ def pack(fn, values):
     """A flat sequence of floats as the kernel `fn` takes it: a contiguous float64
     array when compiled (one pointer to pass), a tuple of Python floats when
     Python runs it (numpy scalars would be slow and change the results' type)."""
-    if hasattr(fn, "py_func"):
+    if is_compiled(fn):
         import numpy as np
 
         return np.array(values, dtype=np.float64)

@@ -17,6 +17,10 @@ OUT/fmi3/NAME.fmu are the FMUs' FMI 3.0 variants (pythonfmu3, from the same
 specs: fmus.framework.build3) and OUT/fmi3/system.ssp the same system of them
 (its SSD written from their descriptions, so it equals OUT/system.ssp's);
 `--no-fmi3` skips them.
+Then the step kernels are compiled ahead of time, where they are not yet for
+this source (hypersonic.ahead_build: about 30 s once per machine; `--no-kernels`
+skips it): the FMUs, the master and the studies then load them in
+milliseconds in every process. Without them numba's JIT serves.
 Exits non-zero, listing the problems, when an FMU fails to build or validate.
 """
 from __future__ import annotations
@@ -27,6 +31,7 @@ import time
 from pathlib import Path
 
 from fmus.build import build_one, is_stale, sources
+from hypersonic import ahead, ahead_build
 from hypersonic.scenario import SEED
 from orchestrator.outdir import build_lock
 from orchestrator.system_file import write_system
@@ -69,7 +74,21 @@ def ensure_fmus(build_dir: Path = BUILD_DIR, names=COMPONENTS) -> dict[str, Path
                 write_system_file(build_dir, fmus)
             except OSError as e:
                 raise ClimbError(f"cannot write {system}: {e.strerror or e}") from None
+    ensure_kernels()
     return fmus
+
+
+def ensure_kernels() -> bool:
+    """The step kernels compiled ahead of time for this source (hypersonic.ahead),
+    built if missing, under the kernel folder's lock (two commands build once);
+    False (after one line on stderr: numba's JIT serves) where they cannot be."""
+    try:
+        with build_lock(ahead.folder()):
+            return ahead_build.build()
+    except OSError as e:
+        print(f"hypersonic: cannot compile the kernels ahead of time ({e.strerror or e}); "
+              "numba's JIT will serve", file=sys.stderr)
+        return False
 
 
 def write_system_file(out: Path, fmus: dict[str, Path]) -> Path:
@@ -99,9 +118,11 @@ def write_hedging_file(out: Path, fmus: dict[str, Path]) -> Path:
 FMI3_DIR = "fmi3"  # OUT/fmi3/: the FMI 3.0 variants and their system.ssp
 
 
-def build(out: Path, only=None, fmi3: bool = True) -> int:
+def build(out: Path, only=None, fmi3: bool = True, kernels: bool = True) -> int:
     """Build (and validate) the FMUs into out, and with fmi3 their FMI 3.0
-    variants into out/fmi3; the system files too unless `only`."""
+    variants into out/fmi3; the system files too unless `only`; with kernels,
+    the kernels ahead of time (ensure_kernels: a failure there is not the
+    build's, numba's JIT serves)."""
     problems = []
     targets = [("2.0", Path(out))] + ([("3.0", Path(out) / FMI3_DIR)] if fmi3 else [])
     systems = []
@@ -124,6 +145,8 @@ def build(out: Path, only=None, fmi3: bool = True) -> int:
             print(f"wrote {shown(write_system_file(folder, built))}")
             if "hedging" in built and all(n in built for n in COMPONENTS):
                 print(f"wrote {shown(write_hedging_file(folder, built))}")
+    if kernels:
+        ensure_kernels()
     return 0
 
 
@@ -142,6 +165,9 @@ def main(argv=None, default_out: Path = BUILD_DIR) -> int:
                              f"the system file is then left alone")
     parser.add_argument("--no-fmi3", dest="fmi3", action="store_false",
                         help=f"do not build the FMI 3.0 variants into OUT/{FMI3_DIR}/")
+    parser.add_argument("--no-kernels", dest="kernels", action="store_false",
+                        help="do not compile the step kernels ahead of time "
+                             "(hypersonic.ahead_build; numba's JIT then serves)")
     args = parser.parse_args(argv)
     try:
         sources(args.only)
@@ -151,7 +177,7 @@ def main(argv=None, default_out: Path = BUILD_DIR) -> int:
     except OSError as e:
         parser.error(f"cannot create {args.out}: {e.strerror or e}")
     with build_lock(args.out):  # one build at a time into a folder (the climb's too)
-        return build(args.out, args.only, args.fmi3)
+        return build(args.out, args.only, args.fmi3, args.kernels)
 
 
 if __name__ == "__main__":

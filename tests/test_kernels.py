@@ -16,7 +16,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from hypersonic import compiled
+from hypersonic import ahead, compiled
 from hypersonic.laws import controller_kernel, guidance_kernel, reference_kernel
 from hypersonic.vehicle import plant_kernel, spline_kernel
 from hypersonic.vehicle.plant import VehicleSystem, coefficients, modal_propagator
@@ -30,7 +30,7 @@ needs_numba = pytest.mark.skipif(not HERE, reason="numba is not available here: 
 
 
 def python_twin(fn):
-    return getattr(fn, "py_func", fn)
+    return compiled.python(fn)
 
 
 @pytest.fixture
@@ -138,6 +138,11 @@ def test_without_numba_the_python_kernels_run_and_say_so_once(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(tmp_path) + os.pathsep + os.environ.get(
         "PYTHONPATH", ""))
     env.pop(compiled.SWITCH, None)
+    if ahead.available():  # the ahead-of-time builds need no numba: they still load
+        built = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                               text=True, check=True)
+        assert built.stdout.split() == ["True", off.stdout.split()[1]] and built.stderr == ""
+    env[compiled.AHEAD_SWITCH] = "0"
     broken = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                             text=True, check=True)
     assert broken.stdout == off.stdout
@@ -146,7 +151,7 @@ def test_without_numba_the_python_kernels_run_and_say_so_once(tmp_path):
         lines[0], broken.stderr
     if HERE:  # this process compiled: the compiled step is the same number
         s, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026)
-        assert s.kernel[0] is plant_kernel.held_step and hasattr(s.kernel[0], "py_func")
+        assert s.kernel[0] is plant_kernel.held_step and compiled.is_compiled(s.kernel[0])
         s.step((0.2, 0.0, 0.01), 0.02)
         assert repr(s.x[0]) == off.stdout.split()[1]
 
@@ -285,7 +290,7 @@ SWITCH_CODE = textwrap.dedent("""
     for _ in range(200):
         s.step(u, 0.02)
     late, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026)   # made after the load
-    print(compiled.COMPILED, hasattr(late.kernel[0], "py_func"), repr(s.x),
+    print(compiled.COMPILED, compiled.is_compiled(late.kernel[0]), repr(s.x),
           repr(s.phi_ch(0.03, 1800.0, 9000.0)))
 """)
 
@@ -298,6 +303,7 @@ def test_a_short_run_imports_no_numba_and_a_long_one_switches_without_a_trace():
     runs = []
     for switch in (None, "0"):
         env = {k: v for k, v in os.environ.items() if k != compiled.SWITCH}
+        env[compiled.AHEAD_SWITCH] = "0"   # the JIT's warm-up: as without the ahead builds
         if switch:
             env[compiled.SWITCH] = switch
         done = subprocess.run([sys.executable, "-c", SWITCH_CODE], env=env,
@@ -315,8 +321,9 @@ def test_a_short_run_imports_no_numba_and_a_long_one_switches_without_a_trace():
 @needs_numba
 def test_the_switch_at_1_loads_at_once():
     code = ("import sys; from hypersonic.vehicle.plant import VehicleSystem;"
+            "from hypersonic import compiled;"
             "s, _ = VehicleSystem.trimmed(7846.0, 2000.0, 0.026);"
-            "print(hasattr(s.kernel[0], 'py_func'))")
+            "print(compiled.is_compiled(s.kernel[0]))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True, env=dict(os.environ, HYPERSONIC_COMPILED="1"))
     assert done.stdout.strip() == "True"
@@ -334,7 +341,7 @@ def test_a_guidance_made_after_the_kernels_loaded_uses_them_at_once():
                               P.loop.gamma[1], P.loop.boxes[0], P.ref_substep)
     assert guid._warmup is False and guid._ch is not spline.phi_ch_with_gradient
     assert guid._ch(0.03, 1800.0, 9000.0) == spline.phi_ch_with_gradient(0.03, 1800.0, 9000.0)
-    assert hasattr(guidance_kernel.kappa_root, "py_func")
+    assert compiled.is_compiled(guidance_kernel.kappa_root)
 
 
 # --- the guidance's step (guidance_kernel.advance against AdaptiveGuidance's Python) ----
@@ -562,10 +569,21 @@ def test_compiled_reference_filters_are_their_python_source_bit_for_bit(monkeypa
 
 def test_a_caller_expecting_a_long_run_loads_at_once(monkeypatch):
     monkeypatch.setattr(compiled, "_left", compiled.WARMUP_STEPS)
+    # as without the ahead-of-time builds
+    monkeypatch.setattr(compiled, "_ahead_ready", {plant_kernel.__name__: False})
     compiled.expect(compiled.WARMUP_STEPS - 1)   # short of the break-even: the warm-up
-    assert not compiled.ready()
+    assert not compiled.ready(plant_kernel) and not compiled.ready()
     compiled.expect(compiled.WARMUP_STEPS)
-    assert compiled.ready()
+    assert compiled.ready(plant_kernel) and compiled.ready()
+
+
+def test_a_kernel_module_with_an_ahead_build_is_ready_at_once(monkeypatch):
+    monkeypatch.setattr(compiled, "_left", compiled.WARMUP_STEPS)
+    monkeypatch.setattr(compiled, "_ahead_ready", {})
+    assert compiled.ready(plant_kernel) == ahead.path(plant_kernel).is_file()
+    monkeypatch.setenv(compiled.AHEAD_SWITCH, "0")
+    monkeypatch.setattr(compiled, "_ahead_ready", {})
+    assert not compiled.ready(plant_kernel)
 
 
 @needs_numba

@@ -273,7 +273,7 @@ class InnerLoop:
         # long enough (hypersonic.compiled.due), then by controller_kernel's
         self._kernel = None   # (constants, law 3's results, the estimates' results)
         self._warmup = True
-        if compiled.loaded(controller_kernel) or compiled.ready():
+        if compiled.loaded(controller_kernel) or compiled.ready(controller_kernel):
             self.load_kernels()
 
     def load_kernels(self) -> None:

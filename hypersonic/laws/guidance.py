@@ -599,7 +599,7 @@ class AdaptiveGuidance:
         self._kernel = None
         self.drag = drag   # the controller's design-model deflection drag (InnerLoop.drag)
         self._bounds_cache = None   # Theta_1's faces (_theta1_bounds)
-        if compiled.loaded(guidance_kernel) or compiled.ready():
+        if compiled.loaded(guidance_kernel) or compiled.ready(guidance_kernel):
             self.load_kernels()
 
     def load_kernels(self) -> None:

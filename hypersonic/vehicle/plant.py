@@ -100,7 +100,7 @@ class VehicleSystem:
         self.phi_ch = spline_functions(engine, compiled=False)[0]
         self.kernel = _current(vehicle)   # (plant_kernel.held_step, coefficients for it)
         self._warmup = True
-        if compiled.loaded(plant_kernel) or compiled.ready():
+        if compiled.loaded(plant_kernel) or compiled.ready(plant_kernel):
             self.load_kernels()
 
     @classmethod
@@ -195,9 +195,8 @@ def explained_step(c, x, u, h: float, n: int, flexible: bool) -> tuple[float, ..
     code only carries an inf or NaN on (OverflowError in exp, ValueError, ...),
     so the caller reports the same error whichever ran (or, if Python's run
     ends the same, gets its not-finite state)."""
-    step = plant_kernel.held_step
-    return getattr(step, "py_func", step)(tuple(map(float, c)), x, u[0], u[1], u[2], h, n,
-                                          flexible)
+    step = compiled.python(plant_kernel.held_step)
+    return step(tuple(map(float, c)), x, u[0], u[1], u[2], h, n, flexible)
 
 
 def coefficients(v: Vehicle, step=None):
