@@ -22,6 +22,24 @@ settings.register_profile("reproducible", derandomize=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "reproducible"))
 
+
+
+@pytest.fixture(scope="session", autouse=True)
+def kernels_ahead_of_time():
+    """The step kernels compiled ahead of time, as `python build_fmus.py` and the
+    climb leave them (about 30 s once per machine; hypersonic.ahead_build), so
+    that every test, in this process, in subprocesses and in other hosts, runs
+    the kernels a user's run does. Where they cannot be built, one line says
+    why and the JIT serves. The JIT's own paths are tested with
+    HYPERSONIC_AHEAD=0 (tests/test_kernels.py)."""
+    from studies.build import ensure_kernels
+
+    t0 = time.perf_counter()
+    if not ensure_kernels():
+        return
+    BUILD_SECONDS["kernels (ahead of time)"] = time.perf_counter() - t0
+
+
 TOY_DIR = Path(__file__).resolve().parent / "fmus"
 TOYS = ("toy_source", "toy_gain", "toy_integrator", "toy_faulty")
 BUILD_SECONDS: dict[str, float] = {}
@@ -56,7 +74,7 @@ toy_faulty_fmu = toy_fixture("toy_faulty")
 def pytest_terminal_summary(terminalreporter):
     if BUILD_SECONDS:
         times = ", ".join(f"{k} {v:.3f}" for k, v in BUILD_SECONDS.items())
-        terminalreporter.write_line(f"toy FMU build times (s): {times}")
+        terminalreporter.write_line(f"build times (s): {times}")
 
 
 @pytest.fixture(scope="session")
