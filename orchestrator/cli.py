@@ -19,7 +19,6 @@ from importlib.metadata import entry_points
 from pathlib import Path
 
 from . import algorithms, interrupt
-from .doctor import doctor
 from .errors import OptionError, OrchestratorError, format_time
 from .outdir import OutputError
 from .simulation import Options, simulate
@@ -124,46 +123,49 @@ def simulate_options(args) -> Options:
 def command_run(args) -> int:
     options = simulate_options(args)
     try:
-        frame = simulate(args.ssp, options=options, checkpoint_at=args.checkpoint_at or None,
-                         resume_from=args.resume, stop_when=args.stop_when or None,
-                         keep_going=args.keep_going, keep_results=False)
+        # frame=False: the results are the files (no DataFrame, no pandas import)
+        run = simulate(args.ssp, options=options, checkpoint_at=args.checkpoint_at or None,
+                       resume_from=args.resume, stop_when=args.stop_when or None,
+                       keep_going=args.keep_going, keep_results=False, frame=False)
     except OrchestratorError as e:
         return report_error(e, args.out)
     except KeyboardInterrupt as e:  # Ctrl-C, SIGTERM, SIGHUP: rc 128 + the signal
-        results = getattr(e, "results", None)
-        rows = "" if results is None else f" ({row_count(results)} rows)"
+        rows = row_count(getattr(e, "run", None))
+        rows = "" if rows is None else f" ({rows} rows)"
         print(f"{interrupt.describe(e)}: the results so far{rows} are in {args.out}/",
               file=sys.stderr)
         return interrupt.exit_code(e)
-    report_run(frame, args.out)
+    report_run(run, args.out)
     return 0
 
 
 def report_error(error: OrchestratorError, out: Path | None) -> int:
     saved = ""  # an output that failed: results.csv holds what could be written
-    if out is not None and error.results is not None and not isinstance(error, OutputError):
-        saved = f" (results up to the failure, {row_count(error.results)} rows, in {out}/)"
+    rows = row_count(getattr(error, "run", None))
+    if out is not None and rows is not None and not isinstance(error, OutputError):
+        saved = f" (results up to the failure, {rows} rows, in {out}/)"
     print(f"error: {error}{saved}", file=sys.stderr)
     return 1
 
 
-def row_count(frame) -> int:
-    """The rows of the run (a frame of keep_results=False holds only its last ones)."""
-    return frame.attrs.get("run", {}).get("rows", len(frame))
+def row_count(run: dict | None) -> int | None:
+    """The rows of a run that started (run.json's "rows"), or None."""
+    return None if not run or "rows" not in run else run["rows"]
 
 
-def report_run(frame, out: Path | None) -> None:
-    run = frame.attrs.get("run", {})
+def report_run(run: dict, out: Path | None) -> None:
     for event in run.get("events", []):
         verb = "stopped the run" if event["stopped"] else "noted"
         print(f"event: {event['variable']} {event['kind']} at t={format_time(event['time'])} ({verb})")
     where = f" in {out}/" if out is not None else ""
-    print(f"{row_count(frame)} rows to t={format_time(frame['time'].iloc[-1])}, "
+    print(f"{run['rows']} rows to t={format_time(run['last_row_time'])}, "
           f"{run.get('algorithm')}, step {run.get('step')}, "
           f"{run.get('wall_time_s', 0.0):.3f} s{where}")
 
 
 def command_doctor(args) -> int:
+    from .doctor import doctor   # here: it imports the hosts (pandas), which run does not need
+
     return doctor(fmu=args.fmu_path, run_ecos=args.ecos)
 
 

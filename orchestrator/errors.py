@@ -26,6 +26,7 @@ class OrchestratorError(Exception):
         self.time = time
         self.phase: str | None = None  # loading, initialization, stepping
         self.results = None  # pandas.DataFrame up to the failure, when there is one
+        self.run = None  # what run.json holds, for a failure in a run (simulate)
 
     def where(self) -> str:
         if self.component and self.variable:

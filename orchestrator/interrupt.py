@@ -46,6 +46,7 @@ class Interrupted(KeyboardInterrupt):
     holds the results so far, .signum the signal."""
 
     results = None
+    run = None  # what run.json holds (simulate)
 
     def __init__(self, message: str = "interrupted", signum: int = signal.SIGINT):
         super().__init__(message)

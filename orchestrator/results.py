@@ -80,20 +80,31 @@ class ResultBuffer:
             self.data[kind] = bigger
         self.filled = [(t, d) for t, d in self.data.items() if d.shape[1]]
 
+    @property
+    def last_time(self) -> float | None:
+        """The time of the last row appended (None before the first)."""
+        return float(self.times[self.rows - 1]) if self.rows else None
+
     def flush(self) -> None:
         """Write the rows not yet written to the sink."""
         if self.sink is not None and self.rows > self.flushed:
-            self.sink.write(self.frame(self.sink.columns, self.sink.inputs, self.flushed))
+            self.sink.write(self.table(self.sink.columns, self.sink.inputs, self.flushed))
             self.flushed = self.rows
 
     def frame(self, columns: list[str] | None = None, inputs: dict | None = None,
               first: int = 0):
         """DataFrame of the rows (from the buffer's row `first`); inputs: {input:
         (source, factor, offset)}."""
-        # pandas here, not at the top: it is slow to import, and the master's
+        # pandas here, not at the top: it is slow to import (0.5 s), and the master's
         # import (`from orchestrator import simulate`) loads none until a frame is made
         import pandas as pd
 
+        return pd.DataFrame(self.table(columns, inputs, first), copy=False)
+
+    def table(self, columns: list[str] | None = None, inputs: dict | None = None,
+              first: int = 0) -> dict[str, np.ndarray]:
+        """frame()'s columns, {name: array} in its order, without pandas (what the
+        results stream writes)."""
         n = self.rows
         table = {"time": self.times[first:n].copy()}
         for kind, data in self.data.items():
@@ -112,7 +123,7 @@ class ResultBuffer:
                 else column.copy()
         if columns is not None:
             table = {"time": table["time"], **{c: table[c] for c in columns}}
-        return pd.DataFrame(table, copy=False)
+        return table
 
 
 class ResultStream:
@@ -138,7 +149,8 @@ class ResultStream:
         self.parquet_error = None  # the OutputError of the Parquet file alone
 
     def write(self, frame) -> None:
-        """Append the frame's rows to both files. An OSError of results.csv becomes an
+        """Append the rows of `frame` (a DataFrame, or ResultBuffer.table's columns) to
+        both files. An OSError of results.csv becomes an
         OutputError naming the file, and every later write and finish() raise it
         again; one of the Parquet file drops that file alone (results.csv goes on)
         and finish() raises it."""
@@ -157,6 +169,9 @@ class ResultStream:
             pa = None
         self.writing = self.csv_path
         if pa is None:
+            import pandas as pd
+
+            frame = pd.DataFrame(frame, copy=False) if isinstance(frame, dict) else frame
             with open(self.csv_path, "a" if self.rows else "w", newline="") as f:
                 frame.to_csv(f, index=False, header=not self.rows)
             self.rows += len(frame)
@@ -164,14 +179,15 @@ class ResultStream:
         import pyarrow.csv as pacsv
         import pyarrow.parquet as pq
 
-        table = pa.Table.from_pandas(frame, preserve_index=False)
+        table = arrow_table(pa, frame) if isinstance(frame, dict) else \
+            pa.Table.from_pandas(frame, preserve_index=False)
         if self.csv_writer is None:
             # Python's files, not paths: pyarrow cannot encode a path that is not UTF-8
             self.csv = open(self.csv_path, "wb")
             self.csv_writer = pacsv.CSVWriter(self.csv, table.schema)
         self.csv_writer.write_table(table)
         self.csv.flush()  # on disk (the kernel's) at each chunk
-        self.rows += len(frame)
+        self.rows += table.num_rows
         if self.parquet_error is not None:
             return
         self.writing = self.out / RESULT_FILES["parquet"]
@@ -233,6 +249,30 @@ class ResultStream:
         close_quietly(self.csv_writer, self.csv)
         self.csv_writer = self.csv = None
         self.close_parquet()
+
+
+def arrow_table(pa, columns: dict[str, np.ndarray]):
+    """ResultBuffer.table's columns as the Arrow table pa.Table.from_pandas makes of
+    their DataFrame (the same types, NaN as null: the same CSV and Parquet
+    values), built from the arrays' memory: pa.array() and pa.table() of numpy
+    arrays import pandas to look for its types (0.5 s of a short run)."""
+    arrays = []
+    for values in columns.values():
+        n = len(values)
+        if values.dtype == np.bool_:
+            bits = pa.py_buffer(np.packbits(values, bitorder="little"))
+            arrays.append(pa.Array.from_buffers(pa.bool_(), n, [None, bits]))
+            continue
+        kind = pa.float64() if values.dtype == np.float64 else pa.int64()
+        data = pa.py_buffer(np.ascontiguousarray(values, dtype=kind.to_pandas_dtype()))
+        missing = np.isnan(values) if values.dtype == np.float64 else None
+        if missing is not None and missing.any():
+            valid = pa.py_buffer(np.packbits(~missing, bitorder="little"))
+            arrays.append(pa.Array.from_buffers(kind, n, [valid, data],
+                                                null_count=int(missing.sum())))
+        else:
+            arrays.append(pa.Array.from_buffers(kind, n, [None, data]))
+    return pa.Table.from_arrays(arrays, names=list(columns))
 
 
 def close_quietly(*files) -> None:

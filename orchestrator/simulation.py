@@ -45,6 +45,7 @@ class Options:
     on_event: Callable[[Event, Master], object] | None = None
     keep_results: bool = True
     formats: Iterable[str] = FORMATS
+    frame: bool = True
 
 
 def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
@@ -73,6 +74,10 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
         "parquet": results.parquet; default both; the CSV also when pyarrow is
         missing, and the streamed CSV of a run that did not finish).
         quiet: no progress bar.
+        frame=False (with out): return run.json's content (a dict) instead of a
+        DataFrame, for a caller that wants only the files (the command line's
+        run): no DataFrame is made, so pandas is not imported (0.5 s of a short
+        run's start-up); an error's `.results` is then None.
     record_every: keep every n-th communication point.
     record: the variables to record ("instance.variable": outputs, or connected
         inputs); default every output and connected input. The master then reads
@@ -85,7 +90,8 @@ def simulate(ssp_path, stop: float | None = None, step: float | None = None, *,
 
     The DataFrame's attrs hold "run" (what run.json holds) and "events".
     Errors raise OrchestratorError (one line: component, variable, time) with
-    `.results` set to the DataFrame up to the failure.
+    `.results` set to the DataFrame up to the failure, and `.run` to what
+    run.json holds.
     """
     wall = clock.perf_counter()
     if stop is not None:
@@ -120,6 +126,9 @@ def checked(o: Options) -> Options:
                               f"checkpoint file not found: {o.resume_from}")
     if o.resume_from is not None and o.out is not None:
         check_resume_out(Path(o.out))
+    if not o.frame and o.out is None:
+        raise OptionError("frame=False needs out: without a DataFrame the results are "
+                          "only in the files")
     return o
 
 
@@ -180,16 +189,17 @@ def _simulate(system, ssp_path, o: Options, wall: float):
             if interrupted and not isinstance(caught, interrupt.Interrupted):
                 # an FMU that saw the interrupt failed on it: the run was interrupted
                 error = interrupted.error(None, f" ({caught})")
-            frame = master.results() if master is not None else None
+            frame = master.results() if master is not None and o.frame else None
             info["error"] = describe_error(error, master, start)
             info["status"] = "interrupted" if isinstance(error, KeyboardInterrupt) else "failed"
             if isinstance(error, (OrchestratorError, interrupt.Interrupted)):
                 error.results = frame
+                error.run = info   # completed by finish() below
             if error is caught:
                 raise
             raise error from caught
         else:
-            frame = master.results()
+            frame = master.results() if o.frame else None
             info["status"] = "finished"
         finally:
             if progress is not None:
@@ -210,7 +220,7 @@ def _simulate(system, ssp_path, o: Options, wall: float):
                     master.close()
     if interrupted:  # a signal while the finished run was written: delivered now
         signal.raise_signal(interrupted.signum)
-    return frame
+    return frame if o.frame else info
 
 
 # Most communication steps of one run (chosen): more is almost always a typo in
@@ -365,6 +375,7 @@ def finish(info: dict, master: Master | None, wall: float) -> None:
         return
     info["end_time"] = master.time if master.initialized else None
     info["rows"] = master.buffer.total if master.initialized else 0
+    info["last_row_time"] = master.buffer.last_time if master.initialized else None
     info["events"] = [e.as_dict() for e in master.events]
     info["stopped_by"] = master.stopped_by.as_dict() if master.stopped_by else None
     info["checkpoints"] = [str(p) for p in master.checkpoints_written]

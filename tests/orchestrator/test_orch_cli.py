@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import io
 import json
+import os
+import subprocess
 import sys
 import types
 from importlib.metadata import EntryPoint
@@ -16,7 +18,7 @@ from orchestrator.errors import OptionError
 from orchestrator.progress import Progress
 from orchestrator.system_file import write_system
 from orch_helpers import LOOP_PARAMETERS, gauss_seidel_loop, loop_components
-from test_orch_errors import cli
+from test_orch_errors import ROOT, cli
 
 
 def test_run_writes_results_and_run_json(loop_ssp, tmp_path):
@@ -200,3 +202,53 @@ def test_version_names_the_distribution_and_fmpy(capsys):
                                       (300.0, "300"), (12345.678901234, "12345.678901234")])
 def test_times_print_rounded(t, shown):
     assert cli_module.format_time(t) == shown
+
+
+def test_the_cli_run_imports_no_pandas_and_writes_what_a_dataframe_would(loop_ssp, tmp_path):
+    """`run` writes its files from the result buffer's arrays (simulate(frame=False)):
+    pandas, 0.5 s of a short run's start-up, is never imported, and the files are
+    byte for byte (CSV) and value for value (Parquet) those of a DataFrame."""
+    code = ("import sys, runpy; sys.argv = ['orchestrator', 'run', sys.argv[1], '--csv', "
+            "'--stop', '1.0', '--out', sys.argv[2], '--quiet'];\n"
+            "try:\n    runpy.run_module('orchestrator', run_name='__main__')\n"
+            "except SystemExit as e:\n    assert not e.code, e.code\n"
+            "print('pandas' in sys.modules)")
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    done = subprocess.run([sys.executable, "-c", code, str(loop_ssp), str(tmp_path / "cli")],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == "False"
+    assert done.stdout.splitlines()[0].startswith("101 rows to t=1, gauss-seidel, step 0.01")
+    frame = orchestrator.simulate(loop_ssp, stop=1.0, out=tmp_path / "api", formats=["csv"])
+    assert (tmp_path / "cli" / "results.csv").read_bytes() == \
+        (tmp_path / "api" / "results.csv").read_bytes()
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "cli" / "results.parquet"), frame)
+
+
+def test_frame_false_returns_what_run_json_holds_and_needs_out(loop_ssp, tmp_path):
+    run = orchestrator.simulate(loop_ssp, stop=0.5, out=tmp_path, frame=False)
+    written = json.loads((tmp_path / "run.json").read_text())
+    assert run["rows"] == written["rows"] == 51 and run["last_row_time"] == 0.5
+    assert run["status"] == written["status"] == "finished"
+    with pytest.raises(OptionError, match="frame=False needs out"):
+        orchestrator.simulate(loop_ssp, stop=0.5, frame=False)
+
+
+def test_arrow_columns_are_those_of_the_dataframe():
+    """results.arrow_table against pyarrow's conversion of the same DataFrame: the
+    types, the values, NaN as null, for every column kind a record has."""
+    pa = pytest.importorskip("pyarrow")
+    import numpy as np
+    from orchestrator.results import arrow_table
+
+    rng = np.random.default_rng(1)
+    reals = rng.normal(size=1000)
+    reals[rng.integers(0, 1000, 50)] = np.nan
+    columns = {"time": np.arange(1000) * 0.01, "x": reals, "n": rng.integers(-5, 5, 1000),
+               "flag": rng.random(1000) < 0.3, "empty": np.array([np.nan] * 1000),
+               "inf": np.array([np.inf, -np.inf] * 500)}
+    mine = arrow_table(pa, columns)
+    theirs = pa.Table.from_pandas(pd.DataFrame(columns), preserve_index=False)
+    assert mine.schema.equals(theirs.schema, check_metadata=False)
+    assert mine.equals(theirs)
+    assert mine.column("x").null_count == int(np.isnan(reals).sum())
