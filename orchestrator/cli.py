@@ -194,7 +194,13 @@ class VersionAction(argparse.Action):
         parser.exit()
 
 
-def build_parser() -> argparse.ArgumentParser:
+BUILT_IN = ("run", "doctor")  # the master's own subcommands (the others: add_extensions)
+
+
+def build_parser(extensions: bool = True) -> argparse.ArgumentParser:
+    """The command line; extensions=False leaves out the registered subcommands (a
+    command line that names a built-in one needs them not: registering imports
+    every study, 0.1 s of the paper's modules for a run of any system)."""
     parser = argparse.ArgumentParser(prog="python -m orchestrator",
                                      description="FMI 2.0 and 3.0 co-simulation master")
     parser.add_argument("--version", action=VersionAction,
@@ -229,7 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     doctor.add_argument("--ecos", action="store_true", help="run the FMU in ecos")
     doctor.set_defaults(func=command_doctor)
 
-    add_extensions(subparsers)
+    if extensions:
+        add_extensions(subparsers)
     return parser
 
 
@@ -252,7 +259,8 @@ def main(argv: list[str] | None = None) -> int:
     command handles is a bug: it is printed as one line starting with "internal
     error" (ORCHESTRATOR_TRACEBACK=1 shows the traceback)."""
     try:
-        args = build_parser().parse_args(argv)
+        given = sys.argv[1:] if argv is None else list(argv)
+        args = build_parser(extensions=not given or given[0] not in BUILT_IN).parse_args(given)
         return args.func(args)
     except KeyboardInterrupt as e:
         print(interrupt.describe(e), file=sys.stderr)

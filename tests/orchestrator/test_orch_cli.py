@@ -207,17 +207,20 @@ def test_times_print_rounded(t, shown):
 def test_the_cli_run_imports_no_pandas_and_writes_what_a_dataframe_would(loop_ssp, tmp_path):
     """`run` writes its files from the result buffer's arrays (simulate(frame=False)):
     pandas, 0.5 s of a short run's start-up, is never imported, and the files are
-    byte for byte (CSV) and value for value (Parquet) those of a DataFrame."""
+    byte for byte (CSV) and value for value (Parquet) those of a DataFrame. Nor
+    are the studies registered (cli.BUILT_IN): the run of a toy system imports
+    none of them."""
     code = ("import sys, runpy; sys.argv = ['orchestrator', 'run', sys.argv[1], '--csv', "
             "'--stop', '1.0', '--out', sys.argv[2], '--quiet'];\n"
             "try:\n    runpy.run_module('orchestrator', run_name='__main__')\n"
             "except SystemExit as e:\n    assert not e.code, e.code\n"
-            "print('pandas' in sys.modules)")
+            "print('pandas' in sys.modules, any(m.partition('.')[0] == 'studies'"
+            " for m in sys.modules))")
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     done = subprocess.run([sys.executable, "-c", code, str(loop_ssp), str(tmp_path / "cli")],
                           env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.splitlines()[-1] == "False"
+    assert done.stdout.splitlines()[-1] == "False False"
     assert done.stdout.splitlines()[0].startswith("101 rows to t=1, gauss-seidel, step 0.01")
     frame = orchestrator.simulate(loop_ssp, stop=1.0, out=tmp_path / "api", formats=["csv"])
     assert (tmp_path / "cli" / "results.csv").read_bytes() == \
