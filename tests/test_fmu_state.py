@@ -347,6 +347,25 @@ def live_slaves() -> dict:
     return slaves
 
 
+def test_every_record_type_a_live_state_holds_is_declared():
+    """A record type found only in the live state (PortBehaviour._state_records) is
+    refused once a restored state held something else there: the valid state
+    could then not be restored (the slow fuzzer's finding). Each project spec
+    declares them all (Component.state_records)."""
+    for name, slave in live_slaves().items():
+        declared = {fs.record_name(t) for t in slave.state_records}
+        assert set(slave._state_records()) == declared, name
+
+
+def test_a_valid_state_restores_after_a_state_that_held_no_record():
+    slave = live_slaves()["Guidance"]
+    cls = type(slave)
+    valid = slave._get_fmu_state().data
+    slave.evaluation = None   # as an accepted state without the record leaves it
+    slave._set_fmu_state(cls._fmu_state_from_bytes(valid))
+    assert slave._get_fmu_state().data == valid
+
+
 SPECIAL = [math.nan, math.inf, -math.inf, 1e308, -0.0, 5e-324]
 NODES = [["i", 1], ["i", 2**62], ["b", True], ["n"], ["s", "x"], ["t", []], ["l", []],
          ["f", "zz"], ["r", "builtins.object", {}], [], "f", None]
@@ -407,7 +426,7 @@ def checked_floats_are_finite(slave) -> None:
 def state_fuzz(examples: int):
     from hypothesis import HealthCheck, given, settings
 
-    slaves = {}
+    slaves, initial = {}, {}
 
     @settings(max_examples=examples, deadline=None, suppress_health_check=[HealthCheck.too_slow])
     @given(data=st.data())
@@ -416,10 +435,14 @@ def state_fuzz(examples: int):
 
         if not slaves:
             slaves.update(live_slaves())
+            initial.update((n, s._get_fmu_state().data) for n, s in slaves.items())
         name = data.draw(st.sampled_from(sorted(slaves)))
         slave = slaves[name]
         cls = type(slave)
-        valid = slave._get_fmu_state().data
+        # every example from the same state, whatever the one before left (a failed
+        # example's replay must draw what it drew: hypothesis checks it)
+        valid = initial[name]
+        slave._set_fmu_state(cls._fmu_state_from_bytes(valid))
         tree = fs.read_payload(valid)
         for _ in range(data.draw(st.integers(1, 3))):
             mutation(tree, data)

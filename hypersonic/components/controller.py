@@ -226,6 +226,7 @@ class Controller(Component):
                    "the trim inputs and holds them.")
     PORTS = tuple(_inputs() + _outputs() + _parameters())
     state_names = ("estimates", "evaluation", "held", "last_read", "_inputs_arrived")
+    state_records = (law.Evaluation,)   # declared: see Guidance.state_records
     # the commands the plant holds over a step (Component.held_by_consumers)
     held_by_consumers = ("Phi", "delta_c", "delta_e")
 

@@ -47,6 +47,7 @@ from hypersonic.laws.design_model import RIGID_STATE, THETA1, THETA2, THETA3
 from hypersonic.params import ENGINE_NAMES
 from hypersonic.laws.guidance import (B0, KAPPA_MAX_FACTOR, SIGMA2, AdaptiveGuidance, GuidanceParams,
                                  InfeasibleSetpoint, check_setpoints)
+from hypersonic.laws.guidance import Evaluation as GuidanceEvaluation
 from hypersonic.params import DELTA_MAX, DELTA_RATE_MAX, ENVELOPE
 from hypersonic.vehicle.plant import VehicleSystem
 from hypersonic.laws.reference import SIGNALS, Reference
@@ -262,7 +263,9 @@ class Guidance(Component):
     # kappa_h, rho_h are outputs (ports are in the state already)
     state_names = ("state", "evaluation", "_inputs_arrived", "_warned_t_x",
                    "deflection_evaluation")
-    state_records = (DeflectionEvaluation,)
+    # every record type the state holds, declared: one found only in the live state
+    # is refused once a restored state held something else there (a fuzzed state)
+    state_records = (GuidanceEvaluation, DeflectionEvaluation)
     # the last evaluations of (10) and of the kappa_h law: b is +inf outside the
     # barrier's domain, and the values not evaluated are NaN, as on the outputs
     nonfinite_state = ("evaluation", "deflection_evaluation")
