@@ -161,8 +161,10 @@ def rewrite(text: str, new: dict[str, str]) -> str:
 
 
 def run_climb(folder: Path) -> Path:
+    # with the figures: drawing them continues the unguided run past its choke
+    # (unguided_continued.csv), which the climb block quotes
     subprocess.run([sys.executable, "-m", "orchestrator", "climb", "--out", str(folder),
-                    "--quiet", "--no-figures"], cwd=ROOT, check=True)
+                    "--quiet"], cwd=ROOT, check=True)
     return folder
 
 
