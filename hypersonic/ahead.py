@@ -27,10 +27,9 @@ readable code's callers with the arguments it packs (compiled.pack).
 from __future__ import annotations
 
 import hashlib
-import os
-import importlib
 import importlib.machinery
 import importlib.util
+import os
 import platform
 import sys
 import sysconfig
@@ -111,13 +110,3 @@ def load(module):
             print(f"hypersonic: the ahead-of-time build of {name} does not load "
                   f"({type(e).__name__}: {e}); using numba's JIT", file=sys.stderr)
     return _FOUND[name]
-
-
-def available() -> bool:
-    """Whether every kernel module has a build for its current source (imports them
-    all: not for an FMU, which carries only the modules it needs; compiled.ready
-    asks per module)."""
-    try:
-        return all(path(importlib.import_module(n)).is_file() for n in KERNEL_MODULES)
-    except OSError:
-        return False

@@ -23,6 +23,10 @@ settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "reproducible"))
 
 
+TOY_DIR = Path(__file__).resolve().parent / "fmus"
+TOYS = ("toy_source", "toy_gain", "toy_integrator", "toy_faulty")
+BUILD_SECONDS: dict[str, float] = {}
+
 
 @pytest.fixture(scope="session", autouse=True)
 def kernels_ahead_of_time():
@@ -38,11 +42,6 @@ def kernels_ahead_of_time():
     if not ensure_kernels():
         return
     BUILD_SECONDS["kernels (ahead of time)"] = time.perf_counter() - t0
-
-
-TOY_DIR = Path(__file__).resolve().parent / "fmus"
-TOYS = ("toy_source", "toy_gain", "toy_integrator", "toy_faulty")
-BUILD_SECONDS: dict[str, float] = {}
 
 
 @pytest.fixture(scope="session")

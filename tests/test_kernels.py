@@ -138,7 +138,8 @@ def test_without_numba_the_python_kernels_run_and_say_so_once(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(tmp_path) + os.pathsep + os.environ.get(
         "PYTHONPATH", ""))
     env.pop(compiled.SWITCH, None)
-    if ahead.available():  # the ahead-of-time builds need no numba: they still load
+    if all(ahead.path(m).is_file() for m in (plant_kernel, spline_kernel)):
+        # the ahead-of-time builds need no numba: they still load
         built = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                                text=True, check=True)
         assert built.stdout.split() == ["True", off.stdout.split()[1]] and built.stderr == ""

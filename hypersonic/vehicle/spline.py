@@ -11,8 +11,9 @@ cell's spline piece in power form: 64 coefficients a[s1][s2][s3] of
 u^s1 v^s2 w^s3, with u, v, w the cell's local coordinates scaled to [0, 1],
 all cells' coefficients as one base64 text of little-endian float64 values
 (decode_cells: exact, and 27% smaller than decimal text once deflated, which
-each FMU and each climb's SSP carries). The evaluator is pure Python floats (no numpy per call); its gradient is the
-exact derivative of the spline (chain rule through ln qbar included).
+each FMU and each climb's SSP carries). The evaluator is pure Python floats
+(no numpy per call); its gradient is the exact derivative of the spline
+(chain rule through ln qbar included).
 
 Outside the grid each coordinate uses its end cell's cubic piece, extended:
 the value and its derivatives stay continuous, but the extension is a cubic
@@ -72,8 +73,7 @@ def decode_cells(text: str) -> list[list[float]]:
 
 def _load(path: Path = DATA):
     d = json.loads(path.read_text())
-    if isinstance(d["cells"], str):
-        d["cells"] = decode_cells(d["cells"])
+    d["cells"] = decode_cells(d["cells"])
     breaks = [d["breaks"][k] for k in ("alpha", "lnqbar", "V")]
     cells = []
     for a in d["cells"]:  # a[s1*16 + s2*4 + s3], descending s1, s2 for Horner
