@@ -398,9 +398,14 @@ class Slave:
 
     def push(self, time: float | None) -> None:
         """Copy connected values into the inputs and set them."""
+        # view[:] = array[sources], not array.take(sources, out=view): take releases the
+        # GIL whatever the size, and in a process with other Python threads (a Dask
+        # worker's event loop, a host's GUI) each release hands the GIL over; measured
+        # in a Dask worker, 9-10 us per take against 1 us for the fancy index, which
+        # keeps it (numpy releases it there only above 500 elements)
         for array, sources, view, factor, offset, function, instance, vrs, n, pointer, name \
                 in self.pushes:
-            array.take(sources, out=view)
+            view[:] = array[sources]
             if factor is not None:
                 view *= factor
                 view += offset
@@ -411,7 +416,7 @@ class Slave:
     def fill_inputs(self) -> None:
         """Copy connected values into the input slots without setting them."""
         for array, sources, view, factor, offset, *_ in self.pushes:
-            array.take(sources, out=view)
+            view[:] = array[sources]   # as push
             if factor is not None:
                 view *= factor
                 view += offset
