@@ -95,6 +95,8 @@ SAMPLED_COEFFICIENTS = ("m", "Iyy", "S", "cbar", "zT") + tuple(
 OUTSIDE_THETA = ("redraw", "keep")
 # what steps a sample's components (Campaign.engine)
 ENGINES = ("fmu", "diagram")
+# the schedules the diagram engine steps (hypersonic.components.loop.Diagram)
+DIAGRAM_ALGORITHMS = ("gauss-seidel", "jacobi")
 MAX_DRAWS = 1000             # redraws before a sample is refused (a level too wide for Theta)
 DEFAULT_LEVEL = 0.1          # chosen: the spread the controller's sets Theta_i contain
 SETTLING_BAND = 0.01         # chosen: 1% of |V_final - V0| (15 ft/s on the seed's climb)
@@ -319,10 +321,13 @@ def run_climb(task: SampleTask, out: Path):
     values = sample_values(c, task.multipliers)
     fmus = {n: Path(p) for n, p in one_system(task.fmus).items()}
     ssp = write_system(out, fmus, values, (0.0, c.stop, step))
+    # what the row needs, as run_climb_diagram records: the master then reads only
+    # these and the connections' sources (every column for Proposition 4.1's claims)
+    record = None if c.proposition else sorted(SUMMARY_COLUMNS)
     try:
         frame = simulate(ssp, stop=c.stop, step=step, stop_when="plant.choked",
                          keep_going=c.keep_going, quiet=True,
-                         algorithm=c.algorithm)
+                         algorithm=c.algorithm, record=record)
     except OrchestratorError as e:
         if e.results is None or e.results.empty:
             return None, str(e), values
@@ -875,10 +880,11 @@ def register(subparsers) -> None:
     add_algorithm_options(p, jacobi_help="step every FMU from the same inputs (Jacobi, as "
                           "ecos and libcosim do) instead of Gauss-Seidel in the climb's order")
     p.add_argument("--keep-going", action="store_true", help="do not stop a climb at its first choke")
-    p.add_argument("--engine", choices=ENGINES, default="fmu",
-                   help="fmu: the co-simulation of the built FMUs (default); diagram: the "
-                        "same components stepped in one process on the same schedule, "
-                        "bit for bit the co-simulation and about twice as fast")
+    p.add_argument("--engine", choices=ENGINES + ("auto",), default="auto",
+                   help="diagram: the FMUs' components stepped in one process on the "
+                        "campaign's schedule, bit for bit the co-simulation and about twice "
+                        "as fast; fmu: the co-simulation of the built FMUs; auto (default): "
+                        "diagram for " + " and ".join(DIAGRAM_ALGORITHMS) + ", else fmu")
     p.add_argument("--proposition", action="store_true",
                    help="also measure Proposition 4.1's claims on every sample (p41_* columns)")
     p.add_argument("--retry-failed", action="store_true",
@@ -905,7 +911,7 @@ def check_campaign(campaign: Campaign, samples: int, workers: int) -> None:
                          f"{', '.join(algorithms.names())}")
     if campaign.engine not in ENGINES:
         raise ValueError(f"engine {campaign.engine!r} must be one of {', '.join(ENGINES)}")
-    if campaign.engine == "diagram" and campaign.algorithm not in ("gauss-seidel", "jacobi"):
+    if campaign.engine == "diagram" and campaign.algorithm not in DIAGRAM_ALGORITHMS:
         raise ValueError(f"the diagram engine steps gauss-seidel or jacobi, not "
                          f"{campaign.algorithm!r} (use --engine fmu)")
     climb.check_run(campaign.stop, campaign.step or climb.STEP, campaign.kappa)
@@ -935,6 +941,15 @@ def campaign_names(groups, coefficients) -> tuple[tuple[str, ...], tuple[str, ..
     return tuple(groups or ()), tuple(coefficients)
 
 
+def engine_for(engine: str, algorithm: str) -> str:
+    """The command line's --engine: "auto" is the diagram engine where it can step the
+    schedule (the same rows in less time: 1000 samples in about 11 min on 2 workers
+    against about 25 on the FMUs, docs/performance.md), else the FMUs."""
+    if engine != "auto":
+        return engine
+    return "diagram" if algorithm in DIAGRAM_ALGORITHMS else "fmu"
+
+
 def command_sweep(args) -> int:
     groups, coefficients = campaign_names(args.groups, args.coefficients)
     campaign = Campaign(seed=args.seed, level=args.level, groups=groups,
@@ -944,7 +959,7 @@ def command_sweep(args) -> int:
                         alpha_deg=args.alpha_deg, stop=args.stop, step=args.step,
                         keep_going=args.keep_going,
                         algorithm=args.algorithm, proposition=args.proposition,
-                        engine=args.engine)
+                        engine=engine_for(args.engine, args.algorithm))
     try:
         frame = run_campaign(args.out, args.samples, args.workers, args.scheduler, campaign,
                              retry_failed=args.retry_failed, build_dir=args.build,

@@ -275,6 +275,7 @@ def test_ctrl_c_keeps_the_finished_samples_and_prints_one_line(tmp_path):
     done = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert sorted(read_table(out)["sample"]) == list(range(40))
+    assert set(read_table(out)["engine"]) == {"diagram"}   # the command line's auto
 
 
 # --- bounded submission (issue 21) ------------------------------------------------------
@@ -531,6 +532,20 @@ def test_a_campaign_resumes_on_the_other_engine_and_refuses_what_it_cannot_step(
                          campaign=Campaign(**SHORT, engine="diagram", algorithm=Toy.name))
     finally:
         del algorithms.REGISTRY[Toy.name]
+
+
+def test_the_command_lines_engine_is_the_diagram_where_it_can_step_the_schedule():
+    """--engine auto (the default): the diagram for Gauss-Seidel and Jacobi (the same
+    rows, the test above), the FMUs for any other registered algorithm; a named
+    engine is kept."""
+    from orchestrator.cli import build_parser
+
+    args = build_parser().parse_args(["sweep", "--samples", "1", "--out", "x"])
+    assert args.engine == "auto" and args.algorithm == "gauss-seidel"
+    assert sweep.engine_for(args.engine, args.algorithm) == "diagram"
+    assert sweep.engine_for("auto", "jacobi") == "diagram"
+    assert sweep.engine_for("auto", "toy-engine-test") == "fmu"
+    assert sweep.engine_for("fmu", "jacobi") == "fmu"
 
 
 def test_a_climb_that_goes_on_after_a_choke_has_the_masters_events(fmus, tmp_path):
