@@ -62,7 +62,8 @@ def main(argv=None) -> int:
                   # ecos stops before passing stopTime: half a step of slack (host.run_ecos)
                   "--stopTime", repr(args.stop + 0.5 * args.step), "--parameterSet", "climb",
                   "--logLevel", "warn"]
-        env = {**os.environ, **external_host_env()}
+        # TMPDIR in the bench's folder: ecos leaves each SSP it unpacks there (hosts.ecos)
+        env = {**os.environ, **external_host_env(), "TMPDIR": str(work)}
         # our command runs from the checkout, installed or not
         ours_env = {**os.environ, "PYTHONPATH": os.pathsep.join(
             [str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p])}

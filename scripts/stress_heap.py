@@ -81,7 +81,8 @@ def prepare_ecos(work: Path, stop: float):
     command = [str(ecos), "simulate", "--path", str(ssp), "--stepSize", repr(STEP),
                "--stopTime", repr(stop + 0.5 * STEP), "--parameterSet", "climb",
                "--logLevel", "warn"]
-    return command, {**os.environ, **external_host_env()}
+    # TMPDIR in the script's folder: ecos leaves each SSP it unpacks there (hosts.ecos)
+    return command, {**os.environ, **external_host_env(), "TMPDIR": str(work)}
 
 
 def run_case(case: str, repeat: int, work: Path, ecos_stop: float, verbose: bool):

@@ -230,7 +230,7 @@ def test_the_whole_guided_climb(system, host, parameter_set):
 
 
 @pytest.mark.slow
-def test_ecos_command_line_of_the_docs_ends_at_300_s(system):
+def test_ecos_command_line_of_the_docs_ends_at_300_s(system, tmp_path):
     """docs/hosts.md: `ECOS simulate --path build/system.ssp --stepSize 0.02
     --stopTime 300.01`, no parameter set: the guided climb to t = 300 s."""
     import os
@@ -238,7 +238,8 @@ def test_ecos_command_line_of_the_docs_ends_at_300_s(system):
     exe = ecos_executable()
     if exe is None:
         pytest.skip("ecos is not available (pip install ecospy; apt-get install libtbb12)")
-    env = {**os.environ, "ECOS": str(exe),
+    # a TMPDIR of the test's own: ecos leaves each SSP it unpacks there (hosts.ecos)
+    env = {**os.environ, "ECOS": str(exe), "ECOS_ENV_TMPDIR": str(tmp_path),
            **{f"ECOS_ENV_{k}": v for k, v in external_host_env().items()}}
     assert_guided_climb(run_host("ecos", system, SEED.stop_guided, env=env), SEED.stop_guided)
 

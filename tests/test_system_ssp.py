@@ -1,5 +1,4 @@
 """build/system.ssp: written by build_fmus.py, read by our orchestrator and by Ecos."""
-import os
 import subprocess
 
 import numpy as np
@@ -9,7 +8,7 @@ from fmpy.ssp.ssd import read_ssd
 from studies import build as build_fmus
 from orchestrator.ssp import read_ssp
 import orchestrator
-from orchestrator.hosts.ecos import ecos_executable, external_host_env, read_ecos_csv
+from orchestrator.hosts.ecos import ecos_environment, ecos_executable, read_ecos_csv
 
 STEP, STOP = 0.02, 2.0
 
@@ -43,8 +42,9 @@ def test_ecos_runs_system_ssp_and_matches_our_jacobi_run(system_ssp, tmp_path):
     command = [str(ecos_executable()), "simulate", "--path", str(system_ssp),
                "--stepSize", repr(STEP), "--stopTime", repr(STOP + STEP / 2),
                "--parameterSet", "guided", "--logLevel", "warn"]
-    result = subprocess.run(command, cwd=tmp_path, env={**os.environ, **external_host_env()},
-                            capture_output=True, text=True, timeout=600)
+    with ecos_environment() as env:
+        result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True,
+                                timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr
     ecos = read_ecos_csv(tmp_path / f"{system_ssp.stem}.csv")
     ours = orchestrator.simulate(system_ssp, stop=STOP, step=STEP, algorithm="jacobi",

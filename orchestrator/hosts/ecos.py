@@ -2,15 +2,19 @@
 
 Recipe (measured with ecospy 0.7.2, pythonfmu 0.7.0, Python 3.11, Linux):
 
-    env = {**os.environ, **external_host_env()}
-    subprocess.run([ecos_executable(), "simulate", "--path", "ToyIntegrator.fmu",
-                    "--stepSize", "0.01", "--stopTime", "1"], cwd=workdir, env=env)
+    with ecos_environment() as env:
+        subprocess.run([ecos_executable(), "simulate", "--path", "ToyIntegrator.fmu",
+                        "--stepSize", "0.01", "--stopTime", "1"], cwd=workdir, env=env)
 
 - external_host_env() gives LD_PRELOAD (this interpreter's libpython3.x.so),
   PYTHONHOME (sys.base_prefix) and PYTHONPATH (the site-packages holding
   pythonfmu, numpy, scipy). pythonfmu's binary does not link libpython, so
   without them ecos dies with a segmentation fault.
 - ecos needs Debian's libtbb12 (libtbb.so.12) and nothing else.
+- ecos unpacks every SSP it runs into $TMPDIR/ecos_ssp_<uuid> and never removes
+  it (2.7 MB for the climb's system.ssp: 327 of them, 835 MB, had gathered in
+  this machine's /tmp). ecos_environment() gives it a TMPDIR of its own,
+  removed after the run.
 - The wheel installs the binary ecospy/binaries/ecos without the execute bit
   and no `ecos` on PATH: ecos_executable() copies it once into
   ~/.cache/hypersonic/ and makes the copy executable.
@@ -28,6 +32,7 @@ Recipe (measured with ecospy 0.7.2, pythonfmu 0.7.0, Python 3.11, Linux):
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import ctypes.util
 import importlib.util
@@ -36,6 +41,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import tempfile
 from pathlib import Path
 
 HOST_PACKAGES = ("pythonfmu", "numpy", "scipy")
@@ -70,6 +76,15 @@ def external_host_env() -> dict[str, str]:
         "PYTHONHOME": sys.base_prefix,
         "PYTHONPATH": os.pathsep.join(site_packages()),
     }
+
+
+@contextlib.contextmanager
+def ecos_environment():
+    """The environment of an ecos process: os.environ, external_host_env(), and
+    TMPDIR in a temporary folder of its own, removed when the block ends (with the
+    unpacked SSP ecos leaves there)."""
+    with tempfile.TemporaryDirectory(prefix="ecos-tmp-") as tmp:
+        yield {**os.environ, **external_host_env(), "TMPDIR": tmp}
 
 
 def ecos_executable() -> Path | None:
@@ -118,8 +133,9 @@ def run_ecos(path: Path, step_size: float, stop_time: float, workdir: Path,
     command = [str(ecos), "simulate", "--path", str(path), "--stepSize", repr(step_size),
                "--stopTime", repr(stop_time + 0.5 * step_size), "--logLevel", "warn",
                *extra_args]
-    result = subprocess.run(command, cwd=workdir, env={**os.environ, **external_host_env()},
-                            capture_output=True, text=True, timeout=timeout)
+    with ecos_environment() as env:
+        result = subprocess.run(command, cwd=workdir, env=env, capture_output=True, text=True,
+                                timeout=timeout)
     if result.returncode != 0:
         raise RuntimeError(f"ecos failed ({result.returncode}): {result.stdout}{result.stderr}")
     return workdir / f"{path.stem}.csv"

@@ -37,7 +37,6 @@ import argparse
 import io
 import json
 import math
-import os
 import subprocess
 import sys
 import tempfile
@@ -51,7 +50,7 @@ import pandas as pd
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import Parameter, ParameterSet
 
-from .ecos import ecos_executable, external_host_env, read_ecos_csv
+from .ecos import ecos_environment, ecos_executable, read_ecos_csv
 from ..ssp import read_ssp
 
 
@@ -78,8 +77,8 @@ def run_ecos(ssp: Path, stop: float, step: float, parameter_set: str | None,
                    repr(step), "--stopTime", repr(stop + 0.5 * step), "--logLevel", "warn"]
         if parameter_set:
             command += ["--parameterSet", parameter_set]
-        done = subprocess.run(command, cwd=work, env={**os.environ, **external_host_env()},
-                              capture_output=True, text=True)
+        with ecos_environment() as env:
+            done = subprocess.run(command, cwd=work, env=env, capture_output=True, text=True)
         if done.returncode != 0:
             raise HostError(f"ecos exited with {done.returncode}: "
                             f"{(done.stderr or done.stdout).strip()[-400:]}")

@@ -16,14 +16,13 @@ So our Jacobi run and Ecos compute the same numbers, with two known differences:
 """
 from __future__ import annotations
 
-import os
 import subprocess
 
 import numpy as np
 import pytest
 
 import orchestrator
-from orchestrator.hosts.ecos import ecos_executable, external_host_env, read_ecos_csv
+from orchestrator.hosts.ecos import ecos_environment, ecos_executable, read_ecos_csv
 
 ECOS = ecos_executable()
 pytestmark = pytest.mark.skipif(ECOS is None, reason="ecos not available: needs the ecospy "
@@ -37,8 +36,9 @@ def run_ecos(ssp, workdir, parameter_set: str) -> dict[str, np.ndarray]:
     command = [str(ECOS), "simulate", "--path", str(ssp), "--stepSize", repr(STEP),
                "--stopTime", repr(STOP + 0.5 * STEP), "--parameterSet", parameter_set,
                "--logLevel", "warn"]
-    result = subprocess.run(command, cwd=workdir, env={**os.environ, **external_host_env()},
-                            capture_output=True, text=True, timeout=300)
+    with ecos_environment() as env:
+        result = subprocess.run(command, cwd=workdir, env=env, capture_output=True, text=True,
+                                timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
     columns = read_ecos_csv(workdir / f"{ssp.stem}.csv")
     return {k: np.array(v) for k, v in columns.items()}
@@ -76,3 +76,23 @@ def test_ecos_runs_our_ssp_and_matches_our_jacobi_run(chain_ssp, tmp_path):
     # Ecos applied the SSP's parameter set
     assert ecos["damper.c"][0] == 2.0 and ecos["integ.x0"][0] == 100.0
     assert ecos["damper.boost"][50] == 1.0 and ecos["damper.boost"][49] == 0.0
+
+
+def test_an_ecos_run_leaves_nothing_in_the_temporary_folder(chain_ssp, tmp_path, monkeypatch):
+    """ecos unpacks each SSP into $TMPDIR/ecos_ssp_<uuid> and never removes it
+    (hosts.ecos): our runs give it a TMPDIR of their own and remove it."""
+    import tempfile
+
+    from orchestrator.hosts.ecos import run_ecos as hosts_run_ecos
+    from orchestrator.hosts.run import run_ecos as run_host_ecos
+
+    shared = tmp_path / "tmp"
+    shared.mkdir()
+    monkeypatch.setenv("TMPDIR", str(shared))
+    monkeypatch.setattr(tempfile, "tempdir", None)   # gettempdir() reads TMPDIR again
+    work = tmp_path / "work"
+    work.mkdir()
+    csv = hosts_run_ecos(chain_ssp, STEP, STOP, work, extra_args=("--parameterSet", "test"))
+    assert len(read_ecos_csv(csv)["time"]) == 101
+    assert len(run_host_ecos(chain_ssp, STOP, STEP, "test")) == 100
+    assert list(shared.iterdir()) == []
