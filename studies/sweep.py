@@ -943,8 +943,8 @@ def campaign_names(groups, coefficients) -> tuple[tuple[str, ...], tuple[str, ..
 
 def engine_for(engine: str, algorithm: str) -> str:
     """The command line's --engine: "auto" is the diagram engine where it can step the
-    schedule (the same rows in less time: 1000 samples in about 11 min on 2 workers
-    against about 25 on the FMUs, docs/performance.md), else the FMUs."""
+    schedule (the same rows in less than half the time: docs/performance.md, "Issue
+    24, step 5"), else the FMUs."""
     if engine != "auto":
         return engine
     return "diagram" if algorithm in DIAGRAM_ALGORITHMS else "fmu"
