@@ -128,6 +128,9 @@ def build(jobs: int = 2, force: bool = False, quiet: bool = False,
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]))
     with tempfile.TemporaryDirectory(prefix="ahead-", dir=target) as work:
+        # the compiler's probes (numba.pycc's distutils: temp.c, temp.o) go in here too,
+        # not in /tmp, where they were left at every build
+        env = dict(env, TMPDIR=work)
         started = time.perf_counter()
         # the longest first (guidance_kernel: about 20 s of the 30), so the jobs end together
         order = sorted(missing, key=KERNEL_MODULES.index, reverse=True)

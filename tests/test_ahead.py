@@ -66,10 +66,15 @@ CHECK = """
 
 def test_a_build_loads_without_numba_and_computes_what_its_source_does(tmp_path):
     """Built into an empty cache, the module loads in a fresh process without
-    importing numba, and its functions give their Python source's numbers."""
+    importing numba, and its functions give their Python source's numbers. The
+    build leaves nothing in the temporary folder (the compiler's probes go in its
+    own work folder)."""
+    shared = tmp_path / "tmp"
+    shared.mkdir()
     built = run(f"from hypersonic import ahead_build; print(ahead_build.build(names=[{SMALL!r}]))",
-                tmp_path)
+                tmp_path, TMPDIR=str(shared))
     assert built.returncode == 0 and built.stdout.splitlines()[-1] == "True", built.stderr
+    assert list(shared.iterdir()) == []
     assert list((tmp_path / "ahead").glob("reference_kernel_*")) == \
         [tmp_path / "ahead" / ahead.path(reference_kernel).name]
     check = run(CHECK, tmp_path)
