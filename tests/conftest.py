@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,7 +30,26 @@ BUILD_SECONDS: dict[str, float] = {}
 
 
 @pytest.fixture(scope="session", autouse=True)
-def kernels_ahead_of_time():
+def session_temporary_folder(tmp_path_factory):
+    """TMPDIR and tempfile's folder, for this process and every process it starts,
+    inside pytest's base temporary folder, which pytest prunes to the last three
+    runs: what tests, fmpy (its extract() never removes what it unpacks), the
+    hosts and the compilers leave behind goes with it. Each test session used to
+    leave about 40 unpacked FMUs in /tmp (1.7 GB had gathered on this machine)."""
+    folder = tmp_path_factory.mktemp("tmp")
+    saved = os.environ.get("TMPDIR"), tempfile.tempdir
+    os.environ["TMPDIR"] = str(folder)
+    tempfile.tempdir = str(folder)
+    yield folder
+    if saved[0] is None:
+        os.environ.pop("TMPDIR", None)
+    else:
+        os.environ["TMPDIR"] = saved[0]
+    tempfile.tempdir = saved[1]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def kernels_ahead_of_time(session_temporary_folder):
     """The step kernels compiled ahead of time, as `python build_fmus.py` and the
     climb leave them (about 30 s once per machine; hypersonic.ahead_build), so
     that every test, in this process, in subprocesses and in other hosts, runs
