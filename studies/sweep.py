@@ -236,9 +236,33 @@ class SampleTask:
     draws: int = 1
 
 
+# The interpreter's switch interval while a sample runs (chosen; Python's default is
+# 5 ms): how long another thread of the worker (its event loop) waits before the
+# sample's thread hands it the GIL. At 50 ms the wakes of the event loop that
+# cluster_config leaves cost about 60 context switches a sample instead of 200;
+# the worker's heartbeats (1 s) still go out in time.
+SAMPLE_SWITCH_INTERVAL = 0.05
+
+
+@contextlib.contextmanager
+def switch_interval(seconds: float):
+    """sys.setswitchinterval(seconds) for the block (the process's, restored after)."""
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(seconds)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(before)
+
+
 def run_sample(task: SampleTask) -> tuple[dict, object]:
     """Run one climb; return (row, trace). Never raises for a failing climb:
     the error text goes into the row."""
+    with switch_interval(SAMPLE_SWITCH_INTERVAL):
+        return _run_sample(task)
+
+
+def _run_sample(task: SampleTask) -> tuple[dict, object]:
     compiled.now()   # a worker runs sample after sample: the compiled kernels pay at once
     wall, cpu = time.perf_counter(), time.process_time()
     c = task.campaign
@@ -499,11 +523,25 @@ def check_campaign_file(out: Path, campaign: Campaign) -> None:
 
 
 def cluster_config():
-    """Scheduler settings of our LocalCluster: no retry of a task whose worker
-    died (it is recorded as failed instead), and one task per worker thread at
-    a time (so that a dying worker takes only its running sample with it)."""
+    """Settings of our LocalCluster: no retry of a task whose worker died (it is
+    recorded as failed instead), one task per worker thread at a time (so that a
+    dying worker takes only its running sample with it), and a worker's event
+    loop that wakes seldom.
+
+    A sample runs in a worker's task thread and holds the GIL; each time the
+    worker's event loop wakes, the GIL changes hands (measured: about 800
+    voluntary context switches of the task thread per 400 s FMU sample, against
+    3-6 in a plain process, and 2.3-2.5 s of its CPU against 1.6-1.8). Most wakes
+    are three periodic callbacks: the statistical profiler every 10 ms (whose
+    records only a dashboard shows, and ours has none), the event-loop tick every
+    20 ms and the memory monitor every 100 ms. Without the profiler and with the
+    other two at 1 s, about 200 switches are left (SAMPLE_SWITCH_INTERVAL does
+    the rest, run_sample)."""
     return {"distributed.scheduler.allowed-failures": 0,
-            "distributed.scheduler.worker-saturation": 1.0}
+            "distributed.scheduler.worker-saturation": 1.0,
+            "distributed.worker.profile.enabled": False,
+            "distributed.admin.tick.interval": "1s",
+            "distributed.worker.memory.monitor-interval": "1s"}
 
 
 def quiet_logger(name: str, level: int) -> None:

@@ -190,6 +190,45 @@ def test_failing_samples_are_recorded_and_the_campaign_goes_on(fmus, tmp_path):
     assert (frame[frame["status"] == "ok"]["error"] == "").all()
 
 
+def test_our_workers_event_loop_wakes_seldom_while_a_sample_holds_the_gil(monkeypatch):
+    """cluster_config: a worker of our cluster runs without the statistical
+    profiler (a wake every 10 ms) and with the event-loop tick and the memory
+    monitor at 1 s; run_sample runs its climb at SAMPLE_SWITCH_INTERVAL and gives
+    the interpreter's switch interval back after, also when the climb raises."""
+    import sys
+
+    import dask
+    from distributed import Client, LocalCluster
+
+    def callbacks(dask_worker):
+        return {k: v.callback_time for k, v in dask_worker.periodic_callbacks.items()}
+
+    with dask.config.set(sweep.cluster_config()):
+        cluster = sweep.local_cluster(LocalCluster, 1)
+    try:
+        with Client(cluster) as client:
+            (running,) = client.run(callbacks).values()
+    finally:
+        cluster.close()
+    assert "profile" not in running
+    assert running["tick"] == running["memory_monitor"] == 1000
+    seen = []
+    before = sys.getswitchinterval()
+
+    def climb(task):
+        seen.append(sys.getswitchinterval())
+        if len(seen) == 2:
+            raise RuntimeError("a climb that raises")
+        return {}, None
+
+    monkeypatch.setattr(sweep, "_run_sample", climb)
+    sweep.run_sample(None)
+    with pytest.raises(RuntimeError):
+        sweep.run_sample(None)
+    assert seen == pytest.approx([sweep.SAMPLE_SWITCH_INTERVAL] * 2, rel=1e-9)   # in microseconds
+    assert sys.getswitchinterval() == before
+
+
 def test_a_killed_worker_loses_no_finished_sample(fmus, tmp_path):
     import dask
     from distributed import Client, LocalCluster
