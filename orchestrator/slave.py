@@ -400,9 +400,9 @@ class Slave:
         """Copy connected values into the inputs and set them."""
         # view[:] = array[sources], not array.take(sources, out=view): take releases the
         # GIL whatever the size, and in a process with other Python threads (a Dask
-        # worker's event loop, a host's GUI) each release hands the GIL over; measured
-        # in a Dask worker, 9-10 us per take against 1 us for the fancy index, which
-        # keeps it (numpy releases it there only above 500 elements)
+        # worker's event loop, a host's GUI) each release hands the GIL over, at about
+        # ten times the cost of the copy (docs/performance.md, "Issue 24, step 5"); the
+        # fancy index keeps it (numpy releases it there only above 500 elements)
         for array, sources, view, factor, offset, function, instance, vrs, n, pointer, name \
                 in self.pushes:
             view[:] = array[sources]

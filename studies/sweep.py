@@ -238,9 +238,9 @@ class SampleTask:
 
 # The interpreter's switch interval while a sample runs (chosen; Python's default is
 # 5 ms): how long another thread of the worker (its event loop) waits before the
-# sample's thread hands it the GIL. At 50 ms the wakes of the event loop that
-# cluster_config leaves cost about 60 context switches a sample instead of 200;
-# the worker's heartbeats (1 s) still go out in time.
+# sample's thread hands it the GIL. At 50 ms the wakes that cluster_config leaves
+# cost a third of the context switches they cost at 5 ms; the worker's heartbeats
+# (every second) still go out in time.
 SAMPLE_SWITCH_INTERVAL = 0.05
 
 
@@ -529,14 +529,12 @@ def cluster_config():
     loop that wakes seldom.
 
     A sample runs in a worker's task thread and holds the GIL; each time the
-    worker's event loop wakes, the GIL changes hands (measured: about 800
-    voluntary context switches of the task thread per 400 s FMU sample, against
-    3-6 in a plain process, and 2.3-2.5 s of its CPU against 1.6-1.8). Most wakes
-    are three periodic callbacks: the statistical profiler every 10 ms (whose
-    records only a dashboard shows, and ours has none), the event-loop tick every
-    20 ms and the memory monitor every 100 ms. Without the profiler and with the
-    other two at 1 s, about 200 switches are left (SAMPLE_SWITCH_INTERVAL does
-    the rest, run_sample)."""
+    worker's event loop wakes, the GIL changes hands, and the sample runs slower
+    for it (docs/performance.md, "Issue 24, step 5"). Most wakes are three
+    periodic callbacks: the statistical profiler every 10 ms (whose records only
+    a dashboard shows, and ours has none), the event-loop tick every 20 ms and
+    the memory monitor every 100 ms. Here the profiler is off and the other two
+    run every second (SAMPLE_SWITCH_INTERVAL does the rest, run_sample)."""
     return {"distributed.scheduler.allowed-failures": 0,
             "distributed.scheduler.worker-saturation": 1.0,
             "distributed.worker.profile.enabled": False,
@@ -981,8 +979,8 @@ def campaign_names(groups, coefficients) -> tuple[tuple[str, ...], tuple[str, ..
 
 def engine_for(engine: str, algorithm: str) -> str:
     """The command line's --engine: "auto" is the diagram engine where it can step the
-    schedule (the same rows in less than half the time: docs/performance.md, "Issue
-    24, step 5"), else the FMUs."""
+    schedule (the same rows in about half the time: docs/performance.md, "Issue 24,
+    step 5"), else the FMUs."""
     if engine != "auto":
         return engine
     return "diagram" if algorithm in DIAGRAM_ALGORITHMS else "fmu"
