@@ -402,7 +402,8 @@ class Slave:
         # GIL whatever the size, and in a process with other Python threads (a Dask
         # worker's event loop, a host's GUI) each release hands the GIL over, at about
         # ten times the cost of the copy (docs/performance.md, "Issue 24, step 5"); the
-        # fancy index keeps it (numpy releases it there only above 500 elements)
+        # fancy index keeps it (numpy releases it there only above 500 elements), at the
+        # price of a small temporary array per push, as fast as take here
         for array, sources, view, factor, offset, function, instance, vrs, n, pointer, name \
                 in self.pushes:
             view[:] = array[sources]

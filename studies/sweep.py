@@ -534,7 +534,8 @@ def cluster_config():
     periodic callbacks: the statistical profiler every 10 ms (whose records only
     a dashboard shows, and ours has none), the event-loop tick every 20 ms and
     the memory monitor every 100 ms. Here the profiler is off and the other two
-    run every second (SAMPLE_SWITCH_INTERVAL does the rest, run_sample)."""
+    run every second (chosen: the heartbeat's period; SAMPLE_SWITCH_INTERVAL does the
+    rest, run_sample)."""
     return {"distributed.scheduler.allowed-failures": 0,
             "distributed.scheduler.worker-saturation": 1.0,
             "distributed.worker.profile.enabled": False,
